@@ -1,0 +1,264 @@
+"""The ``continuumkit`` command: list, run and reproduce experiments, run the benchmarks.
+
+Bad arguments print a one-line error and exit with status 2. An experiment that raises is
+reported as failed (traceback in ``OUT/logs/NAME.log``) and the others still run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import traceback
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+)
+from rich.table import Table
+
+from continuumkit import experiments
+from continuumkit.report import Failure, format_value, verdict, write_report
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Modeling, estimation and control of continuum robots: experiments and benchmarks.",
+)
+console = Console(stderr=True)
+# piped output (CI logs, files) gets a wide fixed width instead of rich's 80-column default
+out_console = Console() if sys.stdout.isatty() else Console(width=160)
+
+
+def _progress_bar() -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[message]}"),
+        TimeElapsedColumn(),
+        console=console,
+        transient=False,
+    )
+
+
+def _run_one(name: str, quick: bool, seed: int, log_dir: str, progress=None):
+    """Run one experiment; on error write the traceback to a log and return a Failure."""
+    try:
+        return experiments.run(name, quick=quick, seed=seed, progress=progress)
+    except Exception as exc:  # report, never abort the whole reproduction
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        log = Path(log_dir) / f"{name}.log"
+        log.write_text(traceback.format_exc(), encoding="utf-8")
+        return Failure(name=name, error=f"{type(exc).__name__}: {exc}", log_path=str(log))
+
+
+def _result_table(result) -> Table:
+    table = Table(title=f"{result.name} ({result.wall_time_s:.2f} s)")
+    for col in ("metric", "published", "measured", "ratio", "verdict"):
+        table.add_column(col)
+    for row in result.comparison():
+        table.add_row(
+            row.key,
+            format_value(row.published),
+            format_value(row.measured),
+            format_value(row.ratio),
+            verdict(row),
+        )
+    return table
+
+
+@app.command("list")
+def list_experiments() -> None:
+    """List the registered experiments."""
+    table = Table(title="experiments")
+    table.add_column("name")
+    table.add_column("description")
+    for name in experiments.names():
+        table.add_row(name, experiments.describe(name))
+    out_console.print(table)
+
+
+def _check_name(name: str) -> str:
+    if name not in experiments.names():
+        raise typer.BadParameter(
+            f"unknown experiment {name!r}; 'continuumkit list' shows them", param_hint="NAME"
+        )
+    return name
+
+
+@app.command("run")
+def run_experiment(
+    name: Annotated[str, typer.Argument(help="experiment name (see 'continuumkit list')")],
+    quick: Annotated[bool, typer.Option("--quick", help="reduced run, seconds")] = False,
+    seed: Annotated[int, typer.Option(min=0, help="random seed")] = 0,
+    out: Annotated[Path | None, typer.Option(help="also write a report to this folder")] = None,
+) -> None:
+    """Run one experiment and print its table."""
+    _check_name(name)
+    log_dir = str((out or Path(".")) / "logs")
+    with _progress_bar() as bar:
+        task = bar.add_task(name, total=None, message="")
+
+        def progress(completed, total, message=""):
+            bar.update(task, completed=completed, total=total, message=message)
+
+        result = _run_one(name, quick, seed, log_dir, progress)
+    if isinstance(result, Failure):
+        console.print(f"[red]{name} failed:[/red] {result.error} (traceback in {result.log_path})")
+        raise typer.Exit(1)
+    out_console.print(_result_table(result))
+    if out is not None:
+        paths = write_report([result], out, title=f"continuumkit: {name}")
+        console.print(f"report written to {paths['md']} and {paths['html']}")
+
+
+def _run_many(names, quick, seed, workers, scheduler, log_dir):
+    """Run experiments in-process (workers == 1), in a local process pool, or on Dask."""
+    results = {}
+    with _progress_bar() as bar:
+        overall = bar.add_task("reproduce", total=len(names), message="")
+        if scheduler:
+            try:
+                from dask.distributed import Client, as_completed
+            except ImportError:
+                raise typer.BadParameter(
+                    "needs dask: pip install 'continuumkit[dask]'", param_hint="--scheduler"
+                ) from None
+            with Client(scheduler) as client:
+                futures = [
+                    client.submit(_run_one, n, quick, seed, log_dir, pure=False) for n in names
+                ]
+                for fut in as_completed(futures):
+                    r = fut.result()
+                    results[r.name] = r
+                    bar.update(overall, advance=1, message=r.name)
+        elif workers == 1:
+            for n in names:
+                sub = bar.add_task(n, total=None, message="")
+
+                def progress(completed, total, message="", sub=sub):
+                    bar.update(sub, completed=completed, total=total, message=message)
+
+                results[n] = _run_one(n, quick, seed, log_dir, progress)
+                bar.update(sub, visible=False)
+                bar.update(overall, advance=1, message=n)
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            # spawn, not fork: JAX's thread pools do not survive a fork
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futures = {pool.submit(_run_one, n, quick, seed, log_dir): n for n in names}
+                for fut in as_completed(futures):
+                    n = futures[fut]
+                    try:
+                        results[n] = fut.result()
+                    except Exception as exc:  # a worker that died
+                        results[n] = Failure(n, f"{type(exc).__name__}: {exc}", "")
+                    bar.update(overall, advance=1, message=n)
+    return [results[n] for n in names]
+
+
+@app.command("reproduce")
+def reproduce(
+    quick: Annotated[bool, typer.Option("--quick", help="reduced runs, minutes in all")] = False,
+    only: Annotated[str | None, typer.Option(help="shell pattern of experiment names")] = None,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="local processes (default: one per core)")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="address of an existing Dask scheduler")
+    ] = None,
+    seed: Annotated[int, typer.Option(min=0, help="random seed")] = 0,
+    out: Annotated[Path, typer.Option(help="folder for the report")] = Path("report"),
+) -> None:
+    """Run every experiment (or --only PATTERN) and write report.md and report.html."""
+    if workers is not None and scheduler is not None:
+        raise typer.BadParameter("give --workers or --scheduler, not both", param_hint="--workers")
+    names = experiments.select(only)
+    if not names:
+        raise typer.BadParameter(f"no experiment matches {only!r}", param_hint="--only")
+    if workers is None:
+        workers = max(1, min(len(names), os.cpu_count() or 1))
+    items = _run_many(names, quick, seed, workers, scheduler, str(out / "logs"))
+    title = "continuumkit reproduction" + (" (quick)" if quick else "")
+    paths = write_report(items, out, title=title)
+    for it in items:
+        if not isinstance(it, Failure):
+            out_console.print(_result_table(it))
+    failed = [it.name for it in items if isinstance(it, Failure)]
+    console.print(f"report written to {paths['md']} and {paths['html']}")
+    if failed:
+        console.print(f"[red]failed:[/red] {', '.join(failed)} (tracebacks in {out / 'logs'})")
+        raise typer.Exit(1)
+
+
+@app.command("bench")
+def bench(
+    quick: Annotated[bool, typer.Option("--quick", help="smaller problems, fewer repeats")] = False,
+    only: Annotated[str | None, typer.Option(help="shell pattern of benchmark names")] = None,
+    cores: Annotated[int, typer.Option(min=0, help="pin to this many cores (0: no pinning)")] = 1,
+    json_path: Annotated[Path | None, typer.Option("--json", help="also save as JSON")] = None,
+) -> None:
+    """Run the speed benchmarks and print them next to their targets."""
+    from continuumkit import bench as bench_mod
+
+    if cores and hasattr(os, "sched_setaffinity"):
+        available = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, set(available[:cores]))
+    results = bench_mod.run_all(only, quick=quick)
+    if not results:
+        raise typer.BadParameter(f"no benchmark matches {only!r}", param_hint="--only")
+    table = Table(title=f"benchmarks (pinned to {cores or 'all'} core(s), medians)")
+    for col in ("benchmark", "value", "unit", "target", "meets", "compile [s]", "baseline", "x"):
+        table.add_column(col)
+    for r in results:
+        table.add_row(
+            r.name,
+            format_value(r.value),
+            r.unit,
+            format_value(r.target),
+            format_value(r.meets_target),
+            format_value(r.compile_s),
+            f"{r.baseline}: {format_value(r.baseline_value)}" if r.baseline else "",
+            format_value(r.speedup),
+        )
+    out_console.print(table)
+    if json_path is not None:
+        json_path.write_text(json.dumps([r.to_dict() for r in results], indent=2))
+
+
+# click's UsageError (bad option, missing argument, BadParameter); typer re-exports only the
+# subclass, and newer typer versions vendor click, so find it from the subclass.
+_USAGE_ERROR = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status (2 for bad arguments)."""
+    command = typer.main.get_command(app)
+    try:
+        rv = command.main(args=argv, prog_name="continuumkit", standalone_mode=False)
+    except _USAGE_ERROR as exc:
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        print(f"continuumkit: error: {exc.format_message()}{hint}", file=sys.stderr)
+        return 2
+    except typer.Exit as exc:
+        return exc.exit_code
+    except typer.Abort:
+        print("continuumkit: aborted", file=sys.stderr)
+        return 130
+    return rv if isinstance(rv, int) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

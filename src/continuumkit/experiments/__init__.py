@@ -1,0 +1,21 @@
+"""Every published experiment as code: ``run(name, quick, seed) -> Result``.
+
+Each module registers its experiments on import; the list below is the registry's contents.
+"""
+
+from continuumkit.experiments import cc_fixture  # noqa: F401  (registers experiments)
+from continuumkit.experiments.registry import Experiment, Progress, describe, names, run, select
+from continuumkit.experiments.result import DEFAULT_TOLERANCE, ComparisonRow, Result, figure_png
+
+__all__ = [
+    "DEFAULT_TOLERANCE",
+    "ComparisonRow",
+    "Experiment",
+    "Progress",
+    "Result",
+    "describe",
+    "figure_png",
+    "names",
+    "run",
+    "select",
+]

@@ -1,0 +1,353 @@
+"""Rigid-body geometry on SO(3) and SE(3).
+
+Conventions (``DESIGN.md``): rotations are 3x3 matrices mapping body to world (columns are body
+axes), poses are 4x4 homogeneous matrices, and twists are ordered ``[v, w]`` (linear; angular).
+Every function is batched over leading axes.
+
+Two layers live here:
+
+* public functions (``hat``, ``so3_exp``, ``rodrigues_align``, ...) accept array-likes, validate
+  them and return ``numpy.ndarray``;
+* the traceable JAX kernels behind them (``_hat``, ``_so3_exp``, ...) take and return ``jax.Array``
+  and are what the other packages of continuumkit call inside ``jax.jit``.
+
+Closed forms switch to Taylor series near zero angle so that straight (``theta = 0``) and nearly
+straight configurations are exact to rounding, and their derivatives stay finite.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from continuumkit._validation import as_float_array
+
+__all__ = [
+    "hat",
+    "mean_rotation",
+    "project_to_so3",
+    "rodrigues_align",
+    "rot_z",
+    "se3_exp",
+    "se3_inv",
+    "se3_log",
+    "so3_exp",
+    "so3_log",
+    "vee",
+]
+
+# Below this angle the closed forms of A, C and D lose digits to cancellation; the series used
+# instead are truncated where the next term is below 1e-17 relative.
+_SERIES_ANGLE = 0.1
+
+
+# --------------------------------------------------------------------------------------------
+# JAX kernels
+# --------------------------------------------------------------------------------------------
+
+
+def _hat(w: jax.Array) -> jax.Array:
+    """Skew-symmetric matrix [w] with [w] v = w x v; shape (..., 3) -> (..., 3, 3)."""
+    z = jnp.zeros_like(w[..., 0])
+    wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
+    return jnp.stack(
+        [
+            jnp.stack([z, -wz, wy], axis=-1),
+            jnp.stack([wz, z, -wx], axis=-1),
+            jnp.stack([-wy, wx, z], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def _vee(W: jax.Array) -> jax.Array:
+    """Inverse of :func:`_hat` (uses the skew part, so it is exact for skew input)."""
+    return 0.5 * jnp.stack(
+        [W[..., 2, 1] - W[..., 1, 2], W[..., 0, 2] - W[..., 2, 0], W[..., 1, 0] - W[..., 0, 1]],
+        axis=-1,
+    )
+
+
+def _exp_coefficients(t2: jax.Array):
+    """A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3 from t^2, exact near 0."""
+    small = t2 < _SERIES_ANGLE**2
+    t = jnp.sqrt(jnp.where(small, 1.0, t2))  # safe: no sqrt'(0) in the unused branch
+    a_series = 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42 * (1 - t2 / 72)))
+    c_series = (1 - t2 / 20 * (1 - t2 / 42 * (1 - t2 / 72 * (1 - t2 / 110)))) / 6
+    A = jnp.where(small, a_series, jnp.sin(t) / t)
+    # B = sinc(t/2)^2 / 2 has no cancellation at any angle.
+    half = 0.5 * t
+    sinc_half = jnp.where(small, 1 - t2 / 24 * (1 - t2 / 80 * (1 - t2 / 168)), jnp.sin(half) / half)
+    B = 0.5 * sinc_half**2
+    C = jnp.where(small, c_series, (t - jnp.sin(t)) / (t * t2))
+    return A, B, C
+
+
+def _so3_exp(w: jax.Array) -> jax.Array:
+    """Rodrigues' formula R = I + A [w] + B [w]^2."""
+    W = _hat(w)
+    A, B, _ = _exp_coefficients(jnp.sum(w * w, axis=-1))
+    eye = jnp.eye(3, dtype=w.dtype)
+    return eye + A[..., None, None] * W + B[..., None, None] * (W @ W)
+
+
+def _so3_log(R: jax.Array) -> jax.Array:
+    """Rotation vector of R, angle in [0, pi]; accurate near 0 and near pi."""
+    eye = jnp.eye(3, dtype=R.dtype)
+    cos_t = jnp.clip(0.5 * (jnp.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    skew = _vee(R)  # = sin(t) n
+    sin_t = jnp.linalg.norm(skew, axis=-1)
+    t = jnp.arctan2(sin_t, cos_t)
+    # Branch for cos t > 0: w = t / sin t * skew, with the series of t / sin t near 0.
+    small = t < 1e-4
+    sin_safe = jnp.where(small, 1.0, sin_t)
+    factor = jnp.where(small, 1 + t**2 / 6 + 7 * t**4 / 360, t / sin_safe)
+    w_near_zero = factor[..., None] * skew
+    # Branch for cos t <= 0: n n^T = (sym(R) - cos t I) / (1 - cos t); sign from the skew part.
+    denom = jnp.where(cos_t > 0, 1.0, 1.0 - cos_t)
+    S = (0.5 * (R + jnp.swapaxes(R, -1, -2)) - cos_t[..., None, None] * eye) / denom[
+        ..., None, None
+    ]
+    diag = jnp.diagonal(S, axis1=-2, axis2=-1)
+    k = jnp.argmax(diag, axis=-1)
+    col = jnp.take_along_axis(S, k[..., None, None], axis=-1)[..., 0]
+    n = col / jnp.sqrt(jnp.maximum(jnp.take_along_axis(diag, k[..., None], axis=-1), 1e-300))
+    sign = jnp.where(jnp.sum(n * skew, axis=-1) < 0, -1.0, 1.0)
+    w_near_pi = (t * sign)[..., None] * n
+    return jnp.where((cos_t > 0)[..., None], w_near_zero, w_near_pi)
+
+
+def _se3_exp(xi: jax.Array) -> jax.Array:
+    """exp of the twist xi = [v, w]: R = exp([w]), p = (I + B [w] + C [w]^2) v."""
+    v, w = xi[..., :3], xi[..., 3:]
+    W = _hat(w)
+    W2 = W @ W
+    A, B, C = _exp_coefficients(jnp.sum(w * w, axis=-1))
+    eye = jnp.eye(3, dtype=xi.dtype)
+    R = eye + A[..., None, None] * W + B[..., None, None] * W2
+    V = eye + B[..., None, None] * W + C[..., None, None] * W2
+    p = jnp.einsum("...ij,...j->...i", V, v)
+    return _pose(R, p)
+
+
+def _se3_log(T: jax.Array) -> jax.Array:
+    """Twist [v, w] of a pose, with |w| in [0, pi]."""
+    R, p = T[..., :3, :3], T[..., :3, 3]
+    w = _so3_log(R)
+    W = _hat(w)
+    t2 = jnp.sum(w * w, axis=-1)
+    small = t2 < _SERIES_ANGLE**2
+    t = jnp.sqrt(jnp.where(small, 1.0, t2))
+    half = 0.5 * t
+    # D = (1 - (t/2) cot(t/2)) / t^2, from V^-1 = I - [w]/2 + D [w]^2.
+    d_series = (1 + t2 / 60 * (1 + t2 / 42 * (1 + t2 / 40))) / 12
+    D = jnp.where(small, d_series, (1 - half * jnp.cos(half) / jnp.sin(half)) / t**2)
+    eye = jnp.eye(3, dtype=T.dtype)
+    Vinv = eye - 0.5 * W + D[..., None, None] * (W @ W)
+    v = jnp.einsum("...ij,...j->...i", Vinv, p)
+    return jnp.concatenate([v, w], axis=-1)
+
+
+def _pose(R: jax.Array, p: jax.Array) -> jax.Array:
+    """Assemble 4x4 poses from rotations (..., 3, 3) and positions (..., 3)."""
+    top = jnp.concatenate([R, p[..., :, None]], axis=-1)
+    bottom = jnp.broadcast_to(
+        jnp.array([0.0, 0.0, 0.0, 1.0], dtype=R.dtype), (*top.shape[:-2], 1, 4)
+    )
+    return jnp.concatenate([top, bottom], axis=-2)
+
+
+def _se3_inv(T: jax.Array) -> jax.Array:
+    R, p = T[..., :3, :3], T[..., :3, 3]
+    Rt = jnp.swapaxes(R, -1, -2)
+    return _pose(Rt, -jnp.einsum("...ij,...j->...i", Rt, p))
+
+
+def _rot_z(phi: jax.Array) -> jax.Array:
+    c, s = jnp.cos(phi), jnp.sin(phi)
+    z, o = jnp.zeros_like(phi), jnp.ones_like(phi)
+    return jnp.stack(
+        [jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1), jnp.stack([z, z, o], -1)], -2
+    )
+
+
+def _any_perpendicular(a: jax.Array) -> jax.Array:
+    """A unit vector normal to the unit vector a (cross with the axis a is least aligned with)."""
+    k = jnp.argmin(jnp.abs(a), axis=-1)
+    e = jax.nn.one_hot(k, 3, dtype=a.dtype)
+    n = jnp.cross(a, e)
+    return n / jnp.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def _rodrigues_align(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Minimal rotation R with R a/|a| = b/|b| (Eqs. 2.6-2.8), exact at every angle.
+
+    With unit a, b, w = a x b = sin(t) n and c = cos(t), Eq. (2.8) reads
+    R = I + [w] + (1 - c)/|w|^2 [w]^2 = I + [w] + [w]^2 / (1 + c). The last form is exact for
+    c >= 0 (parallel included). For c < 0 the 1 + c cancels, so R is built as a half turn about
+    an axis n normal to a (R1 a = -a exactly) followed by the small rotation taking -a to b, which
+    is again in the exact regime; with n along a x b the product is the same minimal rotation.
+    """
+    a = a / jnp.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / jnp.linalg.norm(b, axis=-1, keepdims=True)
+    c = jnp.sum(a * b, axis=-1)
+    w = jnp.cross(a, b)
+    eye = jnp.eye(3, dtype=a.dtype)
+    W = _hat(w)
+    W2 = W @ W
+    pos = c >= 0
+    R_pos = eye + W + W2 / jnp.where(pos, 1.0 + c, 1.0)[..., None, None]
+    # c < 0: half turn about n (normal to a, along a x b when defined), then -a -> b. Below
+    # ~64 eps the direction of a x b is rounding noise; any normal axis aligns exactly there.
+    has_axis = jnp.linalg.norm(w, axis=-1, keepdims=True) > 64 * jnp.finfo(a.dtype).eps
+    n0 = jnp.where(has_axis, w, _any_perpendicular(a))
+    n = n0 - jnp.sum(n0 * a, axis=-1, keepdims=True) * a
+    n = n / jnp.linalg.norm(n, axis=-1, keepdims=True)
+    R_half = 2.0 * n[..., :, None] * n[..., None, :] - eye
+    R_small = eye - W + W2 / jnp.where(pos, 1.0, 1.0 - c)[..., None, None]
+    return jnp.where(pos[..., None, None], R_pos, R_small @ R_half)
+
+
+def _project_to_so3(M: jax.Array) -> jax.Array:
+    """Closest rotation to M in the Frobenius norm: U diag(1, 1, det(U V^T)) V^T."""
+    U, _, Vt = jnp.linalg.svd(M)
+    d = jnp.sign(jnp.linalg.det(U @ Vt))
+    d = jnp.where(d == 0, 1.0, d)
+    U = U.at[..., :, 2].multiply(d[..., None])
+    return U @ Vt
+
+
+def _mean_rotation(Rs: jax.Array, weights: jax.Array) -> jax.Array:
+    """Weighted element mean projected to SO(3) (Eq. 2.10)."""
+    wn = weights / jnp.sum(weights, axis=-1, keepdims=True)
+    M = jnp.einsum("...n,...nij->...ij", wn, Rs)
+    return _project_to_so3(M)
+
+
+# --------------------------------------------------------------------------------------------
+# Public NumPy API
+# --------------------------------------------------------------------------------------------
+
+_jit = {
+    name: jax.jit(fn)
+    for name, fn in {
+        "hat": _hat,
+        "vee": _vee,
+        "so3_exp": _so3_exp,
+        "so3_log": _so3_log,
+        "se3_exp": _se3_exp,
+        "se3_log": _se3_log,
+        "se3_inv": _se3_inv,
+        "rot_z": _rot_z,
+        "rodrigues_align": _rodrigues_align,
+        "project_to_so3": _project_to_so3,
+        "mean_rotation": _mean_rotation,
+    }.items()
+}
+
+
+def hat(w) -> np.ndarray:
+    """Skew-symmetric matrix of w, ``hat(w) @ v == cross(w, v)``; (..., 3) -> (..., 3, 3)."""
+    return np.asarray(_jit["hat"](as_float_array(w, "w", trailing=(3,))))
+
+
+def vee(W) -> np.ndarray:
+    """Vector of the skew part of W (inverse of :func:`hat`); (..., 3, 3) -> (..., 3)."""
+    return np.asarray(_jit["vee"](as_float_array(W, "W", trailing=(3, 3))))
+
+
+def so3_exp(omega) -> np.ndarray:
+    """Rotation matrix exp([omega]) of rotation vectors omega (..., 3) (Rodrigues' formula)."""
+    return np.asarray(_jit["so3_exp"](as_float_array(omega, "omega", trailing=(3,))))
+
+
+def so3_log(R) -> np.ndarray:
+    """Rotation vector (angle in [0, pi] times unit axis) of rotation matrices R (..., 3, 3).
+
+    R is assumed to be a rotation; use :func:`project_to_so3` first for noisy matrices.
+    """
+    return np.asarray(_jit["so3_log"](as_float_array(R, "R", trailing=(3, 3))))
+
+
+def se3_exp(xi) -> np.ndarray:
+    """Pose exp(xi^) of twists xi = [v, w] (..., 6) -> (..., 4, 4)."""
+    return np.asarray(_jit["se3_exp"](as_float_array(xi, "xi", trailing=(6,))))
+
+
+def se3_log(T) -> np.ndarray:
+    """Twist [v, w] (..., 6) with |w| <= pi of poses T (..., 4, 4)."""
+    return np.asarray(_jit["se3_log"](_as_pose(T, "T")))
+
+
+def se3_inv(T) -> np.ndarray:
+    """Inverse of rigid poses T (..., 4, 4)."""
+    return np.asarray(_jit["se3_inv"](_as_pose(T, "T")))
+
+
+def rot_z(phi) -> np.ndarray:
+    """Rotation by phi about z; phi of any shape -> (..., 3, 3)."""
+    return np.asarray(_jit["rot_z"](as_float_array(phi, "phi")))
+
+
+def rodrigues_align(a, b) -> np.ndarray:
+    """The minimal rotation R with ``R @ a/|a| == b/|b|`` (Eqs. 2.6-2.8).
+
+    Exact (to rounding) for parallel vectors (R = I), anti-parallel vectors (a half turn about an
+    axis normal to a) and everything between. Batched over leading axes of a and b (broadcast).
+
+    Raises:
+        ValueError: if a or b has zero length, wrong shape or non-finite entries.
+
+    Example:
+        >>> import numpy as np, continuumkit as ck
+        >>> R = ck.geometry.rodrigues_align([1, 0, 0], [0, 2, 0])
+        >>> np.round(R @ [1, 0, 0], 12)
+        array([0., 1., 0.])
+    """
+    a = as_float_array(a, "a", trailing=(3,))
+    b = as_float_array(b, "b", trailing=(3,))
+    for name, v in (("a", a), ("b", b)):
+        if np.any(np.linalg.norm(v, axis=-1) == 0.0):
+            raise ValueError(f"{name} must be a non-zero vector (its direction is undefined)")
+    a, b = np.broadcast_arrays(a, b)
+    return np.asarray(_jit["rodrigues_align"](a, b))
+
+
+def project_to_so3(M) -> np.ndarray:
+    """The rotation closest to M (..., 3, 3) in the Frobenius norm (SVD, det fixed to +1)."""
+    return np.asarray(_jit["project_to_so3"](as_float_array(M, "M", trailing=(3, 3))))
+
+
+def mean_rotation(Rs, weights=None) -> np.ndarray:
+    """Weighted mean rotation, projected back to SO(3) (Eq. 2.10).
+
+    The element-wise weighted mean M = sum_i w_i R_i / sum_i w_i is projected to the closest
+    rotation U diag(1, 1, det(U V^T)) V^T, with M = U S V^T.
+
+    Args:
+        Rs: rotations (..., N, 3, 3).
+        weights: non-negative weights (..., N) with a positive sum; ``None`` for equal weights.
+    """
+    Rs = as_float_array(Rs, "Rs", trailing=(3, 3))
+    if Rs.ndim < 3:
+        raise ValueError(f"Rs must have shape (..., N, 3, 3), got {Rs.shape}")
+    if weights is None:
+        weights = np.ones(Rs.shape[:-2])
+    weights = as_float_array(weights, "weights")
+    if weights.shape != Rs.shape[:-2]:
+        raise ValueError(
+            f"weights must have shape {Rs.shape[:-2]} to match Rs, got {weights.shape}"
+        )
+    if np.any(weights < 0):
+        raise ValueError("weights must be non-negative")
+    if np.any(weights.sum(axis=-1) <= 0):
+        raise ValueError("weights must have a positive sum")
+    return np.asarray(_jit["mean_rotation"](Rs, weights))
+
+
+def _as_pose(T, name: str) -> np.ndarray:
+    T = as_float_array(T, name, trailing=(4, 4))
+    if not np.allclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(f"{name} must be homogeneous poses with last row [0, 0, 0, 1]")
+    return T

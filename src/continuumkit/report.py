@@ -1,0 +1,222 @@
+"""Results -> ``report.md`` + self-contained ``report.html`` + ``results.json``.
+
+One section per experiment with the comparison table (published, measured, ratio, pass/fail),
+its extra tables, notes and figures. Figures are written as PNG files next to ``report.md`` and
+embedded as base64 in ``report.html`` so the HTML file stands alone.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import json
+import math
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from continuumkit.experiments.result import ComparisonRow, Result
+
+__all__ = ["Failure", "format_value", "verdict", "write_report"]
+
+
+@dataclass(frozen=True)
+class Failure:
+    """An experiment that raised: its name, the one-line error and where the traceback is."""
+
+    name: str
+    error: str
+    log_path: str
+
+
+def format_value(x: Any) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return str(x)
+        if x != 0 and (abs(x) < 1e-3 or abs(x) >= 1e6):
+            return f"{x:.3e}"
+        return f"{x:.7g}"
+    try:
+        return format_value(float(x))
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def verdict(row: ComparisonRow) -> str:
+    if row.passed is None:
+        return "—"
+    return "pass" if row.passed else "FAIL"
+
+
+_HEADER = ["metric", "published", "measured", "ratio", "rule", "verdict", "source"]
+
+
+def _rule(row: ComparisonRow) -> str:
+    if row.published is None:
+        return ""
+    sign = {"lower": "<=", "higher": ">=", "match": "=="}[row.direction]
+    return f"{sign} (tol {row.tolerance:g})"
+
+
+def _comparison_cells(row: ComparisonRow) -> list[str]:
+    return [
+        row.key,
+        format_value(row.published),
+        format_value(row.measured),
+        format_value(row.ratio),
+        _rule(row),
+        verdict(row),
+        row.source,
+    ]
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _html_table(header: list[str], rows: list[list[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>"
+        + "".join(
+            f'<td class="{"fail" if c == "FAIL" else "pass" if c == "pass" else ""}">'
+            f"{html.escape(c)}</td>"
+            for c in r
+        )
+        + "</tr>"
+        for r in rows
+    )
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _extra_table(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    header: list[str] = []
+    for r in rows:
+        header += [k for k in r if k not in header]
+    return header, [[format_value(r.get(k)) for k in header] for r in rows]
+
+
+def _summary_rows(items: list[Result | Failure]) -> list[list[str]]:
+    rows = []
+    for it in items:
+        if isinstance(it, Failure):
+            rows.append([it.name, "FAILED", "—", "—", it.error])
+            continue
+        cmp = [r for r in it.comparison() if r.passed is not None]
+        passed = sum(r.passed for r in cmp)
+        rows.append(
+            [
+                it.name,
+                "ok",
+                f"{passed}/{len(cmp)}",
+                format_value(it.wall_time_s),
+                it.description,
+            ]
+        )
+    return rows
+
+
+_CSS = """
+body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:0.6em 0 1.2em}
+th,td{border:1px solid #ccc;padding:3px 8px;font-size:0.9em;text-align:left}
+th{background:#f2f2f2} td.fail{background:#fdd;font-weight:bold} td.pass{background:#dfd}
+img{max-width:100%;border:1px solid #eee} pre{background:#f7f7f7;padding:0.6em;white-space:pre-wrap}
+"""
+
+
+def write_report(
+    items: list[Result | Failure], out_dir: str | Path, title: str = "continuumkit report"
+) -> dict[str, Path]:
+    """Write ``report.md``, ``report.html``, ``results.json`` and ``figures/*.png`` to out_dir.
+
+    Returns:
+        The paths written, by kind (``"md"``, ``"html"``, ``"json"``).
+    """
+    out = Path(out_dir)
+    fig_dir = out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    env = f"Python {platform.python_version()} on {platform.machine()}"
+
+    md = [f"# {title}", "", f"Generated {stamp}; {env}.", ""]
+    summary_header = ["experiment", "status", "passed", "wall time [s]", "what"]
+    md += ["## Summary", "", _md_table(summary_header, _summary_rows(items)), ""]
+    hp = [f"<h1>{html.escape(title)}</h1><p>Generated {stamp}; {html.escape(env)}.</p>"]
+    hp += ["<h2>Summary</h2>", _html_table(summary_header, _summary_rows(items))]
+    rule_note = (
+        "Verdicts compare each measured value with the published one: lower-is-better metrics "
+        "pass when measured <= published (1 + tol), higher-is-better when measured >= "
+        "published (1 - tol), matched values when |measured - published| <= tol |published|."
+    )
+    md += [rule_note, ""]
+    hp += [f"<p>{html.escape(rule_note)}</p>"]
+
+    for it in items:
+        md += [f"## {it.name}", ""]
+        hp += [f"<h2>{html.escape(it.name)}</h2>"]
+        if isinstance(it, Failure):
+            msg = f"**FAILED**: {it.error} (traceback in `{it.log_path}`)"
+            md += [msg, ""]
+            hp += [
+                f"<p><b>FAILED</b>: {html.escape(it.error)} "
+                f"(traceback in <code>{html.escape(it.log_path)}</code>)</p>"
+            ]
+            continue
+        run = f"{it.description}. Seed {it.seed}, {'quick' if it.quick else 'full'} run, "
+        run += f"{format_value(it.wall_time_s)} s."
+        md += [run, ""]
+        hp += [f"<p>{html.escape(run)}</p>"]
+        rows = [_comparison_cells(r) for r in it.comparison()]
+        md += [_md_table(_HEADER, rows), ""]
+        hp += [_html_table(_HEADER, rows)]
+        for table_title, table in it.tables.items():
+            header, cells = _extra_table(table)
+            md += [f"**{table_title}**", "", _md_table(header, cells), ""]
+            hp += [f"<h3>{html.escape(table_title)}</h3>", _html_table(header, cells)]
+        if it.notes:
+            md += [it.notes, ""]
+            hp += [f"<p>{html.escape(it.notes)}</p>"]
+        for fig_name, png in it.figures.items():
+            path = fig_dir / f"{it.name}-{fig_name}.png"
+            path.write_bytes(png)
+            md += [f"![{it.name} {fig_name}](figures/{path.name})", ""]
+            b64 = base64.b64encode(png).decode("ascii")
+            hp += [
+                f"<figure><img alt='{html.escape(fig_name)}' src='data:image/png;base64,{b64}'>"
+                f"<figcaption>{html.escape(fig_name)}</figcaption></figure>"
+            ]
+
+    paths = {"md": out / "report.md", "html": out / "report.html", "json": out / "results.json"}
+    paths["md"].write_text("\n".join(md), encoding="utf-8")
+    page = "".join(hp)
+    paths["html"].write_text(
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<style>{_CSS}</style></head><body>{page}</body></html>",
+        encoding="utf-8",
+    )
+    records = [
+        {"name": it.name, "failed": True, "error": it.error, "log": it.log_path}
+        if isinstance(it, Failure)
+        else it.to_dict()
+        for it in items
+    ]
+    paths["json"].write_text(json.dumps(records, indent=2, default=_json_default), encoding="utf-8")
+    return paths
+
+
+def _json_default(x: Any):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)

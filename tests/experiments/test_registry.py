@@ -1,0 +1,89 @@
+import math
+
+import pytest
+
+import continuumkit as ck
+from continuumkit.experiments import Result
+from continuumkit.experiments.registry import register
+
+
+def test_registry_lists_the_fixture():
+    assert "cc-fixture" in ck.experiments.names()
+    assert ck.experiments.describe("cc-fixture")
+    assert ck.experiments.select("cc-*") == ["cc-fixture"]
+    assert ck.experiments.select("nothing-*") == []
+
+
+def test_unknown_names_and_bad_seeds_are_rejected():
+    with pytest.raises(ValueError, match="unknown experiment"):
+        ck.experiments.run("no-such-experiment")
+    with pytest.raises(ValueError, match="seed"):
+        ck.experiments.run("cc-fixture", seed=-1)
+    with pytest.raises(TypeError, match="name"):
+        ck.experiments.run(3)
+
+
+def test_registering_a_name_twice_fails():
+    with pytest.raises(ValueError, match="twice"):
+        register("cc-fixture", "again")(lambda quick, seed, progress: None)
+
+
+def test_quick_fixture_run_matches_the_spec_and_the_references():
+    calls = []
+    result = ck.experiments.run(
+        "cc-fixture", quick=True, seed=3, progress=lambda *a: calls.append(a)
+    )
+    assert isinstance(result, Result)
+    assert result.seed == 3 and result.quick and result.wall_time_s > 0
+    rows = {r.key: r for r in result.comparison()}
+    matched = [r for r in rows.values() if r.published is not None]
+    assert len(matched) == 6 and all(r.passed for r in matched)
+    assert result.metrics["tip_pose_error_vs_expm_max"] < 1e-12
+    assert result.metrics["cable_length_error_vs_polyline_max_m"] < 1e-10
+    assert result.metrics["rod_tip_error_vs_closed_form_max"] < 1e-12
+    assert result.figures["arcs"][:8] == b"\x89PNG\r\n\x1a\n"
+    assert calls and calls[-1][0] == calls[-1][1]
+
+
+def _result(**kw):
+    base = dict(name="x", description="d", metrics={"err_mm": 1.0, "iou": 0.8, "tip_m": 0.1})
+    base.update(kw)
+    return Result(**base)
+
+
+def test_comparison_rules():
+    r = _result(
+        published={"err_mm": 0.95, "iou": 0.9, "tip_m": 0.1},
+        higher_is_better={"iou"},
+        matched={"tip_m"},
+        tolerances={"iou": 0.05, "tip_m": 1e-9},
+    )
+    rows = {row.key: row for row in r.comparison()}
+    assert rows["err_mm"].passed  # 1.0 <= 0.95 * 1.1
+    assert rows["err_mm"].ratio == pytest.approx(1.0 / 0.95)
+    assert not rows["iou"].passed  # 0.8 < 0.9 * 0.95
+    assert rows["tip_m"].passed
+    r2 = _result(published={"err_mm": 0.5})
+    assert not r2.comparison()[0].passed
+    r3 = _result(metrics={"err_mm": math.nan}, published={"err_mm": 1.0})
+    assert r3.comparison()[0].passed is False
+    assert _result().comparison()[0].passed is None
+
+
+def test_published_keys_need_a_metric():
+    with pytest.raises(ValueError, match="published"):
+        _result(published={"missing": 1.0})
+
+
+def test_figures_must_be_png_bytes_or_figures():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    r = _result(figures={"line": fig})
+    assert r.figures["line"].startswith(b"\x89PNG")
+    with pytest.raises(TypeError, match="figures"):
+        _result(figures={"bad": "not a figure"})
