@@ -1,5 +1,6 @@
 """Models of shape: deterministic maps from actuation to backbone shape (no time, no noise)."""
 
+from continuumkit.kinematics.concentric_tube import ConcentricTubeRobot, CTRShape, Tube
 from continuumkit.kinematics.constant_curvature import (
     ConstantCurvatureSegment,
     PiecewiseConstantCurvatureRobot,
@@ -8,9 +9,12 @@ from continuumkit.kinematics.constant_curvature import (
 from continuumkit.kinematics.rod import RodShape, integrate_centerline, tube_surface
 
 __all__ = [
+    "CTRShape",
+    "ConcentricTubeRobot",
     "ConstantCurvatureSegment",
     "PiecewiseConstantCurvatureRobot",
     "RodShape",
+    "Tube",
     "arc_from_cable_lengths",
     "integrate_centerline",
     "tube_surface",

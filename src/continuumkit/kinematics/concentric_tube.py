@@ -1,0 +1,646 @@
+"""Concentric tube robots: the Cosserat-rod model with torsion and a tip wrench.
+
+The model of Rucker, Jones & Webster (IEEE T-RO 2010) and Dupont et al. (IEEE T-RO 2010), as
+stated in ``specs/mechanics.md`` section 4. Tube i (1 = innermost) has bending stiffness
+k_i = E_i I_i and torsional stiffness c_i = G_i J_i with I = pi (OD^4 - ID^4) / 64 and J = 2 I; it
+is straight for ``straight_length`` and then has the constant precurvature u*_i = [kappa_i, 0, 0]
+(about its body x axis, so a positive kappa bends toward -y) for ``curved_length``.
+
+Joint values: beta_i <= 0 is where tube i's base sits on the backbone axis (behind the robot base
+at s = 0), alpha_i its base rotation. Tube i occupies s in [beta_i, beta_i + ls_i + lc_i].
+
+Along s in [0, L] the state is p, R (material frame of tube 1), the absolute tube angles psi_i,
+the torsional curvatures u_iz and the internal moment m (world frame). With theta_i = psi_i - psi_1
+and P the set of tubes present at s,
+
+    (u_1)_xy = ((R^T m)_xy + sum_P k_i Rz(theta_i) u*_i,xy) / sum_P k_i,   (u_1)_z = u_1z
+    p' = R e3,  R' = R u_1^,  psi_i' = u_iz,  m' = -p' x F
+    u_iz' = (k_i / c_i) (u_ix u*_iy - u_iy u*_ix),  (u_ix, u_iy) = Rz(theta_i)^T (u_1)_xy,
+
+with u_iz' = 0 where tube i is straight or absent. At s = 0: p = 0,
+psi_i = alpha_i - beta_i u_iz(0), R = Rz(psi_1), m = [m_x0, m_y0, sum_i c_i u_iz(0)]. The shooting
+unknowns are u_iz(0) for every tube and (m_x0, m_y0); the residuals are u_iz = 0 at the end of
+every tube except the one that reaches s = L, where c u_z = (R^T M)_z, and (R^T (m - M))_xy = 0
+at s = L (F, M: tip force and moment in the world frame).
+
+Numerics: fixed-step classical RK4 in ``jax.lax.scan`` on a grid with a static number of steps
+whose nodes are aligned to every transition point (tube ends and starts of curved sections), so
+the right-hand side is smooth within each step and a new joint value never recompiles; Newton's
+method on the shooting residual with a ``jax.jacfwd`` Jacobian and a backtracking line search.
+Moments are scaled by the total bending stiffness so that every unknown and residual is in 1/m.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from continuumkit import geometry
+from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.errors import ConvergenceError, ConvergenceWarning
+
+__all__ = ["CTRShape", "ConcentricTubeRobot", "Tube"]
+
+_RESTART_BUDGET = 8  # Newton iterations per restart (and per batch attempt)
+_CHUNK = 64  # configurations per vmapped batch solve (fixed size: compiled once)
+
+
+@dataclass(frozen=True)
+class Tube:
+    """One precurved superelastic tube (SI units).
+
+    Args:
+        outer_diameter, inner_diameter: [m], 0 <= inner < outer.
+        youngs_modulus, shear_modulus: E and G [Pa], > 0.
+        straight_length: length of the straight proximal section [m], >= 0.
+        curved_length: length of the precurved distal section [m], >= 0 (total length > 0).
+        curvature: precurvature kappa of the curved section [1/m], about the body x axis.
+    """
+
+    outer_diameter: float
+    inner_diameter: float
+    youngs_modulus: float
+    shear_modulus: float
+    straight_length: float
+    curved_length: float
+    curvature: float
+
+    def __post_init__(self):
+        checks = {
+            "outer_diameter": {"positive": True},
+            "inner_diameter": {"nonnegative": True},
+            "youngs_modulus": {"positive": True},
+            "shear_modulus": {"positive": True},
+            "straight_length": {"nonnegative": True},
+            "curved_length": {"nonnegative": True},
+            "curvature": {},
+        }
+        for name, kw in checks.items():
+            object.__setattr__(self, name, as_scalar(getattr(self, name), name, **kw))
+        if not self.inner_diameter < self.outer_diameter:
+            raise ValueError(
+                f"inner_diameter ({self.inner_diameter}) must be smaller than outer_diameter "
+                f"({self.outer_diameter})"
+            )
+        if self.length <= 0:
+            raise ValueError("straight_length + curved_length must be > 0")
+
+    @classmethod
+    def from_poisson_ratio(cls, *, youngs_modulus: float, poisson_ratio: float, **kwargs) -> Tube:
+        """A tube with G = E / (2 (1 + nu))."""
+        nu = as_scalar(poisson_ratio, "poisson_ratio")
+        if not -1.0 < nu < 0.5:
+            raise ValueError(f"poisson_ratio must be in (-1, 0.5), got {nu}")
+        return cls(
+            youngs_modulus=youngs_modulus,
+            shear_modulus=youngs_modulus / (2.0 * (1.0 + nu)),
+            **kwargs,
+        )
+
+    @property
+    def length(self) -> float:
+        """Total tube length [m]."""
+        return self.straight_length + self.curved_length
+
+    @property
+    def second_moment(self) -> float:
+        """I = pi (OD^4 - ID^4) / 64 [m^4]."""
+        return math.pi * (self.outer_diameter**4 - self.inner_diameter**4) / 64.0
+
+    @property
+    def bending_stiffness(self) -> float:
+        """k = E I [N m^2]."""
+        return self.youngs_modulus * self.second_moment
+
+    @property
+    def torsional_stiffness(self) -> float:
+        """c = G J with J = 2 I [N m^2]."""
+        return self.shear_modulus * 2.0 * self.second_moment
+
+
+@dataclass(frozen=True)
+class CTRShape:
+    """The solved shape of a concentric tube robot.
+
+    Attributes:
+        arclength: (n,) arclength grid from 0 to L, aligned to the transition points.
+        positions: (n, 3) backbone points [m].
+        rotations: (n, 3, 3) material frame of tube 1 (body to world).
+        tube_angles: (n, N) absolute angles psi_i of every tube [rad].
+        torsion: (n, N) torsional curvatures u_iz [1/m].
+        moment: (n, 3) internal moment m in the world frame [N m].
+        tip_position: (3,), tip_rotation: (3, 3) at s = L.
+        converged: whether Newton met the tolerance.
+        residual: infinity norm of the final shooting residual [1/m].
+        iterations: Newton iterations used.
+        shooting: (N + 2,) the solved unknowns [u_z(0), m_xy(0) / sum k]; pass the shape (or this
+            vector) as ``initial_guess`` to warm-start the next solve.
+    """
+
+    arclength: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    tube_angles: np.ndarray
+    torsion: np.ndarray
+    moment: np.ndarray
+    tip_position: np.ndarray
+    tip_rotation: np.ndarray
+    converged: bool
+    residual: float
+    iterations: int
+    shooting: np.ndarray
+
+    @property
+    def tip_pose(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.tip_rotation, self.tip_position
+        return T
+
+
+class ConcentricTubeRobot:
+    """A concentric tube robot of N >= 1 tubes, innermost first.
+
+    Args:
+        tubes: the tubes, innermost first.
+        n_steps: RK4 steps over [0, L] (static: the grid moves with the joints, never its size).
+        tol: Newton tolerance on the infinity norm of the residual [1/m].
+        max_iterations: Newton iterations before giving up (``converged=False``).
+        n_restarts: fallback initial guesses tried in turn when Newton from the given guess
+            fails (a fixed, deterministic list on the scale of the precurvatures), each with at
+            most ``min(max_iterations, 8)`` iterations.
+
+    Joint limits (checked): beta_i <= 0; beta_1 <= beta_2 <= ... (inner tubes start further
+    back); and tube ends beta_i + length_i non-increasing outward with the outermost end > 0
+    (every tube reaches past the base, inner tubes extend beyond outer ones).
+
+    Example:
+        >>> import numpy as np, continuumkit as ck
+        >>> robot = ck.kinematics.ConcentricTubeRobot.reference()
+        >>> shape = robot.solve(beta=[-0.12, -0.10, -0.08], alpha=[0.0, 0.0, 0.0])
+        >>> shape.converged, np.round(shape.tip_position, 6)
+        (True, array([ 0.      , -0.055709,  0.103004]))
+    """
+
+    def __init__(
+        self,
+        tubes: Sequence[Tube],
+        n_steps: int = 160,
+        tol: float = 1e-10,
+        max_iterations: int = 20,
+        n_restarts: int = 16,
+    ):
+        tubes = tuple(tubes)
+        if not tubes:
+            raise ValueError("tubes must contain at least one Tube")
+        for i, t in enumerate(tubes):
+            if not isinstance(t, Tube):
+                raise TypeError(f"tubes[{i}] must be a Tube, got {type(t).__name__}")
+        for i in range(1, len(tubes)):
+            if tubes[i].inner_diameter < tubes[i - 1].outer_diameter:
+                raise ValueError(
+                    f"tubes[{i}] (inner diameter {tubes[i].inner_diameter}) cannot contain "
+                    f"tubes[{i - 1}] (outer diameter {tubes[i - 1].outer_diameter})"
+                )
+        self.tubes = tubes
+        self.n_steps = as_int(n_steps, "n_steps", minimum=4 * len(tubes))
+        self.tol = as_scalar(tol, "tol", positive=True)
+        self.max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
+        self.n_restarts = as_int(n_restarts, "n_restarts", minimum=0)
+        self._k = np.array([t.bending_stiffness for t in tubes])
+        self._c = np.array([t.torsional_stiffness for t in tubes])
+        self._kappa = np.array([t.curvature for t in tubes])
+        self._ls = np.array([t.straight_length for t in tubes])
+        self._lengths = np.array([t.length for t in tubes])
+        # Newton from the given guess (zero by default) ends in a local minimum of |r|^2 for a few
+        # per cent of configurations with large relative base rotations; the BVP still has a
+        # solution there, reached from a fixed, deterministic list of torsion guesses on the
+        # scale of the precurvatures (restarts cost nothing when the first attempt converges).
+        scale = max(float(np.max(np.abs(self._kappa))), 1.0 / float(np.max(self._lengths)))
+        starts = np.random.default_rng(20100525).uniform(
+            -scale, scale, (self.n_restarts, len(tubes))
+        )
+        self._restarts = np.concatenate([starts, np.zeros((self.n_restarts, 2))], axis=1)
+        self._restart_budget = min(self.max_iterations, _RESTART_BUDGET)
+
+    @classmethod
+    def reference(cls, **kwargs) -> ConcentricTubeRobot:
+        """The three-tube reference robot of ``specs/mechanics.md`` (E = 65 GPa, nu = 0.32)."""
+        mm = 1e-3
+        spec = [  # OD, ID [mm]; straight, curved [mm]; radius of curvature [m]
+            (0.92, 0.80, 190.0, 60.0, 0.040),
+            (1.10, 0.97, 120.0, 80.0, 0.100),
+            (1.40, 1.20, 90.0, 40.0, 0.140),
+        ]
+        tubes = [
+            Tube.from_poisson_ratio(
+                youngs_modulus=65e9,
+                poisson_ratio=0.32,
+                outer_diameter=od * mm,
+                inner_diameter=idia * mm,
+                straight_length=ls * mm,
+                curved_length=lc * mm,
+                curvature=1.0 / r,
+            )
+            for od, idia, ls, lc, r in spec
+        ]
+        return cls(tubes, **kwargs)
+
+    @property
+    def n_tubes(self) -> int:
+        return len(self.tubes)
+
+    def sample_joints(self, n: int, rng: np.random.Generator | int | None = None):
+        """Random joint values inside the limits, e.g. for tests and learning data.
+
+        The outermost tube's beta is uniform in (-length_N, 0]; each inner tube's beta is then
+        uniform in the interval the ordering constraints leave, and every alpha is uniform in
+        [-pi, pi).
+
+        Returns:
+            (betas (n, N), alphas (n, N)).
+        """
+        n = as_int(n, "n", minimum=1)
+        rng = np.random.default_rng(rng)
+        N, ell = self.n_tubes, self._lengths
+        if np.any(np.diff(ell) > 0):
+            raise ValueError("sample_joints needs tube lengths non-increasing outward")
+        betas = np.empty((n, N))
+        # stay 1% of a tube length away from the limit where the outer tube vanishes
+        betas[:, -1] = -rng.uniform(0.0, 0.99 * ell[-1], n)
+        for i in range(N - 2, -1, -1):
+            low = betas[:, i + 1] + ell[i + 1] - ell[i]  # inner end beyond outer end
+            betas[:, i] = rng.uniform(low, betas[:, i + 1])
+        alphas = rng.uniform(-np.pi, np.pi, (n, N))
+        return betas, alphas
+
+    # -- input checks ---------------------------------------------------------------------
+
+    def _joints(self, beta, alpha, batched: bool):
+        n = self.n_tubes
+        b = as_float_array(beta, "betas" if batched else "beta", trailing=(n,))
+        a = as_float_array(alpha, "alphas" if batched else "alpha", trailing=(n,))
+        bname = "betas" if batched else "beta"
+        want = 2 if batched else 1
+        if b.ndim != want:
+            raise ValueError(f"{bname} must have shape {'(B, N)' if batched else '(N,)'}")
+        if a.shape != b.shape:
+            raise ValueError(f"alpha(s) must have shape {b.shape} to match {bname}, got {a.shape}")
+        if np.any(b > 0):
+            raise ValueError(f"{bname}: every beta_i must be <= 0 (tube bases behind the base)")
+        if np.any(np.diff(b, axis=-1) < 0):
+            raise ValueError(f"{bname}: tube bases must be ordered beta_1 <= beta_2 <= ...")
+        ends = b + self._lengths
+        if np.any(np.diff(ends, axis=-1) > 0):
+            raise ValueError(
+                f"{bname}: inner tubes must end beyond outer ones "
+                "(beta_i + length_i non-increasing)"
+            )
+        if np.any(ends[..., -1] <= 0):
+            raise ValueError(f"{bname}: the outermost tube must reach past the base (end > 0)")
+        return b, a
+
+    def _wrench(self, value, name: str, shape):
+        if value is None:
+            return np.zeros(shape)
+        w = as_float_array(value, name, trailing=(3,))
+        try:
+            return np.broadcast_to(w, shape).copy()
+        except ValueError:
+            raise ValueError(f"{name} must have shape {shape}, got {w.shape}") from None
+
+    def _guess(self, initial_guess, shape):
+        if initial_guess is None:
+            return np.zeros(shape)
+        if isinstance(initial_guess, CTRShape):
+            initial_guess = initial_guess.shooting
+        g = as_float_array(initial_guess, "initial_guess", trailing=(self.n_tubes + 2,))
+        try:
+            return np.broadcast_to(g, shape).copy()
+        except ValueError:
+            raise ValueError(f"initial_guess must have shape {shape}, got {g.shape}") from None
+
+    # -- public solves ----------------------------------------------------------------------
+
+    def solve(
+        self,
+        beta,
+        alpha,
+        tip_force=None,
+        tip_moment=None,
+        initial_guess=None,
+        raise_on_failure: bool = False,
+    ) -> CTRShape:
+        """Solve the boundary-value problem for one configuration.
+
+        Args:
+            beta: (N,) tube base positions [m], see the class docstring for the limits.
+            alpha: (N,) tube base rotations [rad].
+            tip_force: (3,) force at the tip, world frame [N]; zero by default.
+            tip_moment: (3,) moment at the tip, world frame [N m]; zero by default.
+            initial_guess: a previous :class:`CTRShape` or its ``shooting`` vector (warm start).
+            raise_on_failure: raise :class:`~continuumkit.errors.ConvergenceError` instead of
+                returning ``converged=False``.
+        """
+        b, a = self._joints(beta, alpha, batched=False)
+        F = self._wrench(tip_force, "tip_force", (3,))
+        M = self._wrench(tip_moment, "tip_moment", (3,))
+        x0 = self._guess(initial_guess, (self.n_tubes + 2,))
+        out = self._solve_jit(b, a, F, M, x0)
+        x, conv, iters, rnorm, states, s_nodes, n_used = (np.asarray(o) for o in out)
+        n_used = int(n_used)
+        states, s_nodes = states[: n_used + 1], s_nodes[: n_used + 1]
+        n = self.n_tubes
+        shape = CTRShape(
+            arclength=s_nodes,
+            positions=states[:, 0:3],
+            rotations=states[:, 3:12].reshape(-1, 3, 3),
+            tube_angles=states[:, 12 : 12 + n],
+            torsion=states[:, 12 + n : 12 + 2 * n],
+            moment=states[:, 12 + 2 * n : 15 + 2 * n],
+            tip_position=states[-1, 0:3].copy(),
+            tip_rotation=states[-1, 3:12].reshape(3, 3).copy(),
+            converged=bool(conv),
+            residual=float(rnorm),
+            iterations=int(iters),
+            shooting=x,
+        )
+        if raise_on_failure and not shape.converged:
+            raise ConvergenceError(
+                f"CTR solve did not converge in {shape.iterations} iterations "
+                f"(residual {shape.residual:.3e} 1/m, tol {self.tol:.1e})"
+            )
+        return shape
+
+    def tip_positions(
+        self,
+        betas,
+        alphas,
+        tip_forces=None,
+        tip_moments=None,
+        initial_guess=None,
+        return_info: bool = False,
+    ):
+        """Tip positions for a batch of configurations, solved in parallel (vmap).
+
+        Args:
+            betas, alphas: (B, N) joint values.
+            tip_forces, tip_moments: (3,) or (B, 3) world-frame tip wrench; zero by default.
+            initial_guess: (N + 2,) or (B, N + 2) shooting vectors to start from.
+            return_info: also return ``(converged (B,), residual (B,), shooting (B, N + 2))``.
+
+        Returns:
+            (B, 3) tip positions [m] (and the info tuple). Configurations that did not converge
+            keep their last finite iterate and raise a
+            :class:`~continuumkit.errors.ConvergenceWarning` unless ``return_info`` is set.
+        """
+        b, a = self._joints(betas, alphas, batched=True)
+        B = b.shape[0]
+        F = self._wrench(tip_forces, "tip_forces", (B, 3))
+        M = self._wrench(tip_moments, "tip_moments", (B, 3))
+        x0 = self._guess(initial_guess, (B, self.n_tubes + 2))
+        tips, x = np.empty((B, 3)), np.empty((B, self.n_tubes + 2))
+        conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
+
+        def solve_subset(idx, guesses):
+            # fixed-size chunks: one compilation, and a hard configuration (many Newton
+            # iterations, long line searches) only holds up the members of its own chunk
+            for lo in range(0, idx.size, _CHUNK):
+                sub = idx[lo : lo + _CHUNK]
+                pad = np.concatenate([sub, np.full(_CHUNK - sub.size, sub[-1])])
+                out = self._batch_jit(b[pad], a[pad], F[pad], M[pad], guesses[pad])
+                t2, x2, c2, r2 = (np.asarray(o)[: sub.size] for o in out)
+                better = c2 | (r2 < rnorm[sub])
+                sel = sub[better]
+                tips[sel], x[sel] = t2[better], x2[better]
+                conv[sel], rnorm[sel] = c2[better], r2[better]
+
+        solve_subset(np.arange(B), x0)
+        for start in self._restarts:
+            failed = np.flatnonzero(~conv)
+            if failed.size == 0:
+                break
+            solve_subset(failed, np.broadcast_to(start, x0.shape))
+        if return_info:
+            return tips, (conv, rnorm, x)
+        if not np.all(conv):
+            warnings.warn(
+                f"{int(np.sum(~conv))} of {B} CTR solves did not converge "
+                f"(max residual {np.max(rnorm):.3e} 1/m); use return_info=True to see which",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
+        return tips
+
+    # -- the model in JAX -----------------------------------------------------------------
+
+    def _grid(self, beta):
+        """Step starts s_j, lengths h_j and per-step tube masks on the aligned grid."""
+        N = self.n_steps
+        ends = beta + self._lengths
+        curve_starts = beta + self._ls
+        L = jnp.max(ends)
+        pts = jnp.clip(jnp.concatenate([ends, curve_starts]), 0.0, L)
+        b = jnp.sort(jnp.concatenate([jnp.zeros(1), pts]))  # 2n + 1 breakpoints
+        seg = jnp.diff(b)  # 2n intervals, some of zero length
+        n_int = seg.shape[0]
+        # steps per interval: ceil of a proportional share of N - 2n, so sum <= N; the rest are
+        # zero-length padding steps at s = L that leave the state unchanged
+        counts = jnp.where(seg > 0, jnp.ceil((N - n_int) * seg / L), 0.0)
+        counts = jnp.where(seg > 0, jnp.maximum(counts, 1.0), 0.0)
+        cum = jnp.cumsum(counts)
+        j = jnp.arange(N, dtype=cum.dtype)
+        k = jnp.clip(jnp.sum(j[:, None] >= cum[None, :], axis=1), 0, n_int - 1)
+        valid = j < cum[-1]
+        h = jnp.where(valid, seg[k] / jnp.maximum(counts[k], 1.0), 0.0)
+        start = jnp.where(valid, b[k] + (j - (cum[k] - counts[k])) * h, L)
+        mid = start + 0.5 * h
+        present = mid[:, None] < ends[None, :]
+        curved = present & (mid[:, None] > curve_starts[None, :])
+        return start, h, present, curved, cum[-1].astype(jnp.int32), L
+
+    def _rhs(self, y, F, present, curved):
+        # Written with explicit 3x3 products: XLA fuses these into one elementwise loop, where
+        # tiny matmuls would each be a separate (batched) dot call.
+        n = self.n_tubes
+        k, c, kappa = self._k, self._c, self._kappa
+        r = [y[3 + i] for i in range(9)]  # R row-major: r[3 * row + col]
+        psi = y[12 : 12 + n]
+        uz = y[12 + n : 12 + 2 * n]
+        m0, m1, m2 = y[12 + 2 * n], y[13 + 2 * n], y[14 + 2 * n]
+        theta = psi - psi[0]
+        kp = jnp.where(present, k, 0.0)
+        ustar = jnp.where(curved, kappa, 0.0)  # u*_i = [ustar_i, 0, 0]
+        K = jnp.sum(kp)
+        K_safe = jnp.where(K > 0, K, 1.0)
+        mb0 = r[0] * m0 + r[3] * m1 + r[6] * m2  # (R^T m)_x
+        mb1 = r[1] * m0 + r[4] * m1 + r[7] * m2  # (R^T m)_y
+        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
+        ux = (mb0 + jnp.sum(kp * cos_t * ustar)) / K_safe
+        uy = (mb1 + jnp.sum(kp * sin_t * ustar)) / K_safe
+        uz1 = uz[0]
+        # each tube's own bending: (u_ix, u_iy) = Rz(theta_i)^T (u_1)_xy; with u*_iy = 0 the
+        # torsion equation reduces to u_iz' = -(k_i / c_i) u_iy u*_ix
+        u_iy = -sin_t * ux + cos_t * uy
+        duz = jnp.where(curved, -(k / c) * u_iy * ustar, 0.0)
+        dp = jnp.stack([r[2], r[5], r[8]])  # R e3
+        # R' = R [u]^: row (a, b, c) -> (b uz - c uy, c ux - a uz, a uy - b ux)
+        dR = []
+        for row in range(3):
+            a, b, cc = r[3 * row], r[3 * row + 1], r[3 * row + 2]
+            dR += [b * uz1 - cc * uy, cc * ux - a * uz1, a * uy - b * ux]
+        # m' = -p' x F
+        dm = jnp.stack(
+            [
+                -(dp[1] * F[2] - dp[2] * F[1]),
+                -(dp[2] * F[0] - dp[0] * F[2]),
+                -(dp[0] * F[1] - dp[1] * F[0]),
+            ]
+        )
+        return jnp.concatenate([dp, jnp.stack(dR), uz, duz, dm])
+
+    def _initial_state(self, x, beta, alpha):
+        n = self.n_tubes
+        uz0 = x[:n]
+        psi0 = alpha - beta * uz0
+        R0 = geometry._rot_z(psi0[0])
+        m0 = jnp.concatenate([x[n:] * np.sum(self._k), jnp.sum(self._c * uz0)[None]])
+        return jnp.concatenate([jnp.zeros(3), R0.ravel(), psi0, uz0, m0])
+
+    def _integrate(self, x, beta, alpha, F, keep_states: bool):
+        start, h, present, curved, n_used, _L = self._grid(beta)
+        y0 = self._initial_state(x, beta, alpha)
+
+        def step(y, inp):
+            hj, pres, curv = inp
+            k1 = self._rhs(y, F, pres, curv)
+            k2 = self._rhs(y + 0.5 * hj * k1, F, pres, curv)
+            k3 = self._rhs(y + 0.5 * hj * k2, F, pres, curv)
+            k4 = self._rhs(y + hj * k3, F, pres, curv)
+            y_next = y + (hj / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            return y_next, (y_next if keep_states else None)
+
+        yL, ys = jax.lax.scan(step, y0, (h, present, curved), unroll=1)
+        s_nodes = jnp.concatenate([jnp.zeros(1), start + h])
+        return yL, y0, ys, s_nodes, n_used
+
+    def _residual(self, x, beta, alpha, F, M):
+        n = self.n_tubes
+        yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
+        R = yL[3:12].reshape(3, 3)
+        uz = yL[12 + n : 12 + 2 * n]
+        m = yL[12 + 2 * n : 15 + 2 * n]
+        ends = beta + self._lengths
+        last = jnp.argmax(ends)
+        mb = R.T @ (m - M)
+        # torsion: free tube ends, and at s = L the tip moment's z part acts on the last tube
+        tip_torsion = (R.T @ M)[2] / self._c
+        r_torsion = jnp.where(jnp.arange(n) == last, uz - tip_torsion, uz)
+        return jnp.concatenate([r_torsion, mb[:2] / np.sum(self._k)])
+
+    def _newton(self, beta, alpha, F, M, x0, max_it):
+        res = lambda x: self._residual(x, beta, alpha, F, M)  # noqa: E731
+        jac = jax.jacfwd(res)
+        tol = self.tol
+
+        def norm_inf(r):
+            return jnp.where(jnp.all(jnp.isfinite(r)), jnp.max(jnp.abs(r)), jnp.inf)
+
+        def merit(r):  # smooth merit for the Armijo test; the Newton step descends on it
+            return jnp.where(jnp.all(jnp.isfinite(r)), 0.5 * jnp.sum(r * r), jnp.inf)
+
+        def cond(state):
+            _x, r, it, stalled = state
+            return (norm_inf(r) > tol) & (it < max_it) & ~stalled
+
+        def body(state):
+            x, r, it, _ = state
+            J = jac(x)
+            dx = -jnp.linalg.solve(J, r)
+            dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
+            f0 = merit(r)
+
+            def ls_cond(ls):
+                a, _, r_new, tries = ls
+                # Armijo on 0.5 |r|^2 along the Newton direction: f(a) <= (1 - 2e-4 a) f0
+                return (merit(r_new) > (1.0 - 2e-4 * a) * f0) & (tries < 8)
+
+            def ls_body(ls):
+                a, _, _, tries = ls
+                a = 0.5 * a
+                x_new = x + a * dx
+                return a, x_new, res(x_new), tries + 1
+
+            x1 = x + dx
+            _a, x_new, r_new, _ = jax.lax.while_loop(ls_cond, ls_body, (1.0, x1, res(x1), 0))
+            ok = merit(r_new) < f0
+            # a failed line search keeps the last finite iterate and stops
+            return (
+                jnp.where(ok, x_new, x),
+                jnp.where(ok, r_new, r),
+                it + 1,
+                ~ok,
+            )
+
+        x0 = jnp.asarray(x0)
+        r0 = res(x0)
+        # an initial guess whose integration is not finite falls back to the zero guess
+        bad = ~jnp.all(jnp.isfinite(r0))
+        x0 = jnp.where(bad, jnp.zeros_like(x0), x0)
+        r0 = jnp.where(bad, res(x0), r0)
+        x, r, it, _ = jax.lax.while_loop(cond, body, (x0, r0, 0, False))
+        return x, norm_inf(r) <= tol, it, norm_inf(r)
+
+    def _newton_with_restarts(self, beta, alpha, F, M, x0):
+        restarts = jnp.asarray(self._restarts)
+
+        def cond(st):
+            _, conv, _, _, k = st
+            return ~conv & (k < restarts.shape[0])
+
+        def body(st):
+            x, _conv, it, rnorm, k = st
+            x2, conv2, it2, rnorm2 = self._newton(
+                beta, alpha, F, M, restarts[k], self._restart_budget
+            )
+            better = conv2 | (rnorm2 < rnorm)
+            return (
+                jnp.where(better, x2, x),
+                conv2,
+                it + it2,
+                jnp.where(better, rnorm2, rnorm),
+                k + 1,
+            )
+
+        x, conv, it, rnorm = self._newton(beta, alpha, F, M, x0, self.max_iterations)
+        if self.n_restarts == 0:
+            return x, conv, it, rnorm
+        x, conv, it, rnorm, _ = jax.lax.while_loop(cond, body, (x, conv, it, rnorm, 0))
+        return x, conv, it, rnorm
+
+    @cached_property
+    def _solve_jit(self):
+        def solve(beta, alpha, F, M, x0):
+            x, conv, it, rnorm = self._newton_with_restarts(beta, alpha, F, M, x0)
+            _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
+            states = jnp.concatenate([y0[None], ys], axis=0)
+            return x, conv, it, rnorm, states, s_nodes, n_used
+
+        return jax.jit(solve)
+
+    @cached_property
+    def _batch_jit(self):
+        def one(beta, alpha, F, M, x0):
+            # a small budget: converging solves need 3-6 iterations, and a configuration that
+            # needs more is cheaper to restart than to hold up its whole vmapped chunk
+            x, conv, _, rnorm = self._newton(beta, alpha, F, M, x0, self._restart_budget)
+            yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
+            return yL[:3], x, conv, rnorm
+
+        return jax.jit(jax.vmap(one))

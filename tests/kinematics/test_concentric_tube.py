@@ -1,0 +1,358 @@
+import itertools
+import warnings
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
+
+from continuumkit import geometry
+from continuumkit.errors import ConvergenceError, ConvergenceWarning
+from continuumkit.kinematics import ConcentricTubeRobot, CTRShape, Tube
+
+HOME_BETA = np.array([-0.12, -0.10, -0.08])
+HOME_TIP = np.array([0.0, -0.0557090412, 0.1030038017])
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return ConcentricTubeRobot.reference()
+
+
+# -- an independent slow reference: the same equations, SciPy solve_ivp + root --------------
+
+
+def _reference_solve(tubes, beta, alpha, F, M):
+    """Shooting with DOP853 on each interval between transition points and MINPACK's hybrd.
+
+    State: p (3), R (9, row-major), psi (n), uz (n), m (3). Written from the equations of
+    specs/mechanics.md section 4, separately from the JAX implementation.
+    """
+    n = len(tubes)
+    k = np.array(
+        [t.youngs_modulus * np.pi * (t.outer_diameter**4 - t.inner_diameter**4) / 64 for t in tubes]
+    )
+    c = np.array(
+        [t.shear_modulus * np.pi * (t.outer_diameter**4 - t.inner_diameter**4) / 32 for t in tubes]
+    )
+    kap = np.array([t.curvature for t in tubes])
+    ends = beta + np.array([t.straight_length + t.curved_length for t in tubes])
+    curve_start = beta + np.array([t.straight_length for t in tubes])
+    L = ends.max()
+    cuts = sorted({0.0, L, *[x for x in np.concatenate([ends, curve_start]) if 0 < x < L]})
+
+    def rhs(s, y, present, curved):
+        R = y[3:12].reshape(3, 3)
+        psi, uz, m = y[12 : 12 + n], y[12 + n : 12 + 2 * n], y[12 + 2 * n :]
+        theta = psi - psi[0]
+        ustar = np.where(curved, kap, 0.0)
+        K = k[present].sum()
+        mb = R.T @ m
+        u_xy = mb[:2].copy()
+        for i in np.flatnonzero(present):
+            u_xy += k[i] * np.array([np.cos(theta[i]), np.sin(theta[i])]) * ustar[i]
+        u_xy /= K
+        u1 = np.array([u_xy[0], u_xy[1], uz[0]])
+        duz = np.zeros(n)
+        for i in np.flatnonzero(curved):
+            ct, st = np.cos(theta[i]), np.sin(theta[i])
+            ui = np.array([[ct, st], [-st, ct]]) @ u_xy  # Rz(theta)^T u_xy
+            duz[i] = (k[i] / c[i]) * (ui[0] * 0.0 - ui[1] * ustar[i])
+        dp = R[:, 2]
+        return np.concatenate([dp, (R @ geometry.hat(u1)).ravel(), uz, duz, -np.cross(dp, F)])
+
+    def integrate(x):
+        uz0 = x[:n]
+        psi0 = alpha - beta * uz0
+        m0 = np.array([x[n], x[n + 1], np.sum(c * uz0)])
+        y = np.concatenate([np.zeros(3), geometry.rot_z(psi0[0]).ravel(), psi0, uz0, m0])
+        for a, b in itertools.pairwise(cuts):
+            mid = 0.5 * (a + b)
+            present = mid < ends
+            curved = present & (mid > curve_start)
+            sol = solve_ivp(
+                rhs, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-14, args=(present, curved)
+            )
+            y = sol.y[:, -1]
+        return y
+
+    def residual(x):
+        y = integrate(x)
+        R = y[3:12].reshape(3, 3)
+        uz, m = y[12 + n : 12 + 2 * n], y[12 + 2 * n :]
+        last = int(np.argmax(ends))
+        r = uz.copy()
+        r[last] = c[last] * uz[last] - (R.T @ M)[2]
+        return np.concatenate([r, (R.T @ (m - M))[:2]])
+
+    sol = root(residual, np.zeros(n + 2), method="hybr", options={"xtol": 1e-13})
+    return integrate(sol.x)[:3], sol
+
+
+def _check_against_reference(robot, beta, alpha, F=None, M=None):
+    shape = robot.solve(beta, alpha, tip_force=F, tip_moment=M)
+    assert shape.converged
+    ref_tip, sol = _reference_solve(
+        robot.tubes,
+        np.asarray(beta),
+        np.asarray(alpha),
+        np.zeros(3) if F is None else np.asarray(F),
+        np.zeros(3) if M is None else np.asarray(M),
+    )
+    if not sol.success:  # the reference's basin of attraction, not ours: start it at our answer
+        pytest.skip("reference root finder did not converge from zero")
+    assert np.linalg.norm(shape.tip_position - ref_tip) < 1e-6
+    return shape
+
+
+def _random_configs(robot, n, seed):
+    betas, alphas = robot.sample_joints(n, seed)
+    return list(zip(betas, alphas, strict=True))
+
+
+@pytest.mark.parametrize("i", range(3))
+def test_matches_the_scipy_reference_without_load(robot, i):
+    beta, alpha = _random_configs(robot, 3, 11)[i]
+    _check_against_reference(robot, beta, alpha)
+
+
+def test_matches_the_scipy_reference_with_tip_force_and_moment(robot):
+    beta, alpha = _random_configs(robot, 1, 12)[0]
+    _check_against_reference(robot, beta, alpha, F=[0.05, -0.1, 0.02])
+    _check_against_reference(robot, beta, alpha, M=[0.002, -0.001, 0.0005])
+    _check_against_reference(
+        robot, HOME_BETA, [0.3, -0.4, 1.0], F=[-0.2, 0.1, -0.3], M=[0.0, 0.001, -0.001]
+    )
+
+
+def test_two_and_four_tube_robots_match_the_reference():
+    def tube(od, idia, ls, lc, kappa):
+        return Tube.from_poisson_ratio(
+            youngs_modulus=60e9,
+            poisson_ratio=0.33,
+            outer_diameter=od,
+            inner_diameter=idia,
+            straight_length=ls,
+            curved_length=lc,
+            curvature=kappa,
+        )
+
+    two = ConcentricTubeRobot(
+        [tube(1.0e-3, 0.8e-3, 0.15, 0.05, 15.0), tube(1.4e-3, 1.1e-3, 0.08, 0.05, 8.0)]
+    )
+    _check_against_reference(two, [-0.06, -0.03], [0.2, 1.7], F=[0.02, 0.0, 0.0])
+    four = ConcentricTubeRobot(
+        [
+            tube(0.6e-3, 0.4e-3, 0.20, 0.05, 20.0),
+            tube(0.9e-3, 0.7e-3, 0.15, 0.06, 12.0),
+            tube(1.2e-3, 1.0e-3, 0.10, 0.06, 8.0),
+            tube(1.6e-3, 1.3e-3, 0.08, 0.04, 5.0),
+        ]
+    )
+    _check_against_reference(four, [-0.1, -0.07, -0.05, -0.04], [0.0, 0.8, -0.5, 2.0])
+
+
+# -- analytic checks ------------------------------------------------------------------------
+
+
+def test_reference_robot_home_tip(robot):
+    shape = robot.solve(HOME_BETA, np.zeros(3))
+    assert shape.converged
+    assert np.linalg.norm(shape.tip_position - HOME_TIP) < 1e-7
+    assert shape.arclength[-1] == pytest.approx(0.13)
+
+
+def test_straight_tubes_give_a_straight_line():
+    tubes = [
+        Tube(0.9e-3, 0.8e-3, 60e9, 23e9, 0.2, 0.05, 0.0),
+        Tube(1.2e-3, 1.0e-3, 60e9, 23e9, 0.1, 0.05, 0.0),
+    ]
+    shape = ConcentricTubeRobot(tubes).solve([-0.1, -0.05], [0.3, -1.0])
+    assert shape.converged
+    np.testing.assert_allclose(shape.positions[:, :2], 0.0, atol=1e-15)
+    np.testing.assert_allclose(shape.positions[:, 2], shape.arclength, atol=1e-15)
+    np.testing.assert_allclose(shape.torsion, 0.0, atol=1e-15)
+
+
+def test_rotating_all_tubes_together_rotates_the_shape_rigidly(robot):
+    beta, alpha = _random_configs(robot, 1, 13)[0]
+    base = robot.solve(beta, alpha)
+    for delta in (0.7, -2.0):
+        turned = robot.solve(beta, alpha + delta)
+        Rz = geometry.rot_z(delta)
+        np.testing.assert_allclose(turned.positions, base.positions @ Rz.T, atol=1e-12)
+        np.testing.assert_allclose(turned.tip_rotation, Rz @ base.tip_rotation, atol=1e-10)
+
+
+def test_aligned_tubes_form_the_planar_arc_chain(robot):
+    fine = ConcentricTubeRobot(robot.tubes, n_steps=512)
+    rng = np.random.default_rng(14)
+    betas, _ = robot.sample_joints(3, rng)
+    for beta in [*betas, HOME_BETA]:
+        shape = fine.solve(beta, np.zeros(3))
+        # closed form: on each interval the curvature about x is sum k kappa / sum k
+        k = np.array([t.bending_stiffness for t in robot.tubes])
+        kap = np.array([t.curvature for t in robot.tubes])
+        ends = beta + np.array([t.length for t in robot.tubes])
+        cs = beta + np.array([t.straight_length for t in robot.tubes])
+        cuts = sorted({0.0, ends.max(), *[x for x in np.r_[ends, cs] if 0 < x < ends.max()]})
+        T = np.eye(4)
+        for a, b in itertools.pairwise(cuts):
+            mid = 0.5 * (a + b)
+            present, curved = mid < ends, (mid < ends) & (mid > cs)
+            ux = np.sum(k * kap * curved) / np.sum(k * present)
+            T = T @ geometry.se3_exp((b - a) * np.array([0, 0, 1, ux, 0, 0]))
+        assert np.linalg.norm(shape.tip_position - T[:3, 3]) < 1e-9
+        assert abs(shape.tip_position[0]) < 1e-15  # planar: bending toward -y only
+        np.testing.assert_allclose(shape.torsion, 0.0, atol=1e-12)
+
+
+def test_tip_converges_with_the_step_count(robot):
+    double = ConcentricTubeRobot(robot.tubes, n_steps=2 * robot.n_steps)
+    for beta, alpha in _random_configs(robot, 3, 15):
+        a, b = robot.solve(beta, alpha), double.solve(beta, alpha)
+        assert a.converged and b.converged
+        assert np.linalg.norm(a.tip_position - b.tip_position) < 1e-6
+
+
+def test_boundary_conditions_and_moment_balance(robot):
+    beta, alpha = _random_configs(robot, 1, 16)[0]
+    F, M = np.array([0.1, -0.05, 0.02]), np.array([0.001, 0.0, -0.0005])
+    shape = robot.solve(beta, alpha, tip_force=F, tip_moment=M)
+    assert shape.converged and shape.residual <= robot.tol
+    # m(s) = M + (p(L) - p(s)) x F for a tip load and no distributed load
+    expected = M + np.cross(shape.tip_position - shape.positions, F)
+    np.testing.assert_allclose(shape.moment, expected, atol=1e-9)
+    # base: p = 0, R = Rz(psi_1), psi_i = alpha_i - beta_i u_iz(0)
+    np.testing.assert_allclose(shape.positions[0], 0.0, atol=0)
+    np.testing.assert_allclose(
+        shape.rotations[0], geometry.rot_z(shape.tube_angles[0, 0]), atol=1e-15
+    )
+    np.testing.assert_allclose(shape.tube_angles[0], alpha - beta * shape.torsion[0], atol=1e-14)
+    # free ends carry no torsion
+    for i, t in enumerate(robot.tubes[1:], start=1):
+        end = np.searchsorted(shape.arclength, beta[i] + t.length - 1e-12)
+        assert abs(shape.torsion[end, i]) < 1e-8
+    RtR = np.swapaxes(shape.rotations, 1, 2) @ shape.rotations
+    np.testing.assert_allclose(RtR, np.broadcast_to(np.eye(3), RtR.shape), atol=1e-9)
+
+
+def test_tip_force_deflects_the_tip_along_the_force(robot):
+    free = robot.solve(HOME_BETA, np.zeros(3))
+    pushed = robot.solve(HOME_BETA, np.zeros(3), tip_force=[0.05, 0.0, 0.0], initial_guess=free)
+    assert pushed.converged
+    d = pushed.tip_position - free.tip_position
+    assert d[0] > 1e-4  # moves with the force
+    assert np.isfinite(pushed.positions).all()
+
+
+# -- warm starts, batches, convergence reporting ------------------------------------------------
+
+
+def test_warm_start_from_the_solution_takes_no_iterations(robot):
+    beta, alpha = _random_configs(robot, 1, 17)[0]
+    shape = robot.solve(beta, alpha)
+    again = robot.solve(beta, alpha, initial_guess=shape)
+    assert again.iterations == 0 and again.converged
+    np.testing.assert_allclose(again.tip_position, shape.tip_position, atol=0)
+    nearby = robot.solve(beta + 1e-3, alpha + 0.01, initial_guess=shape.shooting)
+    assert nearby.converged and nearby.iterations <= 3
+
+
+def test_batched_tip_positions_equal_single_solves(robot):
+    betas, alphas = robot.sample_joints(70, 18)  # more than one chunk
+    tips, (conv, resid, _shooting) = robot.tip_positions(betas, alphas, return_info=True)
+    assert tips.shape == (70, 3) and conv.all() and (resid <= robot.tol).all()
+    for i in (0, 33, 69):
+        np.testing.assert_allclose(
+            tips[i], robot.solve(betas[i], alphas[i]).tip_position, atol=1e-9
+        )
+    F = np.array([0.0, 0.03, 0.0])
+    loaded = robot.tip_positions(betas[:3], alphas[:3], tip_forces=F)
+    np.testing.assert_allclose(
+        loaded[1], robot.solve(betas[1], alphas[1], tip_force=F).tip_position, atol=1e-9
+    )
+
+
+def test_non_convergence_is_reported_never_nan(robot):
+    stingy = ConcentricTubeRobot(robot.tubes, max_iterations=1, n_restarts=1)
+    beta, alpha = np.array([-0.045, -0.0235, -0.0043]), np.array([1.61, -2.41, -1.59])
+    shape = stingy.solve(beta, alpha)
+    assert not shape.converged
+    assert np.isfinite(shape.residual) and shape.residual > stingy.tol
+    assert np.isfinite(shape.positions).all() and np.isfinite(shape.tip_position).all()
+    with pytest.raises(ConvergenceError, match="did not converge"):
+        stingy.solve(beta, alpha, raise_on_failure=True)
+    with pytest.warns(ConvergenceWarning):
+        tips = stingy.tip_positions(beta[None], alpha[None])
+    assert np.isfinite(tips).all()
+
+
+def test_hard_configurations_converge_with_restarts(robot):
+    # Newton from zero stalls here (local minimum of |r|^2); the solution exists and is unique
+    beta, alpha = np.array([-0.045, -0.0235, -0.0043]), np.array([1.61, -2.41, -1.59])
+    shape = robot.solve(beta, alpha)
+    assert shape.converged
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        robot.tip_positions(beta[None], alpha[None])
+
+
+# -- input validation --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("beta", "match"),
+    [
+        ([-0.12, -0.10, 0.01], "<= 0"),
+        ([-0.10, -0.12, -0.08], "ordered"),
+        ([-0.20, -0.10, -0.08], "end beyond"),
+        ([-0.25, -0.20, -0.14], "reach past the base"),
+        ([-0.12, -0.10], "shape"),
+        ([-0.12, np.nan, -0.08], "finite"),
+    ],
+)
+def test_joint_limits_are_validated(robot, beta, match):
+    with pytest.raises(ValueError, match=match):
+        robot.solve(beta, np.zeros(len(beta)))
+
+
+def test_other_bad_input(robot):
+    with pytest.raises(ValueError, match="alpha"):
+        robot.solve(HOME_BETA, [0.0, 0.0])
+    with pytest.raises(ValueError, match="tip_force"):
+        robot.solve(HOME_BETA, np.zeros(3), tip_force=[1.0, 2.0])
+    with pytest.raises(ValueError, match="initial_guess"):
+        robot.solve(HOME_BETA, np.zeros(3), initial_guess=np.zeros(3))
+    with pytest.raises(ValueError, match="betas"):
+        robot.tip_positions(HOME_BETA, np.zeros(3))
+    with pytest.raises(ValueError, match="inner_diameter"):
+        Tube(1e-3, 1.2e-3, 60e9, 23e9, 0.1, 0.05, 10.0)
+    with pytest.raises(ValueError, match="youngs_modulus"):
+        Tube(1e-3, 0.8e-3, -60e9, 23e9, 0.1, 0.05, 10.0)
+    with pytest.raises(ValueError, match="straight_length"):
+        Tube(1e-3, 0.8e-3, 60e9, 23e9, -0.1, 0.05, 10.0)
+    with pytest.raises(ValueError, match="contain"):
+        ConcentricTubeRobot([robot.tubes[2], robot.tubes[0]])
+    with pytest.raises(TypeError, match="tubes"):
+        ConcentricTubeRobot(["tube"])
+    with pytest.raises(ValueError, match="poisson_ratio"):
+        Tube.from_poisson_ratio(
+            youngs_modulus=1e9,
+            poisson_ratio=0.7,
+            outer_diameter=1e-3,
+            inner_diameter=0.0,
+            straight_length=0.1,
+            curved_length=0.0,
+            curvature=0.0,
+        )
+
+
+def test_tube_properties():
+    t = ConcentricTubeRobot.reference().tubes[0]
+    I = np.pi * (0.92e-3**4 - 0.80e-3**4) / 64
+    assert t.second_moment == pytest.approx(I)
+    assert t.bending_stiffness == pytest.approx(65e9 * I)
+    assert t.torsional_stiffness == pytest.approx(65e9 / 2.64 * 2 * I)
+    assert t.length == pytest.approx(0.25)
+    assert isinstance(ConcentricTubeRobot.reference().solve(HOME_BETA, np.zeros(3)), CTRShape)
