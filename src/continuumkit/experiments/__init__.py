@@ -3,7 +3,7 @@
 Each module registers its experiments on import; the list below is the registry's contents.
 """
 
-from continuumkit.experiments import cc_fixture  # noqa: F401  (registers experiments)
+from continuumkit.experiments import cc_fixture, ctr_shapes  # noqa: F401  (registers them)
 from continuumkit.experiments.registry import Experiment, Progress, describe, names, run, select
 from continuumkit.experiments.result import DEFAULT_TOLERANCE, ComparisonRow, Result, figure_png
 

@@ -191,7 +191,7 @@ class ConcentricTubeRobot:
     def __init__(
         self,
         tubes: Sequence[Tube],
-        n_steps: int = 160,
+        n_steps: int = 64,
         tol: float = 1e-10,
         max_iterations: int = 20,
         n_restarts: int = 16,

@@ -1,0 +1,140 @@
+"""Concentric tube robot shapes: the reference robot of ``specs/mechanics.md`` section 4.
+
+Solves the Cosserat-rod model at a handful of configurations (home, rotated tubes, retracted
+tubes, a tip load) and draws each tube's centerline in 3-D; checks the home tip against the
+spec's value and measures, over random configurations inside the joint limits, how often the
+solver converges, how many Newton iterations it needs, and how much the tip moves when the step
+count doubles (discretisation error).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from continuumkit.experiments.registry import Progress, register
+from continuumkit.experiments.result import Result
+from continuumkit.kinematics import ConcentricTubeRobot
+
+_HOME_BETA = np.array([-0.12, -0.10, -0.08])
+_HOME_SOURCE = "specs/mechanics.md section 4 (reference robot home tip)"
+
+# (label, beta, alpha, tip force [N])
+_CONFIGS = [
+    ("home", _HOME_BETA, np.zeros(3), None),
+    ("tubes rotated", _HOME_BETA, np.array([0.0, 2.0, -1.0]), None),
+    ("retracted", np.array([-0.17, -0.14, -0.10]), np.array([0.0, 0.5, 1.5]), None),
+    ("home, 0.1 N tip load along +y", _HOME_BETA, np.zeros(3), np.array([0.0, 0.1, 0.0])),
+]
+
+
+def _figure(robot, shapes):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 9))
+    colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"]
+    for j, ((label, beta, _, _), shape) in enumerate(zip(_CONFIGS, shapes, strict=True)):
+        ax = fig.add_subplot(2, 2, j + 1, projection="3d")
+        p = shape.positions * 1e3
+        # outermost first and thickest, so the inner tubes stay visible where they emerge
+        for i in reversed(range(robot.n_tubes)):
+            end = beta[i] + robot.tubes[i].length
+            on = shape.arclength <= end + 1e-12
+            ax.plot(
+                p[on, 0],
+                p[on, 1],
+                p[on, 2],
+                color=colors[i % len(colors)],
+                lw=1.0 + 3.0 * i / max(robot.n_tubes - 1, 1),
+                label=f"tube {i + 1}",
+            )
+        ax.scatter(*p[-1], color="k", s=12)
+        span = max(np.ptp(p, axis=0).max(), 1.0)
+        mid = 0.5 * (p.max(axis=0) + p.min(axis=0))
+        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, strict=True):
+            setter(c - 0.55 * span, c + 0.55 * span)
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.set_title(f"{label}\nbeta = {np.round(beta * 1e3, 0)} mm", fontsize=9)
+        if j == 0:
+            handles, labels = ax.get_legend_handles_labels()
+            ax.legend(handles[::-1], labels[::-1], fontsize=8, loc="upper left")
+    fig.suptitle("Reference concentric tube robot: centerline of each tube")
+    return fig
+
+
+@register("ctr-shapes", "concentric tube robot shapes, home tip, convergence over the workspace")
+def run(quick: bool, seed: int, progress: Progress) -> Result:
+    robot = ConcentricTubeRobot.reference()
+    fine = ConcentricTubeRobot.reference(n_steps=2 * robot.n_steps)
+    n_random = 20 if quick else 500
+    total = len(_CONFIGS) + 2
+    done = 0
+
+    shapes = []
+    for label, beta, alpha, force in _CONFIGS:
+        progress(done, total, label)
+        shapes.append(robot.solve(beta, alpha, tip_force=force))
+        done += 1
+    home = shapes[0]
+
+    progress(done, total, f"{n_random} random configurations")
+    betas, alphas = robot.sample_joints(n_random, seed)
+    tips, (conv, resid, _) = robot.tip_positions(betas, alphas, return_info=True)
+    done += 1
+    progress(done, total, "step-count convergence")
+    n_check = min(n_random, 20)
+    tips_fine = fine.tip_positions(betas[:n_check], alphas[:n_check])
+    step_change = float(np.max(np.linalg.norm(tips_fine - tips[:n_check], axis=1)))
+    progress(total, total, "done")
+
+    metrics = {
+        "home_tip_x_m": home.tip_position[0],
+        "home_tip_y_m": home.tip_position[1],
+        "home_tip_z_m": home.tip_position[2],
+        "home_tip_error_m": float(
+            np.linalg.norm(home.tip_position - [0.0, -0.0557090412, 0.1030038017])
+        ),
+        "converged_fraction": float(np.mean(conv)),
+        "max_residual_per_m": float(np.max(resid)),
+        "newton_iterations_mean": float(np.mean([sh.iterations for sh in shapes])),
+        "tip_change_when_steps_double_max_m": step_change,
+    }
+    published = {"home_tip_y_m": -0.0557090412, "home_tip_z_m": 0.1030038017}
+    rows = [
+        {
+            "configuration": label,
+            "tip x [mm]": 1e3 * s.tip_position[0],
+            "tip y [mm]": 1e3 * s.tip_position[1],
+            "tip z [mm]": 1e3 * s.tip_position[2],
+            "converged": s.converged,
+            "Newton iterations": s.iterations,
+            "residual [1/m]": s.residual,
+        }
+        for (label, *_), s in zip(_CONFIGS, shapes, strict=True)
+    ]
+    return Result(
+        name="ctr-shapes",
+        description="concentric tube robot shapes, home tip, convergence over the workspace",
+        metrics=metrics,
+        published=published,
+        sources={k: _HOME_SOURCE for k in published},
+        matched=frozenset(published),
+        # the reference is quoted to 1e-10 m; the default grid is converged to ~3e-8 m
+        tolerances={k: 1e-6 for k in published},
+        higher_is_better=frozenset({"converged_fraction"}),
+        figures={"centerlines": _figure(robot, shapes)},
+        tables={"configurations": rows},
+        notes=(
+            f"Reference robot of the spec, default grid of {robot.n_steps} RK4 steps aligned to "
+            f"the transition points. {n_random} random configurations inside the joint limits "
+            f"(seed {seed}); the step-count check compares {n_check} of them with a "
+            f"{fine.n_steps}-step grid. Newton iterations (restarts included) are the mean "
+            "over the figure's configurations."
+        ),
+        params={"n_random": n_random, "n_steps": robot.n_steps},
+    )
