@@ -44,7 +44,8 @@ def test_reproduce_in_process_reports_failures_and_keeps_going(tmp_path, monkeyp
     monkeypatch.setitem(
         registry._REGISTRY, "zz-boom", registry.Experiment("zz-boom", "fails", boom)
     )
-    code = main(["reproduce", "--quick", "--workers", "1", "--out", str(tmp_path)])
+    only = "[cz][cz]-*"  # cc-fixture and zz-boom
+    code = main(["reproduce", "--quick", "--workers", "1", "--only", only, "--out", str(tmp_path)])
     assert code == 1
     md = (tmp_path / "report.md").read_text()
     assert "## cc-fixture" in md and "## zz-boom" in md and "deliberate failure" in md
@@ -62,6 +63,6 @@ def test_reproduce_with_a_process_pool(tmp_path):
 
 def test_bench_quick(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert main(["bench", "--quick", "--cores", "0", "--json", str(out)]) == 0
+    assert main(["bench", "--quick", "--only", "cc-*", "--cores", "0", "--json", str(out)]) == 0
     rows = json.loads(out.read_text())
     assert rows and all(r["value"] > 0 for r in rows)

@@ -87,3 +87,14 @@ def test_figures_must_be_png_bytes_or_figures():
     assert r.figures["line"].startswith(b"\x89PNG")
     with pytest.raises(TypeError, match="figures"):
         _result(figures={"bad": "not a figure"})
+
+
+def test_quick_ctr_shapes_run():
+    result = ck.experiments.run("ctr-shapes", quick=True)
+    rows = {r.key: r for r in result.comparison()}
+    assert rows["home_tip_y_m"].passed and rows["home_tip_z_m"].passed
+    assert result.metrics["home_tip_error_m"] < 1e-7
+    assert result.metrics["converged_fraction"] == 1.0
+    assert result.metrics["tip_change_when_steps_double_max_m"] < 1e-6
+    assert result.figures["centerlines"].startswith(b"\x89PNG")
+    assert len(result.tables["configurations"]) == 4

@@ -7,7 +7,7 @@ import pytest
 from _references.ctr import reference_solve
 from continuumkit import geometry
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
-from continuumkit.kinematics import ConcentricTubeRobot, CTRShape, Tube
+from continuumkit.kinematics import ConcentricTubeRobot, Tube
 
 HOME_BETA = np.array([-0.12, -0.10, -0.08])
 HOME_TIP = np.array([0.0, -0.0557090412, 0.1030038017])
@@ -163,7 +163,8 @@ def test_boundary_conditions_and_moment_balance(robot):
         end = np.searchsorted(shape.arclength, beta[i] + t.length - 1e-12)
         assert abs(shape.torsion[end, i]) < 1e-8
     RtR = np.swapaxes(shape.rotations, 1, 2) @ shape.rotations
-    np.testing.assert_allclose(RtR, np.broadcast_to(np.eye(3), RtR.shape), atol=1e-9)
+    np.testing.assert_allclose(RtR, np.broadcast_to(np.eye(3), RtR.shape), atol=1e-13)
+    np.testing.assert_allclose(np.linalg.det(shape.rotations), 1.0, atol=1e-13)
 
 
 def test_tip_force_deflects_the_tip_along_the_force(robot):
@@ -186,6 +187,26 @@ def test_warm_start_from_the_solution_takes_no_iterations(robot):
     np.testing.assert_allclose(again.tip_position, shape.tip_position, atol=0)
     nearby = robot.solve(beta + 1e-3, alpha + 0.01, initial_guess=shape.shooting)
     assert nearby.converged and nearby.iterations <= 3
+
+
+def test_broyden_warm_start_matches_a_cold_solve(robot):
+    beta, alpha = _random_configs(robot, 1, 19)[0]
+    prev = robot.solve(beta, alpha)
+    assert prev.jacobian is not None and prev.jacobian.shape == (5, 5)
+    for step in range(1, 6):  # a short trajectory, each solve warm-started from the last
+        b, a = beta - 5e-4 * step, alpha + 0.01 * step
+        warm = robot.solve(b, a, initial_guess=prev)
+        cold = robot.solve(b, a)
+        assert warm.converged and warm.residual <= robot.tol
+        assert np.linalg.norm(warm.tip_position - cold.tip_position) < 1e-9
+        prev = warm
+    # a far jump: Broyden gives up, Newton takes over and converges to the same equilibrium.
+    # (Far larger relative rotations have several equilibria - the CTR snapping regime - and a
+    # warm start may then rightly find another one than a cold start.)
+    far = robot.solve(HOME_BETA, [0.0, 0.8, -0.6], initial_guess=prev)
+    assert far.converged and far.iterations > 0
+    ref = robot.solve(HOME_BETA, [0.0, 0.8, -0.6])
+    assert np.linalg.norm(far.tip_position - ref.tip_position) < 1e-9
 
 
 def test_batched_tip_positions_equal_single_solves(robot):
@@ -278,10 +299,10 @@ def test_other_bad_input(robot):
 
 
 def test_tube_properties():
-    t = ConcentricTubeRobot.reference().tubes[0]
+    t = ConcentricTubeRobot.reference().tubes[0]  # (constructing compiles nothing)
     I = np.pi * (0.92e-3**4 - 0.80e-3**4) / 64
     assert t.second_moment == pytest.approx(I)
     assert t.bending_stiffness == pytest.approx(65e9 * I)
     assert t.torsional_stiffness == pytest.approx(65e9 / 2.64 * 2 * I)
     assert t.length == pytest.approx(0.25)
-    assert isinstance(ConcentricTubeRobot.reference().solve(HOME_BETA, np.zeros(3)), CTRShape)
+    assert t.shear_modulus == pytest.approx(65e9 / 2.64)

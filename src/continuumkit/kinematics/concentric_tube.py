@@ -32,6 +32,7 @@ Moments are scaled by the total bending stiffness so that every unknown and resi
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Sequence
@@ -48,7 +49,9 @@ from continuumkit.errors import ConvergenceError, ConvergenceWarning
 
 __all__ = ["CTRShape", "ConcentricTubeRobot", "Tube"]
 
-_RESTART_BUDGET = 8  # Newton iterations per restart (and per batch attempt)
+_BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to Newton
+_RESTART_BUDGET = 8  # Newton iterations per restart
+_BATCH_ITERATIONS, _BATCH_HALVINGS = 10, 3  # Newton budget of the vmapped batch solves
 _CHUNK = 64  # configurations per vmapped batch solve (fixed size: compiled once)
 
 
@@ -142,6 +145,9 @@ class CTRShape:
         iterations: Newton iterations used.
         shooting: (N + 2,) the solved unknowns [u_z(0), m_xy(0) / sum k]; pass the shape (or this
             vector) as ``initial_guess`` to warm-start the next solve.
+        jacobian: (N + 2, N + 2) the shooting residual's Jacobian from the last iteration (or its
+            Broyden update), or None; a shape passed as ``initial_guess`` hands it on, so the warm
+            start runs Broyden iterations (one integration each) instead of Newton.
     """
 
     arclength: np.ndarray
@@ -156,6 +162,7 @@ class CTRShape:
     residual: float
     iterations: int
     shooting: np.ndarray
+    jacobian: np.ndarray | None = None
 
     @property
     def tip_pose(self) -> np.ndarray:
@@ -344,7 +351,8 @@ class ConcentricTubeRobot:
             alpha: (N,) tube base rotations [rad].
             tip_force: (3,) force at the tip, world frame [N]; zero by default.
             tip_moment: (3,) moment at the tip, world frame [N m]; zero by default.
-            initial_guess: a previous :class:`CTRShape` or its ``shooting`` vector (warm start).
+            initial_guess: a previous :class:`CTRShape` (warm start with Broyden iterations from
+                its Jacobian, falling back to Newton) or a ``shooting`` vector (Newton from it).
             raise_on_failure: raise :class:`~continuumkit.errors.ConvergenceError` instead of
                 returning ``converged=False``.
         """
@@ -352,24 +360,32 @@ class ConcentricTubeRobot:
         F = self._wrench(tip_force, "tip_force", (3,))
         M = self._wrench(tip_moment, "tip_moment", (3,))
         x0 = self._guess(initial_guess, (self.n_tubes + 2,))
-        out = self._solve_jit(b, a, F, M, x0)
-        x, conv, iters, rnorm, states, s_nodes, n_used = (np.asarray(o) for o in out)
+        J0 = getattr(initial_guess, "jacobian", None)
+        warm = J0 is not None
+        J0 = np.eye(self.n_tubes + 2) if J0 is None else J0
+        out = self._solve_jit(b, a, F, M, x0, J0, warm)
+        x, conv, iters, rnorm, J, states, s_nodes, n_used = (np.asarray(o) for o in out)
         n_used = int(n_used)
         states, s_nodes = states[: n_used + 1], s_nodes[: n_used + 1]
         n = self.n_tubes
+        # classical RK4 on the nine entries of R leaves them ~1e-9 off SO(3) at the default
+        # grid; the frames handed out are projected back (positions are unaffected)
+        rotations = geometry.project_to_so3(states[:, 3:12].reshape(-1, 3, 3))
         shape = CTRShape(
             arclength=s_nodes,
             positions=states[:, 0:3],
-            rotations=states[:, 3:12].reshape(-1, 3, 3),
+            rotations=rotations,
             tube_angles=states[:, 12 : 12 + n],
             torsion=states[:, 12 + n : 12 + 2 * n],
             moment=states[:, 12 + 2 * n : 15 + 2 * n],
             tip_position=states[-1, 0:3].copy(),
-            tip_rotation=states[-1, 3:12].reshape(3, 3).copy(),
+            tip_rotation=rotations[-1].copy(),
             converged=bool(conv),
             residual=float(rnorm),
             iterations=int(iters),
             shooting=x,
+            # identity placeholder when no iteration ran (the guess was already a solution)
+            jacobian=J if int(iters) > 0 or warm else None,
         )
         if raise_on_failure and not shape.converged:
             raise ConvergenceError(
@@ -407,26 +423,18 @@ class ConcentricTubeRobot:
         x0 = self._guess(initial_guess, (B, self.n_tubes + 2))
         tips, x = np.empty((B, 3)), np.empty((B, self.n_tubes + 2))
         conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
-
-        def solve_subset(idx, guesses):
-            # fixed-size chunks: one compilation, and a hard configuration (many Newton
-            # iterations, long line searches) only holds up the members of its own chunk
-            for lo in range(0, idx.size, _CHUNK):
-                sub = idx[lo : lo + _CHUNK]
-                pad = np.concatenate([sub, np.full(_CHUNK - sub.size, sub[-1])])
-                out = self._batch_jit(b[pad], a[pad], F[pad], M[pad], guesses[pad])
-                t2, x2, c2, r2 = (np.asarray(o)[: sub.size] for o in out)
-                better = c2 | (r2 < rnorm[sub])
-                sel = sub[better]
-                tips[sel], x[sel] = t2[better], x2[better]
-                conv[sel], rnorm[sel] = c2[better], r2[better]
-
-        solve_subset(np.arange(B), x0)
-        for start in self._restarts:
-            failed = np.flatnonzero(~conv)
-            if failed.size == 0:
-                break
-            solve_subset(failed, np.broadcast_to(start, x0.shape))
+        # vmapped full-step Newton in fixed-size chunks (compiled once) ...
+        for lo in range(0, B, _CHUNK):
+            sub = np.arange(lo, min(lo + _CHUNK, B))
+            pad = np.concatenate([sub, np.full(_CHUNK - sub.size, sub[-1])])
+            out = self._batch_jit(b[pad], a[pad], F[pad], M[pad], x0[pad])
+            tips[sub], x[sub], conv[sub], rnorm[sub] = (np.asarray(o)[: sub.size] for o in out)
+        # ... and the few members it leaves unconverged get the robust single solve
+        for i in np.flatnonzero(~conv):
+            shape = self.solve(b[i], a[i], F[i], M[i], initial_guess=x0[i])
+            if shape.converged or shape.residual < rnorm[i]:
+                tips[i], x[i] = shape.tip_position, shape.shooting
+                conv[i], rnorm[i] = shape.converged, shape.residual
         if return_info:
             return tips, (conv, rnorm, x)
         if not np.all(conv):
@@ -438,7 +446,49 @@ class ConcentricTubeRobot:
             )
         return tips
 
-    # -- the model in JAX -----------------------------------------------------------------
+    @property
+    def _static(self):
+        return (
+            self.n_tubes,
+            self.n_steps,
+            self.tol,
+            self.max_iterations,
+            self.n_restarts,
+            self._restart_budget,
+        )
+
+    @cached_property
+    def _params(self):
+        names = ("k", "c", "kappa", "ls", "lengths", "restarts")
+        arrays = (self._k, self._c, self._kappa, self._ls, self._lengths, self._restarts)
+        return {n: jnp.asarray(a) for n, a in zip(names, arrays, strict=True)}
+
+    def _solve_jit(self, *args):
+        return _compiled(self._static)[0](self._params, *args)
+
+    def _batch_jit(self, *args):
+        return _compiled(self._static)[1](self._params, *args)
+
+
+class _CosseratModel:
+    """The equations and solvers, for one static configuration (tube count, grid, budgets).
+
+    The tube parameters arrive as (traced) arrays, so one compilation serves every robot with
+    the same tube count and solver settings.
+    """
+
+    def __init__(self, static, params):
+        (
+            self.n_tubes,
+            self.n_steps,
+            self.tol,
+            self.max_iterations,
+            self.n_restarts,
+            self._restart_budget,
+        ) = static
+        self._k, self._c, self._kappa = params["k"], params["c"], params["kappa"]
+        self._ls, self._lengths = params["ls"], params["lengths"]
+        self._restarts = params["restarts"]
 
     def _grid(self, beta):
         """Step starts s_j, lengths h_j and per-step tube masks on the aligned grid."""
@@ -510,7 +560,7 @@ class ConcentricTubeRobot:
         uz0 = x[:n]
         psi0 = alpha - beta * uz0
         R0 = geometry._rot_z(psi0[0])
-        m0 = jnp.concatenate([x[n:] * np.sum(self._k), jnp.sum(self._c * uz0)[None]])
+        m0 = jnp.concatenate([x[n:] * jnp.sum(self._k), jnp.sum(self._c * uz0)[None]])
         return jnp.concatenate([jnp.zeros(3), R0.ravel(), psi0, uz0, m0])
 
     def _integrate(self, x, beta, alpha, F, keep_states: bool):
@@ -542,9 +592,9 @@ class ConcentricTubeRobot:
         # torsion: free tube ends, and at s = L the tip moment's z part acts on the last tube
         tip_torsion = (R.T @ M)[2] / self._c
         r_torsion = jnp.where(jnp.arange(n) == last, uz - tip_torsion, uz)
-        return jnp.concatenate([r_torsion, mb[:2] / np.sum(self._k)])
+        return jnp.concatenate([r_torsion, mb[:2] / jnp.sum(self._k)])
 
-    def _newton(self, beta, alpha, F, M, x0, max_it):
+    def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8):
         res = lambda x: self._residual(x, beta, alpha, F, M)  # noqa: E731
         jac = jax.jacfwd(res)
         tol = self.tol
@@ -556,11 +606,11 @@ class ConcentricTubeRobot:
             return jnp.where(jnp.all(jnp.isfinite(r)), 0.5 * jnp.sum(r * r), jnp.inf)
 
         def cond(state):
-            _x, r, it, stalled = state
+            _x, r, it, stalled, _J = state
             return (norm_inf(r) > tol) & (it < max_it) & ~stalled
 
         def body(state):
-            x, r, it, _ = state
+            x, r, it, _, _ = state
             J = jac(x)
             dx = -jnp.linalg.solve(J, r)
             dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
@@ -569,7 +619,7 @@ class ConcentricTubeRobot:
             def ls_cond(ls):
                 a, _, r_new, tries = ls
                 # Armijo on 0.5 |r|^2 along the Newton direction: f(a) <= (1 - 2e-4 a) f0
-                return (merit(r_new) > (1.0 - 2e-4 * a) * f0) & (tries < 8)
+                return (merit(r_new) > (1.0 - 2e-4 * a) * f0) & (tries < max_halvings)
 
             def ls_body(ls):
                 a, _, _, tries = ls
@@ -586,6 +636,7 @@ class ConcentricTubeRobot:
                 jnp.where(ok, r_new, r),
                 it + 1,
                 ~ok,
+                J,
             )
 
         x0 = jnp.asarray(x0)
@@ -594,19 +645,20 @@ class ConcentricTubeRobot:
         bad = ~jnp.all(jnp.isfinite(r0))
         x0 = jnp.where(bad, jnp.zeros_like(x0), x0)
         r0 = jnp.where(bad, res(x0), r0)
-        x, r, it, _ = jax.lax.while_loop(cond, body, (x0, r0, 0, False))
-        return x, norm_inf(r) <= tol, it, norm_inf(r)
+        J0 = jnp.eye(x0.shape[0], dtype=x0.dtype)  # placeholder until the first iteration
+        x, r, it, _, J = jax.lax.while_loop(cond, body, (x0, r0, 0, False, J0))
+        return x, norm_inf(r) <= tol, it, norm_inf(r), J
 
     def _newton_with_restarts(self, beta, alpha, F, M, x0):
         restarts = jnp.asarray(self._restarts)
 
         def cond(st):
-            _, conv, _, _, k = st
+            _, conv, _, _, _, k = st
             return ~conv & (k < restarts.shape[0])
 
         def body(st):
-            x, _conv, it, rnorm, k = st
-            x2, conv2, it2, rnorm2 = self._newton(
+            x, _conv, it, rnorm, J, k = st
+            x2, conv2, it2, rnorm2, J2 = self._newton(
                 beta, alpha, F, M, restarts[k], self._restart_budget
             )
             better = conv2 | (rnorm2 < rnorm)
@@ -615,32 +667,95 @@ class ConcentricTubeRobot:
                 conv2,
                 it + it2,
                 jnp.where(better, rnorm2, rnorm),
+                jnp.where(better, J2, J),
                 k + 1,
             )
 
-        x, conv, it, rnorm = self._newton(beta, alpha, F, M, x0, self.max_iterations)
+        x, conv, it, rnorm, J = self._newton(beta, alpha, F, M, x0, self.max_iterations)
         if self.n_restarts == 0:
-            return x, conv, it, rnorm
-        x, conv, it, rnorm, _ = jax.lax.while_loop(cond, body, (x, conv, it, rnorm, 0))
-        return x, conv, it, rnorm
+            return x, conv, it, rnorm, J
+        x, conv, it, rnorm, J, _ = jax.lax.while_loop(cond, body, (x, conv, it, rnorm, J, 0))
+        return x, conv, it, rnorm, J
 
-    @cached_property
-    def _solve_jit(self):
-        def solve(beta, alpha, F, M, x0):
-            x, conv, it, rnorm = self._newton_with_restarts(beta, alpha, F, M, x0)
+    def _broyden(self, beta, alpha, F, M, x0, J0, max_it):
+        """Warm start: Broyden's method from the previous solution's Jacobian.
+
+        Near the previous configuration the old Jacobian is a good model, so each iteration
+        costs one integration instead of a forward-mode Jacobian (N + 3 integrations).
+        """
+        tol = self.tol
+
+        def res(x):
+            r = self._residual(x, beta, alpha, F, M)
+            return jnp.where(jnp.all(jnp.isfinite(r)), r, jnp.inf)
+
+        def norm_inf(r):
+            return jnp.max(jnp.abs(r))
+
+        def cond(st):
+            _x, r, _J, it, ok = st
+            return (norm_inf(r) > tol) & (it < max_it) & ok
+
+        def body(st):
+            x, r, J, it, _ = st
+            dx = -jnp.linalg.solve(J, r)
+            dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
+            x1 = x + dx
+            r1 = res(x1)
+            ok = jnp.sum(r1 * r1) < jnp.sum(r * r)
+            # "good" Broyden update: J dx = dr after the step
+            J1 = J + jnp.outer(r1 - r - J @ dx, dx) / jnp.maximum(dx @ dx, 1e-300)
+            return jnp.where(ok, x1, x), jnp.where(ok, r1, r), jnp.where(ok, J1, J), it + 1, ok
+
+        x, r, J, it, _ = jax.lax.while_loop(cond, body, (x0, res(x0), J0, 0, True))
+        return x, norm_inf(r) <= tol, it, norm_inf(r), J
+
+    def _solve(self, beta, alpha, F, M, x0, J0, warm):
+        def finish(x, conv, it, rnorm, J, beta, alpha, F):
             _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
             states = jnp.concatenate([y0[None], ys], axis=0)
-            return x, conv, it, rnorm, states, s_nodes, n_used
+            return x, conv, it, rnorm, J, states, s_nodes, n_used
 
-        return jax.jit(solve)
+        def solve(beta, alpha, F, M, x0, J0, warm):
+            def newton(_):
+                return self._newton_with_restarts(beta, alpha, F, M, x0)
 
-    @cached_property
-    def _batch_jit(self):
+            def broyden_then_newton(_):
+                x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
+
+                def fallback(_):
+                    x2, c2, it2, r2, J2 = self._newton_with_restarts(beta, alpha, F, M, x)
+                    return x2, c2, it + it2, r2, J2
+
+                return jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), fallback, None)
+
+            out = jax.lax.cond(warm, broyden_then_newton, newton, None)
+            return finish(*out, beta, alpha, F)
+
+        return solve(beta, alpha, F, M, x0, J0, warm)
+
+    def _batch_one(self, beta, alpha, F, M, x0):
         def one(beta, alpha, F, M, x0):
-            # a small budget: converging solves need 3-6 iterations, and a configuration that
-            # needs more is cheaper to restart than to hold up its whole vmapped chunk
-            x, conv, _, rnorm = self._newton(beta, alpha, F, M, x0, self._restart_budget)
+            # small budgets: converging solves need 3-6 iterations, and a configuration that
+            # needs more (or long line searches) is cheaper to re-solve alone than to hold up
+            # the whole vmapped chunk
+            x, conv, _, rnorm, _ = self._newton(
+                beta, alpha, F, M, x0, _BATCH_ITERATIONS, max_halvings=_BATCH_HALVINGS
+            )
             yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
             return yL[:3], x, conv, rnorm
 
-        return jax.jit(jax.vmap(one))
+        return one(beta, alpha, F, M, x0)
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(static):
+    """jit-compiled single and batched solves for one static configuration."""
+
+    def solve(params, *args):
+        return _CosseratModel(static, params)._solve(*args)
+
+    def batch_one(params, *args):
+        return _CosseratModel(static, params)._batch_one(*args)
+
+    return jax.jit(solve), jax.jit(jax.vmap(batch_one, in_axes=(None, 0, 0, 0, 0, 0)))
