@@ -38,6 +38,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -448,7 +449,7 @@ class ConcentricTubeRobot:
 
     @property
     def _static(self):
-        return (
+        return _Settings(
             self.n_tubes,
             self.n_steps,
             self.tol,
@@ -470,6 +471,17 @@ class ConcentricTubeRobot:
         return _compiled(self._static)[1](self._params, *args)
 
 
+class _Settings(NamedTuple):
+    """What a compilation depends on (hashable: the key of the compiled-function cache)."""
+
+    n_tubes: int
+    n_steps: int
+    tol: float
+    max_iterations: int
+    n_restarts: int
+    restart_budget: int
+
+
 class _CosseratModel:
     """The equations and solvers, for one static configuration (tube count, grid, budgets).
 
@@ -477,15 +489,10 @@ class _CosseratModel:
     the same tube count and solver settings.
     """
 
-    def __init__(self, static, params):
-        (
-            self.n_tubes,
-            self.n_steps,
-            self.tol,
-            self.max_iterations,
-            self.n_restarts,
-            self._restart_budget,
-        ) = static
+    def __init__(self, static: _Settings, params):
+        self.n_tubes, self.n_steps, self.tol = static.n_tubes, static.n_steps, static.tol
+        self.max_iterations, self.n_restarts = static.max_iterations, static.n_restarts
+        self._restart_budget = static.restart_budget
         self._k, self._c, self._kappa = params["k"], params["c"], params["kappa"]
         self._ls, self._lengths = params["ls"], params["lengths"]
         self._restarts = params["restarts"]
