@@ -88,8 +88,11 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     done += 1
     progress(done, total, "step-count convergence")
     n_check = min(n_random, 20)
-    tips_fine = fine.tip_positions(betas[:n_check], alphas[:n_check])
-    step_change = float(np.max(np.linalg.norm(tips_fine - tips[:n_check], axis=1)))
+    tips_fine, (conv_fine, _, _) = fine.tip_positions(
+        betas[:n_check], alphas[:n_check], return_info=True
+    )
+    both = conv[:n_check] & conv_fine
+    step_change = float(np.max(np.linalg.norm(tips_fine[both] - tips[:n_check][both], axis=1)))
     progress(total, total, "done")
 
     metrics = {

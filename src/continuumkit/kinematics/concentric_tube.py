@@ -682,7 +682,15 @@ class _CosseratModel:
         if self.n_restarts == 0:
             return x, conv, it, rnorm, J
         x, conv, it, rnorm, J, _ = jax.lax.while_loop(cond, body, (x, conv, it, rnorm, J, 0))
-        return x, conv, it, rnorm, J
+
+        # a restart that ran out of budget close to a root gets the full budget to finish
+        def polish(_):
+            x2, c2, it2, r2, J2 = self._newton(beta, alpha, F, M, x, self.max_iterations)
+            better = c2 | (r2 < rnorm)
+            pick = lambda u, v: jnp.where(better, u, v)  # noqa: E731
+            return pick(x2, x), c2, it + it2, pick(r2, rnorm), pick(J2, J)
+
+        return jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), polish, None)
 
     def _broyden(self, beta, alpha, F, M, x0, J0, max_it):
         """Warm start: Broyden's method from the previous solution's Jacobian.
