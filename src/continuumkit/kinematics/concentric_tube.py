@@ -726,41 +726,38 @@ class _CosseratModel:
         return x, norm_inf(r) <= tol, it, norm_inf(r), J
 
     def _solve(self, beta, alpha, F, M, x0, J0, warm):
-        def finish(x, conv, it, rnorm, J, beta, alpha, F):
-            _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
-            states = jnp.concatenate([y0[None], ys], axis=0)
-            return x, conv, it, rnorm, J, states, s_nodes, n_used
+        """One configuration: Broyden from (x0, J0) when warm, else Newton; then the shape."""
 
-        def solve(beta, alpha, F, M, x0, J0, warm):
-            def newton(_):
-                return self._newton_with_restarts(beta, alpha, F, M, x0)
+        def broyden(_):
+            x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
+            return x, conv, jnp.asarray(it, jnp.int32), rnorm, J
 
-            def broyden_then_newton(_):
-                x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
+        def cold(_):
+            return x0, jnp.asarray(False), jnp.asarray(0, jnp.int32), jnp.asarray(jnp.inf), J0
 
-                def fallback(_):
-                    x2, c2, it2, r2, J2 = self._newton_with_restarts(beta, alpha, F, M, x)
-                    return x2, c2, it + it2, r2, J2
+        x, conv, it, rnorm, J = jax.lax.cond(warm, broyden, cold, None)
 
-                return jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), fallback, None)
+        # Newton (with restarts) only when the warm start did not finish the job; one copy of
+        # it in the program keeps the compile time down
+        def newton(_):
+            x2, c2, it2, r2, J2 = self._newton_with_restarts(beta, alpha, F, M, x)
+            return x2, c2, it + jnp.asarray(it2, jnp.int32), r2, J2
 
-            out = jax.lax.cond(warm, broyden_then_newton, newton, None)
-            return finish(*out, beta, alpha, F)
-
-        return solve(beta, alpha, F, M, x0, J0, warm)
+        x, conv, it, rnorm, J = jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), newton, None)
+        _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
+        states = jnp.concatenate([y0[None], ys], axis=0)
+        return x, conv, it, rnorm, J, states, s_nodes, n_used
 
     def _batch_one(self, beta, alpha, F, M, x0):
-        def one(beta, alpha, F, M, x0):
-            # small budgets: converging solves need 3-6 iterations, and a configuration that
-            # needs more (or long line searches) is cheaper to re-solve alone than to hold up
-            # the whole vmapped chunk
-            x, conv, _, rnorm, _ = self._newton(
-                beta, alpha, F, M, x0, _BATCH_ITERATIONS, max_halvings=_BATCH_HALVINGS
-            )
-            yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
-            return yL[:3], x, conv, rnorm
-
-        return one(beta, alpha, F, M, x0)
+        """One member of a vmapped batch: the tip position and the solver's verdict."""
+        # small budgets: converging solves need 3-6 iterations, and a configuration that needs
+        # more (or long line searches) is cheaper to re-solve alone than to hold up the whole
+        # vmapped chunk
+        x, conv, _, rnorm, _ = self._newton(
+            beta, alpha, F, M, x0, _BATCH_ITERATIONS, max_halvings=_BATCH_HALVINGS
+        )
+        yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
+        return yL[:3], x, conv, rnorm
 
 
 @functools.lru_cache(maxsize=16)
