@@ -13,6 +13,9 @@ MODULES = [
     "continuumkit.geometry",
     "continuumkit.kinematics.constant_curvature",
     "continuumkit.kinematics.rod",
+    "continuumkit.kinematics.concentric_tube",
+    "continuumkit.kinematics.vine",
+    "continuumkit.control.jacobian",
 ]
 
 

@@ -7,6 +7,7 @@ from continuumkit.kinematics.constant_curvature import (
     arc_from_cable_lengths,
 )
 from continuumkit.kinematics.rod import RodShape, integrate_centerline, tube_surface
+from continuumkit.kinematics.vine import VineRobot
 
 __all__ = [
     "CTRShape",
@@ -15,6 +16,7 @@ __all__ = [
     "PiecewiseConstantCurvatureRobot",
     "RodShape",
     "Tube",
+    "VineRobot",
     "arc_from_cable_lengths",
     "integrate_centerline",
     "tube_surface",
