@@ -8,8 +8,8 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from continuumkit import control, experiments, geometry, kinematics  # noqa: E402
+from continuumkit import control, experiments, geometry, kinematics, localization  # noqa: E402
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "control", "experiments", "geometry", "kinematics"]
+__all__ = ["__version__", "control", "experiments", "geometry", "kinematics", "localization"]

@@ -1,0 +1,285 @@
+"""Permanent-magnet tip localization from a grid of 3-axis magnetometers (dissertation ch. 2).
+
+A magnet at the robot tip, magnetised along the tip tangent, is a point dipole of moment
+m = |m| u. At a sensor at r from the magnet it produces
+
+    B = mu0 / (4 pi) (3 (m . r^) r^ - m) / |r|^3.
+
+The localizer fits the 5-DoF pose (position and unit axis u; roll about u is unobservable) to
+the readings of all sensors with Levenberg-Marquardt (``scipy.optimize.least_squares``, Jacobian
+by forward-mode autodiff), warm-started from the last pose or, without one, from a coarse grid
+search over the workspace. Optionally a uniform background field (e.g. the Earth's) is estimated
+with the pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.optimize import least_squares
+
+from continuumkit._validation import as_float_array, as_int, as_scalar
+
+__all__ = [
+    "MU0",
+    "MagnetLocalizer",
+    "MagnetPose",
+    "dipole_field",
+    "ring_magnet_moment",
+    "sensor_array",
+    "simulate_readings",
+]
+
+MU0 = 4e-7 * np.pi  # vacuum permeability [T m / A] (the pre-2019 exact value; 1e-10 relative)
+
+
+def _dipole_field(position, moment, sensors):
+    r = sensors - position[..., None, :]
+    d = jnp.linalg.norm(r, axis=-1, keepdims=True)
+    rhat = r / d
+    m = moment[..., None, :]
+    return (MU0 / (4 * np.pi)) * (3.0 * jnp.sum(m * rhat, -1, keepdims=True) * rhat - m) / d**3
+
+
+_dipole_field_jit = jax.jit(_dipole_field)
+
+
+def dipole_field(magnet_position, magnet_moment, sensor_positions) -> np.ndarray:
+    """Field [T] of a point dipole at the sensors, (..., n, 3).
+
+    Args:
+        magnet_position: (..., 3) [m].
+        magnet_moment: (..., 3) moment vector [A m^2].
+        sensor_positions: (n, 3) [m]; none may coincide with the magnet.
+    """
+    p = as_float_array(magnet_position, "magnet_position", trailing=(3,))
+    m = as_float_array(magnet_moment, "magnet_moment", trailing=(3,))
+    s = as_float_array(sensor_positions, "sensor_positions", trailing=(3,), ndim=2)
+    if np.any(np.linalg.norm(s - p[..., None, :], axis=-1) == 0):
+        raise ValueError("sensor_positions must not coincide with magnet_position")
+    p, m = np.broadcast_arrays(p, m)
+    return np.asarray(_dipole_field_jit(p, m, s))
+
+
+def ring_magnet_moment(
+    outer_diameter=12.7e-3, inner_diameter=6.4e-3, height=9.5e-3, remanence=1.45
+) -> float:
+    """|m| = Br V / mu0 of an axially magnetised ring [A m^2] (default: the N52 ring, ~1.04)."""
+    od = as_scalar(outer_diameter, "outer_diameter", positive=True)
+    idia = as_scalar(inner_diameter, "inner_diameter", nonnegative=True)
+    h = as_scalar(height, "height", positive=True)
+    br = as_scalar(remanence, "remanence", positive=True)
+    if idia >= od:
+        raise ValueError("inner_diameter must be smaller than outer_diameter")
+    volume = np.pi / 4.0 * (od**2 - idia**2) * h
+    return br * volume / MU0
+
+
+def sensor_array(shape=(4, 2), spacing=(0.1, 0.1), standoff=0.08, start=0.05) -> np.ndarray:
+    """A grid of sensors in the plane y = -standoff, below a workspace that grows along +z.
+
+    Rows run along the growth direction z (from ``start``), columns across x (centred).
+    Default: 4 x 2 sensors 0.1 m apart, z = 0.05 ... 0.35 m, x = -0.05, 0.05 m, y = -0.08 m,
+    covering a body of up to ~0.4 m (the published robot deploys 0.31-0.42 m).
+
+    Returns:
+        (rows * cols, 3) sensor positions [m].
+    """
+    rows, cols = (as_int(v, "shape", minimum=1) for v in shape)
+    dz, dx = (as_scalar(v, "spacing", positive=True) for v in spacing)
+    standoff = as_scalar(standoff, "standoff")
+    start = as_scalar(start, "start")
+    z = start + dz * np.arange(rows)
+    x = dx * (np.arange(cols) - (cols - 1) / 2.0)
+    Z, X = np.meshgrid(z, x, indexing="ij")
+    return np.stack([X.ravel(), np.full(X.size, -standoff), Z.ravel()], axis=1)
+
+
+def simulate_readings(
+    position,
+    direction,
+    moment_magnitude,
+    sensor_positions,
+    noise=30e-9,
+    background=None,
+    rng=None,
+) -> np.ndarray:
+    """Sensor readings (n, 3) [T]: dipole field + background + Gaussian noise per axis."""
+    u = as_float_array(direction, "direction", trailing=(3,))
+    if np.any(np.linalg.norm(u, axis=-1) == 0):
+        raise ValueError("direction must be non-zero")
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    mag = as_scalar(moment_magnitude, "moment_magnitude", positive=True)
+    B = dipole_field(position, mag * u, sensor_positions)
+    if background is not None:
+        B = B + as_float_array(background, "background", trailing=(3,))
+    sigma = as_scalar(noise, "noise", nonnegative=True)
+    if sigma > 0:
+        B = B + np.random.default_rng(rng).normal(scale=sigma, size=B.shape)
+    return B
+
+
+@dataclass(frozen=True)
+class MagnetPose:
+    """A localizer solution.
+
+    Attributes:
+        position: (3,) [m]; direction: (3,) unit magnet axis (the tip tangent);
+        background: (3,) estimated uniform field [T] (zeros when not estimated);
+        residual: RMS of the field residual [T]; covariance: (5, 5) covariance of
+        (position [m], two small rotations of the axis [rad]) from the Gauss-Newton
+        approximation with the residual variance;
+        converged: whether least squares reported success; n_evaluations.
+    """
+
+    position: np.ndarray
+    direction: np.ndarray
+    background: np.ndarray
+    residual: float
+    covariance: np.ndarray
+    converged: bool
+    n_evaluations: int
+
+
+def _axis(ab, frame):
+    """Unit axis u = normalise(u0 + a e1 + b e2) in the tangent plane of a reference axis u0.
+
+    Re-centring the chart on the guess at every solve keeps it regular for every direction
+    (spherical angles are singular at the poles, e.g. along the growth axis).
+    """
+    v = frame[0] + ab[..., 0:1] * frame[1] + ab[..., 1:2] * frame[2]
+    return v / jnp.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _frame(u0) -> np.ndarray:
+    """Rows u0, e1, e2: an orthonormal frame with the unit axis u0 first."""
+    u0 = np.asarray(u0, dtype=float)
+    u0 = u0 / np.linalg.norm(u0)
+    helper = np.eye(3)[int(np.argmin(np.abs(u0)))]
+    e1 = np.cross(u0, helper)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([u0, e1, np.cross(u0, e1)])
+
+
+class MagnetLocalizer:
+    """5-DoF dipole localization by Levenberg-Marquardt.
+
+    Args:
+        sensor_positions: (n, 3) sensor positions [m], n >= 2 (>= 3 with a background field).
+        moment_magnitude: |m| of the magnet [A m^2], e.g. :func:`ring_magnet_moment`.
+        estimate_background: also fit a uniform background field (3 more unknowns).
+        workspace: ((xmin, ymin, zmin), (xmax, ymax, zmax)) [m] searched when no initial guess
+            is given; default: the box above the default sensor array.
+    """
+
+    def __init__(
+        self,
+        sensor_positions,
+        moment_magnitude,
+        estimate_background: bool = False,
+        workspace=((-0.1, -0.04, 0.0), (0.1, 0.1, 0.4)),
+    ):
+        self.sensor_positions = as_float_array(
+            sensor_positions, "sensor_positions", trailing=(3,), ndim=2
+        )
+        n = self.sensor_positions.shape[0]
+        if 3 * n < (8 if estimate_background else 5):
+            raise ValueError("sensor_positions: too few sensors for the unknowns")
+        self.moment_magnitude = as_scalar(moment_magnitude, "moment_magnitude", positive=True)
+        self.estimate_background = bool(estimate_background)
+        ws = as_float_array(workspace, "workspace")
+        if ws.shape != (2, 3) or np.any(ws[1] <= ws[0]):
+            raise ValueError("workspace must be ((xmin, ymin, zmin), (xmax, ymax, zmax))")
+        self.workspace = ws
+        s = jnp.asarray(self.sensor_positions)
+        mag = self.moment_magnitude
+
+        def model(params, frame):
+            B = _dipole_field(params[:3], mag * _axis(params[3:5], frame), s)
+            if self.estimate_background:
+                B = B + params[5:8]
+            return B.ravel()
+
+        self._model = jax.jit(model)
+        self._jac = jax.jit(jax.jacfwd(model))
+        self._batch_field = jax.jit(jax.vmap(lambda p, u: _dipole_field(p, mag * u, s).ravel()))
+
+    def _grid_guess(self, readings) -> np.ndarray:
+        lo, hi = self.workspace
+        axes = [np.linspace(lo[i], hi[i], 7) for i in range(3)]
+        P = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        # directions: a Fibonacci sphere of 26 axes
+        k = np.arange(26) + 0.5
+        polar, azim = np.arccos(1 - 2 * k / 26), np.pi * (1 + 5**0.5) * k
+        U = np.stack([np.sin(polar) * np.cos(azim), np.sin(polar) * np.sin(azim), np.cos(polar)], 1)
+        PP = np.repeat(P, len(U), axis=0)
+        UU = np.tile(U, (len(P), 1))
+        # keep candidates away from the sensors themselves
+        d = np.linalg.norm(PP[:, None, :] - self.sensor_positions[None], axis=-1).min(axis=1)
+        keep = d > 1e-3
+        pred = np.asarray(self._batch_field(PP[keep], UU[keep]))
+        y = readings.ravel()
+        if self.estimate_background:
+            # the best uniform offset for each candidate is the mean residual per axis
+            diff = (y - pred).reshape(len(pred), -1, 3)
+            diff = diff - diff.mean(axis=1, keepdims=True)
+            cost = np.sum(diff**2, axis=(1, 2))
+        else:
+            cost = np.sum((y - pred) ** 2, axis=1)
+        best = int(np.argmin(cost))
+        background = (y - pred[best]).reshape(-1, 3).mean(axis=0)
+        return PP[keep][best], UU[keep][best], background
+
+    def solve(self, readings, initial_guess: MagnetPose | None = None) -> MagnetPose:
+        """Fit the pose to readings (n, 3) [T].
+
+        Args:
+            readings: one 3-axis reading per sensor.
+            initial_guess: the last :class:`MagnetPose` (warm start); None for a grid search.
+        """
+        B = as_float_array(readings, "readings", trailing=(3,), ndim=2)
+        if B.shape != self.sensor_positions.shape:
+            raise ValueError(
+                f"readings must have shape {self.sensor_positions.shape}, got {B.shape}"
+            )
+        if initial_guess is None:
+            p0, u0, b0 = self._grid_guess(B)
+        else:
+            if not isinstance(initial_guess, MagnetPose):
+                raise TypeError("initial_guess must be a MagnetPose (or None)")
+            p0, u0, b0 = initial_guess.position, initial_guess.direction, initial_guess.background
+        frame = _frame(u0)
+        x0 = np.concatenate([p0, np.zeros(2)] + ([b0] if self.estimate_background else []))
+        # fields of 1e-5 T: scale residuals to uT so the solver's tolerances mean something
+        scale = 1e6
+        y = B.ravel()
+
+        def fun(x):
+            return (np.asarray(self._model(x, frame)) - y) * scale
+
+        def jac(x):
+            return np.asarray(self._jac(x, frame)) * scale
+
+        sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        x = sol.x
+        r = sol.fun / scale
+        dof = max(r.size - x.size, 1)
+        s2 = float(r @ r) / dof
+        J = sol.jac / scale
+        try:
+            cov = s2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            cov = np.full((x.size, x.size), np.inf)
+        background = x[5:8] if self.estimate_background else np.zeros(3)
+        return MagnetPose(
+            position=x[:3].copy(),
+            direction=np.asarray(_axis(x[3:5], frame)),
+            background=np.array(background),
+            residual=float(np.sqrt(np.mean(r**2))),
+            covariance=cov[:5, :5],
+            converged=bool(sol.success),
+            n_evaluations=int(sol.nfev),
+        )
