@@ -92,4 +92,9 @@ def run_all(pattern: str | None = None, quick: bool = False) -> list[BenchResult
 
 
 def _load() -> None:
-    from continuumkit.bench import concentric_tube, constant_curvature, localization  # noqa: F401
+    from continuumkit.bench import (  # noqa: F401
+        concentric_tube,
+        constant_curvature,
+        jacobian_control,
+        localization,
+    )
