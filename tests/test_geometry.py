@@ -210,3 +210,23 @@ def test_non_numeric_input_raises_type_error():
 def test_outputs_are_numpy_float64():
     out = ck.geometry.so3_exp([0.1, 0.2, 0.3])
     assert type(out) is np.ndarray and out.dtype == np.float64
+
+
+def test_reverse_mode_gradients_are_finite_at_zero_angle():
+    import jax
+    import jax.numpy as jnp
+
+    def tip_sum(k):
+        return g._se3_exp(jnp.array([0.0, 0.0, 0.1, k[0], k[1], 0.0]))[:3, 3].sum()
+
+    grad = np.asarray(jax.grad(tip_sum)(jnp.zeros(2)))
+    assert np.all(np.isfinite(grad))
+    # p = (I + [w]/2 + ...) v at w = 0: d p / d w_y = e_y x v / 2 = +0.05 x, d p / d w_x = -0.05 y
+    np.testing.assert_allclose(grad, [-0.05, 0.05], atol=1e-15)
+    assert np.all(
+        np.isfinite(
+            np.asarray(
+                jax.grad(lambda w: g._so3_log(g._so3_exp(w)).sum())(jnp.array([1e-3, 0.0, 0.0]))
+            )
+        )
+    )

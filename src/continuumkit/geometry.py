@@ -72,7 +72,10 @@ def _vee(W: jax.Array) -> jax.Array:
 def _exp_coefficients(t2: jax.Array):
     """A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3 from t^2, exact near 0."""
     small = t2 < _SERIES_ANGLE**2
-    t = jnp.sqrt(jnp.where(small, 1.0, t2))  # safe: no sqrt'(0) in the unused branch
+    # safe values in the unused branch: no sqrt'(0) and no 1/0, so reverse-mode gradients (which
+    # flow through both sides of a where) stay finite at zero angle
+    t2_safe = jnp.where(small, 1.0, t2)
+    t = jnp.sqrt(t2_safe)
     a_series = 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42 * (1 - t2 / 72)))
     c_series = (1 - t2 / 20 * (1 - t2 / 42 * (1 - t2 / 72 * (1 - t2 / 110)))) / 6
     A = jnp.where(small, a_series, jnp.sin(t) / t)
@@ -80,7 +83,7 @@ def _exp_coefficients(t2: jax.Array):
     half = 0.5 * t
     sinc_half = jnp.where(small, 1 - t2 / 24 * (1 - t2 / 80 * (1 - t2 / 168)), jnp.sin(half) / half)
     B = 0.5 * sinc_half**2
-    C = jnp.where(small, c_series, (t - jnp.sin(t)) / (t * t2))
+    C = jnp.where(small, c_series, (t - jnp.sin(t)) / (t * t2_safe))
     return A, B, C
 
 
