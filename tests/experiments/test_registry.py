@@ -98,3 +98,14 @@ def test_quick_ctr_shapes_run():
     assert result.metrics["tip_change_when_steps_double_max_m"] < 1e-6
     assert result.figures["centerlines"].startswith(b"\x89PNG")
     assert len(result.tables["configurations"]) == 4
+
+
+def test_quick_growing_spiral_run():
+    result = ck.experiments.run("growing-spiral", quick=True)
+    m = result.metrics
+    assert all(math.isfinite(v) for v in m.values())
+    # the corrections must beat the uncorrected initial Jacobian on the same path
+    assert m["corrected_total_error_mean_mm"] < m["uncorrected_total_error_mean_mm"]
+    assert 0.0 < m["final_sigma"] < 1.0  # the gain grows as the body lengthens
+    assert {"spiral", "sigma_vs_length"} <= set(result.figures)
+    assert len(result.tables["errors"]) == 3

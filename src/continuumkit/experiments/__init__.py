@@ -3,7 +3,11 @@
 Each module registers its experiments on import; the list below is the registry's contents.
 """
 
-from continuumkit.experiments import cc_fixture, ctr_shapes  # noqa: F401  (registers them)
+from continuumkit.experiments import (  # noqa: F401  (registers them)
+    cc_fixture,
+    ctr_shapes,
+    growing_control,
+)
 from continuumkit.experiments.registry import Experiment, Progress, describe, names, run, select
 from continuumkit.experiments.result import DEFAULT_TOLERANCE, ComparisonRow, Result, figure_png
 

@@ -131,6 +131,7 @@ class GrowingWorld:
         self._last = None
         self._energy_jit = jax.jit(jax.value_and_grad(self._energy))
         self._points_jit = jax.jit(self._points)
+        self._frames_jit = jax.jit(self._frames)
 
     # -- body shape ------------------------------------------------------------------------
 
@@ -211,7 +212,7 @@ class GrowingWorld:
         """The true tip pose (4, 4) at equilibrium with the walls."""
         kappa, _ = self.shape(pressures, length)
         h = float(self.robot._length(length))
-        return np.asarray(self._frames(jnp.asarray(kappa), h)[-1])
+        return np.asarray(self._frames_jit(jnp.asarray(kappa), h)[-1])
 
     def max_penetration(self, pressures, length) -> float:
         """Deepest wall penetration of the equilibrium body [m] (0 in free space)."""
