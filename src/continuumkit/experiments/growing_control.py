@@ -49,7 +49,6 @@ def _limit(dq):
 def _run_path(world, estimator_kind, targets, q0):
     robot = world.robot
     q = q0.copy()
-    T = world.tip_pose(q[:3], q[3])
 
     def tip(u):
         return world.tip_pose(robot.clip_pressures(u[:3]), np.clip(u[3], 1e-3, robot.max_length))[
@@ -57,7 +56,7 @@ def _run_path(world, estimator_kind, targets, q0):
         ]
 
     J0 = finite_difference_jacobian(tip, q, [500.0, 500.0, 500.0, 2e-3])
-    T = world.tip_pose(q[:3], q[3])  # the increments moved the world; measure again
+    T = world.tip_pose(q[:3], q[3])  # after the increments, which moved the world
     if estimator_kind == "corrected":
         est = OnlineJacobian(J0, orientation="tangent")
     elif estimator_kind == "broyden":

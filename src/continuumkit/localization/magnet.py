@@ -15,6 +15,7 @@ with the pose.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import jax
 import jax.numpy as jnp
@@ -207,7 +208,9 @@ class MagnetLocalizer:
         self._jac = jax.jit(jax.jacfwd(model))
         self._batch_field = jax.jit(jax.vmap(lambda p, u: _dipole_field(p, mag * u, s).ravel()))
 
-    def _grid_guess(self, readings) -> np.ndarray:
+    @cached_property
+    def _candidates(self):
+        """Grid-search candidates (positions, axes) and their fields: geometry only, so once."""
         lo, hi = self.workspace
         axes = [np.linspace(lo[i], hi[i], 7) for i in range(3)]
         P = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
@@ -220,7 +223,12 @@ class MagnetLocalizer:
         # keep candidates away from the sensors themselves
         d = np.linalg.norm(PP[:, None, :] - self.sensor_positions[None], axis=-1).min(axis=1)
         keep = d > 1e-3
-        pred = np.asarray(self._batch_field(PP[keep], UU[keep]))
+        PP, UU = PP[keep], UU[keep]
+        return PP, UU, np.asarray(self._batch_field(PP, UU))
+
+    def _grid_guess(self, readings):
+        """(position, axis, background) of the best grid candidate for the readings."""
+        PP, UU, pred = self._candidates
         y = readings.ravel()
         if self.estimate_background:
             # the best uniform offset for each candidate is the mean residual per axis
@@ -231,7 +239,7 @@ class MagnetLocalizer:
             cost = np.sum((y - pred) ** 2, axis=1)
         best = int(np.argmin(cost))
         background = (y - pred[best]).reshape(-1, 3).mean(axis=0)
-        return PP[keep][best], UU[keep][best], background
+        return PP[best], UU[best], background
 
     def solve(self, readings, initial_guess: MagnetPose | None = None) -> MagnetPose:
         """Fit the pose to readings (n, 3) [T].

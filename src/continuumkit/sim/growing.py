@@ -129,6 +129,7 @@ class GrowingWorld:
             self._rot = jnp.array([w.rotation() for w in self.walls])
         self._radius = self.robot.body_diameter / 2.0
         self._last = None
+        self._solved = None  # (inputs, curvatures, points) of the last solve
         self._energy_jit = jax.jit(jax.value_and_grad(self._energy))
         self._points_jit = jax.jit(self._points)
         self._frames_jit = jax.jit(self._frames)
@@ -195,6 +196,9 @@ class GrowingWorld:
         """
         p = self.robot._pressures(pressures)
         h = float(self.robot._length(length))
+        key = (tuple(p.ravel()), h)
+        if self._solved is not None and self._solved[0] == key:
+            return self._solved[1], self._solved[2]  # same inputs: the equilibrium is known
         kappa_act = self.robot.curvature(p)
         if not self.walls:
             kappa = np.tile(kappa_act, (self.n_segments, 1))
@@ -206,7 +210,9 @@ class GrowingWorld:
                 x = self._minimise(x, f * kappa_act, h)
             kappa = x.reshape(self.n_segments, 2)
         self._last = kappa.ravel().copy()
-        return kappa, np.asarray(self._points_jit(jnp.asarray(kappa), h))
+        points = np.asarray(self._points_jit(jnp.asarray(kappa), h))
+        self._solved = (key, kappa, points)
+        return kappa, points
 
     def tip_pose(self, pressures, length) -> np.ndarray:
         """The true tip pose (4, 4) at equilibrium with the walls."""
@@ -224,3 +230,4 @@ class GrowingWorld:
     def reset(self) -> None:
         """Forget the warm start."""
         self._last = None
+        self._solved = None
