@@ -8,8 +8,23 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from continuumkit import control, experiments, geometry, kinematics, localization  # noqa: E402
+from continuumkit import (  # noqa: E402
+    control,
+    experiments,
+    geometry,
+    kinematics,
+    learning,
+    localization,
+)
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "control", "experiments", "geometry", "kinematics", "localization"]
+__all__ = [
+    "__version__",
+    "control",
+    "experiments",
+    "geometry",
+    "kinematics",
+    "learning",
+    "localization",
+]

@@ -1,0 +1,37 @@
+"""Online learning: sparse GP experts, DP-means partitioning, product-of-experts fusion
+(chapter 3).
+"""
+
+from continuumkit.learning.aggregation import AGGREGATIONS, aggregate
+from continuumkit.learning.dpmeans import DPMeans, suggest_lambda
+from continuumkit.learning.kernels import SquaredExponential
+from continuumkit.learning.ogpoe import OGPoE
+from continuumkit.learning.online import OnlineLearner
+from continuumkit.learning.sparse_gp import (
+    OSGPR,
+    SGPR,
+    CholeskyError,
+    GPState,
+    fit_sgpr,
+    osgpr_update,
+    predict_state,
+    prior_state,
+)
+
+__all__ = [
+    "AGGREGATIONS",
+    "OSGPR",
+    "SGPR",
+    "CholeskyError",
+    "DPMeans",
+    "GPState",
+    "OGPoE",
+    "OnlineLearner",
+    "SquaredExponential",
+    "aggregate",
+    "fit_sgpr",
+    "osgpr_update",
+    "predict_state",
+    "prior_state",
+    "suggest_lambda",
+]

@@ -1,0 +1,104 @@
+"""Fusing the predictions of local GP experts (chapter 3, Eqs. 3.8-3.10).
+
+Every rule takes the experts' latent means mu_i (K, n, p) and variances v_i (K, n) at the test
+inputs, with each expert's prior variance v_i** (K,) (the kernel's signal variance), and returns a
+fused mean (n, p) and variance (n,). Prior mean is 0 (outputs are standardised residuals).
+
+* ``gpoe`` (generalized product of experts, Cao & Fleet 2014): beta_i = 0.5 (log v_i** -
+  log v_i), the entropy reduction of expert i, clipped at 0 and normalised to sum to 1; fused
+  precision sum_i beta_i / v_i, mean v sum_i beta_i mu_i / v_i. Where every beta_i vanishes (far
+  from all data) the prediction is the prior.
+* ``poe``: product of experts, beta_i = 1.
+* ``bcm``: Bayesian committee machine, precision sum_i 1/v_i + (1 - K) / v**.
+* ``rbcm``: robust BCM, precision sum_i beta_i / v_i + (1 - sum_i beta_i) / v**, beta unnormalised.
+* ``nle``: nearest local expert, the expert whose cluster mean is closest.
+* ``moe``: heuristic mixture of experts, weights w_i proportional to exp(-d_i^2 / (2 lambda^2))
+  of the distance d_i to cluster i's mean, normalised; mixture mean and variance.
+
+For ``bcm``/``rbcm`` the prior term can drive the precision below the prior precision (the
+correction overshoots with many uninformed experts); the precision is floored at the prior's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["AGGREGATIONS", "aggregate"]
+
+AGGREGATIONS = ("gpoe", "poe", "bcm", "rbcm", "nle", "moe")
+
+
+def _entropy_weights(var, prior_var):
+    return np.maximum(0.5 * (np.log(prior_var)[:, None] - np.log(var)), 0.0)
+
+
+def aggregate(method, means, variances, prior_variances, distances=None, cluster_size=None):
+    """Fuse expert predictions; see the module docstring for the rules.
+
+    Args:
+        method: one of :data:`AGGREGATIONS`.
+        means: (K, n, p) expert means.
+        variances: (K, n) expert latent variances (> 0).
+        prior_variances: (K,) each expert's prior variance.
+        distances: (K, n) distances of the test inputs to the cluster means (``nle``, ``moe``).
+        cluster_size: lambda for ``moe``.
+
+    Returns:
+        (mean (n, p), variance (n,)) and the weights (K, n) used (for ``gpoe``, ``nle``, ``moe``;
+        ones for ``poe``/``bcm``; the unnormalised betas for ``rbcm``).
+    """
+    if method not in AGGREGATIONS:
+        raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {method!r}")
+    means = np.asarray(means, dtype=float)
+    var = np.maximum(np.asarray(variances, dtype=float), 1e-300)
+    prior = np.asarray(prior_variances, dtype=float)
+    K = means.shape[0]
+    prior_mean_var = float(np.mean(prior))  # the fallback prior when experts disagree on sf^2
+    if method in ("nle", "moe") and distances is None:
+        raise ValueError(f"aggregation {method!r} needs the distances to the cluster means")
+
+    if method == "nle":
+        nearest = np.argmin(distances, axis=0)
+        w = np.zeros_like(var)
+        w[nearest, np.arange(var.shape[1])] = 1.0
+        cols = np.arange(var.shape[1])
+        return means[nearest, cols], var[nearest, cols], w
+
+    if method == "moe":
+        if cluster_size is None:
+            raise ValueError("aggregation 'moe' needs cluster_size")
+        d2 = np.asarray(distances, dtype=float) ** 2 / (2.0 * float(cluster_size) ** 2)
+        logw = -d2 - np.max(-d2, axis=0, keepdims=True)  # stable normalisation
+        w = np.exp(logw)
+        w /= w.sum(axis=0, keepdims=True)
+        mean = np.einsum("kn,knp->np", w, means)
+        second = np.einsum("kn,knp->np", w, means**2 + var[:, :, None])
+        return mean, np.maximum(np.mean(second - mean**2, axis=1), 0.0), w
+
+    if method == "gpoe":
+        beta = _entropy_weights(var, prior)
+        total = beta.sum(axis=0, keepdims=True)
+        informed = total[0] > 0
+        beta = np.where(informed[None, :], beta / np.where(total > 0, total, 1.0), 0.0)
+        prec = np.sum(beta / var, axis=0)
+        safe = np.where(informed, prec, 1.0)
+        fused_var = np.where(informed, 1.0 / safe, prior_mean_var)
+        mean = (
+            np.einsum("kn,knp->np", beta / var, means)
+            * np.where(informed, 1.0 / safe, 0.0)[:, None]
+        )
+        return mean, fused_var, beta
+
+    if method == "poe":
+        w = np.ones_like(var)
+        prec = np.sum(1.0 / var, axis=0)
+    elif method == "bcm":
+        w = np.ones_like(var)
+        prec = np.sum(1.0 / var, axis=0) + (1.0 - K) / prior_mean_var
+    else:  # rbcm
+        w = _entropy_weights(var, prior)
+        prec = np.sum(w / var, axis=0) + (1.0 - w.sum(axis=0)) / prior_mean_var
+    prec = np.maximum(prec, 1.0 / prior_mean_var) if method in ("bcm", "rbcm") else prec
+    fused_var = 1.0 / prec
+    mean = np.einsum("kn,knp->np", w / var, means) * fused_var[:, None]
+    return mean, fused_var, w

@@ -1,0 +1,483 @@
+"""OGPoE: online generalized product of experts (chapter 3, RA-L 2022).
+
+A stream of batches is partitioned by streaming DP-means (Eq. 3.7); each cluster owns a sparse GP
+expert updated with the online variational free energy of Bui et al. (2017) on the samples the
+batch gave it; predictions of all experts are fused by the generalized product of experts (Cao &
+Fleet 2014) or another rule of :mod:`continuumkit.learning.aggregation`.
+
+Per batch:
+1. the first batch opens one cluster and fits one SGPR expert (Titsias bound) on all of it;
+2. later batches are assigned by DP-means; a new cluster's expert starts from the posterior and
+   hyperparameters of the expert whose cluster mean is nearest, then every cluster that received
+   samples updates its expert with them (online bound; Z_b initialised from a mix of the old
+   inducing inputs and the new samples; lengthscales bounded by ``lengthscale_bound * lambda``).
+
+Inputs and outputs are standardised once (``standardize``), from the first batch given to
+:meth:`OGPoE.partial_fit` or from all data given to :meth:`OGPoE.fit`, and never re-estimated.
+With a ``mean_function`` (for example a mechanics model of the robot) the experts learn the
+residual y - m(x) and m is added back at prediction ("hybrid" model).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.learning.aggregation import AGGREGATIONS, aggregate
+from continuumkit.learning.dpmeans import DISTANCES, DPMeans
+from continuumkit.learning.kernels import SquaredExponential
+from continuumkit.learning.sparse_gp import (
+    GPState,
+    _predict_many,
+    fit_sgpr,
+    mix_inducing_inputs,
+    osgpr_update,
+)
+
+__all__ = ["FORMAT_VERSION", "OGPoE"]
+
+FORMAT_VERSION = 1
+_STANDARDIZE = (True, False, "inputs", "outputs")
+_STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
+
+
+class OGPoE:
+    """Online generalized product of sparse GP experts.
+
+    Args:
+        num_inducing: M, inducing inputs per expert.
+        cluster_size: DP-means lambda, in (standardised) input units.
+        aggregation: default fusion rule, one of ``gpoe, poe, bcm, rbcm, nle, moe``.
+        lengthscale_bound: lengthscales are bounded by ``lengthscale_bound * cluster_size``
+            (the source's l_i <= 2 lambda); None for no bound.
+        mean_function: optional callable X (n, D) -> (n,) or (n, p) prior mean in output units;
+            the experts then learn the residual.
+        standardize: True (inputs and outputs), ``"inputs"``, ``"outputs"`` or False.
+        max_experts: cap on the number of experts (further samples join the nearest cluster).
+        distance: DP-means convention, ``"euclidean"`` (|x - mu| > lambda opens a cluster) or
+            ``"squared"`` (|x - mu|^2 > lambda, Kulis & Jordan).
+        max_iter: L-BFGS-B iterations per expert update.
+        min_noise_variance: lower bound of the noise variance (standardised output units).
+        min_signal_variance: lower bound of each expert's signal variance sf^2 (standardised
+            output units). A batch that is mostly noise (a flat stretch of the target) would
+            otherwise drive sf^2 towards 0, where its log-space gradient vanishes and the expert,
+            and every expert that inherits from it, stops learning.
+        seed: seeds the inducing-input initialisation.
+
+    Example:
+        >>> import numpy as np
+        >>> x = np.linspace(-4, 4, 200)[:, None]
+        >>> model = OGPoE(num_inducing=10, cluster_size=1.0, standardize=False)
+        >>> model = model.fit(x, np.sinc(x[:, 0]), batch_size=20)
+        >>> bool(np.abs(model.predict([[1.5]])[0] - np.sinc(1.5)) < 0.05)
+        True
+    """
+
+    def __init__(
+        self,
+        num_inducing: int = 50,
+        cluster_size: float = 3.5,
+        aggregation: str = "gpoe",
+        lengthscale_bound: float | None = 2.0,
+        mean_function=None,
+        standardize: bool | str = True,
+        max_experts: int | None = None,
+        distance: str = "euclidean",
+        max_iter: int = 100,
+        min_noise_variance: float = 1e-6,
+        min_signal_variance: float = 1e-2,
+        seed: int = 0,
+    ):
+        self.num_inducing = num_inducing
+        self.cluster_size = cluster_size
+        self.aggregation = aggregation
+        self.lengthscale_bound = lengthscale_bound
+        self.mean_function = mean_function
+        self.standardize = standardize
+        self.max_experts = max_experts
+        self.distance = distance
+        self.max_iter = max_iter
+        self.min_noise_variance = min_noise_variance
+        self.min_signal_variance = min_signal_variance
+        self.seed = seed
+
+    # ------------------------------------------------------------ parameters
+
+    def _check_params(self):
+        as_int(self.num_inducing, "num_inducing", minimum=1)
+        as_scalar(self.cluster_size, "cluster_size", positive=True)
+        if self.aggregation not in AGGREGATIONS:
+            raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {self.aggregation!r}")
+        if self.lengthscale_bound is not None:
+            as_scalar(self.lengthscale_bound, "lengthscale_bound", positive=True)
+        if self.mean_function is not None and not callable(self.mean_function):
+            raise TypeError("mean_function must be callable or None")
+        if not any(self.standardize is s or self.standardize == s for s in _STANDARDIZE):
+            raise ValueError(f"standardize must be one of {_STANDARDIZE}, got {self.standardize!r}")
+        if self.max_experts is not None:
+            as_int(self.max_experts, "max_experts", minimum=1)
+        if self.distance not in DISTANCES:
+            raise ValueError(f"distance must be one of {DISTANCES}, got {self.distance!r}")
+        as_int(self.max_iter, "max_iter", minimum=0)
+        as_scalar(self.min_noise_variance, "min_noise_variance", positive=True)
+        as_scalar(self.min_signal_variance, "min_signal_variance", positive=True)
+
+    @property
+    def _lengthscale_max(self):
+        if self.lengthscale_bound is None:
+            return None
+        return float(self.lengthscale_bound) * float(self.cluster_size)
+
+    # ------------------------------------------------------------ data handling
+
+    def _check_xy(self, X, y):
+        X = as_float_array(X, "X", ndim=2)
+        Y = as_float_array(y, "y")
+        if Y.ndim == 1:
+            Y = Y[:, None]
+        if Y.ndim != 2:
+            raise ValueError(f"y must have shape (N,) or (N, p), got {Y.shape}")
+        if X.shape[0] != Y.shape[0]:
+            raise ValueError(
+                f"X and y must have the same number of rows, got {X.shape[0]} and {Y.shape[0]}"
+            )
+        if X.shape[0] == 0:
+            raise ValueError("X must contain at least one sample")
+        if self.is_fitted:
+            if X.shape[1] != self.n_features_in_:
+                raise ValueError(f"X must have {self.n_features_in_} columns, got {X.shape[1]}")
+            if Y.shape[1] != self.n_outputs_:
+                raise ValueError(
+                    f"y must have {self.n_outputs_} output column(s), got {Y.shape[1]}"
+                )
+        return X, Y
+
+    def _prior_mean(self, X, p):
+        if self.mean_function is None:
+            return np.zeros((X.shape[0], p))
+        m = np.asarray(self.mean_function(X), dtype=float)
+        if m.ndim == 1:
+            m = m[:, None]
+        if m.shape != (X.shape[0], p):
+            raise ValueError(f"mean_function returned shape {m.shape}, expected {(X.shape[0], p)}")
+        if not np.all(np.isfinite(m)):
+            raise ValueError("mean_function returned non-finite values")
+        return m
+
+    def _set_scaling(self, X, R):
+        s = self.standardize
+        inputs = s is True or s == "inputs"
+        outputs = s is True or s == "outputs"
+
+        def scale(a):
+            sd = a.std(axis=0)
+            return np.where(sd > 0, sd, 1.0)
+
+        self.x_mean_ = X.mean(axis=0) if inputs else np.zeros(X.shape[1])
+        self.x_scale_ = scale(X) if inputs and X.shape[0] > 1 else np.ones(X.shape[1])
+        self.y_mean_ = R.mean(axis=0) if outputs else np.zeros(R.shape[1])
+        self.y_scale_ = scale(R) if outputs and R.shape[0] > 1 else np.ones(R.shape[1])
+
+    @property
+    def is_fitted(self) -> bool:
+        return hasattr(self, "experts_") and len(self.experts_) > 0
+
+    @property
+    def n_experts(self) -> int:
+        return len(self.experts_) if self.is_fitted else 0
+
+    @property
+    def cluster_centers_(self) -> np.ndarray:
+        """Cluster means in input units, (K, D)."""
+        return self._dp.cluster_centers_ * self.x_scale_ + self.x_mean_
+
+    # ------------------------------------------------------------ training
+
+    def fit(self, X, y, batch_size: int = 100, progress=None):
+        """Stream (X, y) in order in batches of ``batch_size``; standardisation from all of it.
+
+        ``progress(done, total)`` is called after each batch when given.
+        """
+        self._check_params()
+        batch_size = as_int(batch_size, "batch_size", minimum=1)
+        self._reset()
+        X, Y = self._check_xy(X, y)
+        self._squeeze = np.ndim(y) == 1
+        self._set_scaling(X, Y - self._prior_mean(X, Y.shape[1]))
+        n_batches = -(-X.shape[0] // batch_size)
+        for b in range(n_batches):
+            sl = slice(b * batch_size, (b + 1) * batch_size)
+            self.partial_fit(X[sl], Y[sl] if not self._squeeze else Y[sl, 0])
+            if progress is not None:
+                progress(b + 1, n_batches)
+        return self
+
+    def _reset(self):
+        for attr in ("experts_", "_dp", "x_mean_", "_stack", "history_"):
+            if hasattr(self, attr):
+                delattr(self, attr)
+
+    def partial_fit(self, X, y):
+        """Process one batch: assign it with DP-means and update the experts it touches."""
+        t0 = time.perf_counter()
+        if not self.is_fitted:
+            self._check_params()
+            X, Y = self._check_xy(X, y)
+            self._squeeze = getattr(self, "_squeeze", np.ndim(y) == 1)
+            R = Y - self._prior_mean(X, Y.shape[1])
+            if not hasattr(self, "x_mean_"):
+                self._set_scaling(X, R)
+            self.n_features_in_, self.n_outputs_ = X.shape[1], Y.shape[1]
+            self._rng = np.random.default_rng(self.seed)
+            self._dp = DPMeans(self.cluster_size, self.distance, self.max_experts)
+            Xs, Rs = self._scale(X, R)
+            self._dp.add_cluster(Xs)
+            self.experts_ = [self._initial_expert(Xs, Rs)]
+            self.history_ = {"n_experts": [1], "update_s": [], "n_seen": [X.shape[0]]}
+            self.n_batches_ = 1
+        else:
+            X, Y = self._check_xy(X, y)
+            Xs, Rs = self._scale(X, Y - self._prior_mean(X, Y.shape[1]))
+            n_before = self._dp.n_clusters
+            centers_before = self._dp.cluster_centers_.copy()
+            labels = self._dp.partial_fit(Xs)
+            for k in range(n_before, self._dp.n_clusters):
+                # a new expert inherits the posterior of the nearest existing one
+                d = np.linalg.norm(centers_before - self._dp.cluster_centers_[k], axis=1)
+                self.experts_.append(self.experts_[int(np.argmin(d))])
+            for k in np.unique(labels):
+                mask = labels == k
+                self.experts_[k] = self._update_expert(self.experts_[k], Xs[mask], Rs[mask])
+            self.n_batches_ += 1
+            self.history_["n_experts"].append(self.n_experts)
+            self.history_["n_seen"].append(self.history_["n_seen"][-1] + X.shape[0])
+        self.history_["update_s"].append(time.perf_counter() - t0)
+        self._stack = None
+        return self
+
+    def _scale(self, X, R):
+        return (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_
+
+    def _initial_expert(self, Xs, Rs) -> GPState:
+        M, (n, D) = int(self.num_inducing), Xs.shape
+        if n >= M:
+            Z = Xs[self._rng.choice(n, M, replace=False)]
+        else:  # fewer samples than inducing inputs: repeats with a small spread
+            spread = 1e-2 * (Xs.std(axis=0) + 1e-3)
+            Z = Xs[self._rng.choice(n, M, replace=True)] + spread * self._rng.standard_normal(
+                (M, D)
+            )
+        ell = np.full(D, float(self.cluster_size))
+        if self._lengthscale_max is not None:
+            ell = np.minimum(ell, 0.5 * self._lengthscale_max)
+        var = float(np.mean(Rs.var(axis=0))) if n > 1 else 1.0
+        var = var if var > 1e-12 else 1.0
+        return fit_sgpr(
+            Xs,
+            Rs,
+            Z,
+            SquaredExponential(ell, var),
+            0.1 * var,
+            lengthscale_max=self._lengthscale_max,
+            min_noise_variance=self.min_noise_variance,
+            min_signal_variance=self.min_signal_variance,
+            max_iter=self.max_iter,
+        )
+
+    def _update_expert(self, state, Xs, Rs) -> GPState:
+        Z = mix_inducing_inputs(state.inducing_inputs, Xs, self._rng)
+        return osgpr_update(
+            state,
+            Xs,
+            Rs,
+            Z,
+            lengthscale_max=self._lengthscale_max,
+            min_noise_variance=self.min_noise_variance,
+            min_signal_variance=self.min_signal_variance,
+            max_iter=self.max_iter,
+        )
+
+    # ------------------------------------------------------------ prediction
+
+    def _stacked(self):
+        if getattr(self, "_stack", None) is None:
+            self._stack = tuple(
+                np.stack([getattr(e, f) for e in self.experts_])
+                for f in ("inducing_inputs", "lengthscale", "variance", "q_mu", "q_cov", "kzz")
+            )
+        return self._stack
+
+    def predict_experts(self, X):
+        """Every expert's latent mean (K, n, p) and standard deviation (K, n), in output units
+        (the mean function included)."""
+        X, means, var = self._experts_scaled(X)
+        prior = self._prior_mean(X, self.n_outputs_)
+        means = means * self.y_scale_ + self.y_mean_ + prior[None]
+        std = np.sqrt(var) * np.sqrt(np.mean(self.y_scale_**2))
+        return means, std
+
+    def _experts_scaled(self, X):
+        if not self.is_fitted:
+            raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
+        X = as_float_array(X, "X", trailing=(self.n_features_in_,), ndim=2)
+        Xs = (X - self.x_mean_) / self.x_scale_
+        means, var = _predict_many(*self._stacked(), Xs)
+        return X, np.asarray(means), np.asarray(var)
+
+    def predict(self, X, return_std: bool = False, aggregation: str | None = None):
+        """Fused prediction at X: mean (n,) for a 1-D target or (n, p); with ``return_std`` also
+        the latent standard deviation (n,) (shared by the outputs; in the units of a 1-D target,
+        the rms output scale otherwise).
+
+        Before any data, a model with a ``mean_function`` predicts that mean function (a
+        standard deviation is not defined yet and ``return_std`` raises).
+        """
+        method = self.aggregation if aggregation is None else aggregation
+        if method not in AGGREGATIONS:
+            raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {method!r}")
+        if not self.is_fitted and self.mean_function is not None and not return_std:
+            X = as_float_array(X, "X", ndim=2)
+            m = np.asarray(self.mean_function(X), dtype=float)
+            return m[:, 0] if m.ndim == 2 and m.shape[1] == 1 else m
+        X, means, var = self._experts_scaled(X)
+        distances = None
+        if method in ("nle", "moe"):
+            distances = self._dp.distances((X - self.x_mean_) / self.x_scale_).T
+        prior_var = np.array([e.variance for e in self.experts_])
+        mean, fused_var, _ = aggregate(
+            method, means, var, prior_var, distances, float(self.cluster_size)
+        )
+        mean = mean * self.y_scale_ + self.y_mean_ + self._prior_mean(X, self.n_outputs_)
+        if self._squeeze:
+            mean = mean[:, 0]
+        if not return_std:
+            return mean
+        return mean, np.sqrt(fused_var) * np.sqrt(np.mean(self.y_scale_**2))
+
+    def snapshot(self) -> OGPoE:
+        """An independent copy for serving predictions while this one keeps training (experts
+        are immutable, so this is cheap)."""
+        other = copy.copy(self)
+        if self.is_fitted:
+            other.experts_ = list(self.experts_)
+            other._dp = copy.deepcopy(self._dp)
+            other.history_ = {k: list(v) for k, v in self.history_.items()}
+            other._rng = copy.deepcopy(self._rng)
+        return other
+
+    # ------------------------------------------------------------ persistence
+
+    def _params(self):
+        return {
+            "num_inducing": self.num_inducing,
+            "cluster_size": self.cluster_size,
+            "aggregation": self.aggregation,
+            "lengthscale_bound": self.lengthscale_bound,
+            "standardize": self.standardize,
+            "max_experts": self.max_experts,
+            "distance": self.distance,
+            "max_iter": self.max_iter,
+            "min_noise_variance": self.min_noise_variance,
+            "min_signal_variance": self.min_signal_variance,
+            "seed": self.seed,
+        }
+
+    def save(self, path) -> Path:
+        """Write the fitted model to one ``.npz`` (format version :data:`FORMAT_VERSION`).
+
+        The mean function is code, not data: it is not saved and must be given again to
+        :meth:`load`.
+        """
+        if not self.is_fitted:
+            raise RuntimeError("OGPoE is not fitted yet: nothing to save")
+        path = Path(path)
+        arrays = {
+            f"expert_{f}": np.stack([np.asarray(getattr(e, f)) for e in self.experts_])
+            for f in (*_STATE_FIELDS, "kzz", "jitter", "lower_bound", "n_seen")
+        }
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "params": self._params(),
+            "has_mean_function": self.mean_function is not None,
+            "squeeze": bool(self._squeeze),
+            "n_batches": self.n_batches_,
+            "history": self.history_,
+            "rng": self._rng.bit_generator.state,
+        }
+        with open(path, "wb") as fh:
+            np.savez(
+                fh,
+                meta=np.array(json.dumps(meta, default=_json_default)),
+                x_mean=self.x_mean_,
+                x_scale=self.x_scale_,
+                y_mean=self.y_mean_,
+                y_scale=self.y_scale_,
+                centers=self._dp.cluster_centers_,
+                counts=self._dp.counts_,
+                **arrays,
+            )
+        return path
+
+    @classmethod
+    def load(cls, path, mean_function=None) -> OGPoE:
+        """Read a model written by :meth:`save`; predictions and further training continue
+        exactly as from the saved model."""
+        with np.load(Path(path), allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if meta.get("format_version") != FORMAT_VERSION:
+                raise ValueError(
+                    f"{path}: format version {meta.get('format_version')} is not supported "
+                    f"(expected {FORMAT_VERSION})"
+                )
+            if meta["has_mean_function"] and mean_function is None:
+                raise ValueError(
+                    f"{path} was saved with a mean_function; pass the same one to load()"
+                )
+            model = cls(**meta["params"], mean_function=mean_function)
+            model.x_mean_, model.x_scale_ = data["x_mean"], data["x_scale"]
+            model.y_mean_, model.y_scale_ = data["y_mean"], data["y_scale"]
+            model._dp = DPMeans(model.cluster_size, model.distance, model.max_experts)
+            model._dp.cluster_centers_, model._dp.counts_ = data["centers"], data["counts"]
+            n = data["expert_q_mu"].shape[0]
+            model.experts_ = [
+                GPState(
+                    inducing_inputs=data["expert_inducing_inputs"][i],
+                    lengthscale=data["expert_lengthscale"][i],
+                    variance=float(data["expert_variance"][i]),
+                    noise_variance=float(data["expert_noise_variance"][i]),
+                    q_mu=data["expert_q_mu"][i],
+                    q_cov=data["expert_q_cov"][i],
+                    kzz=data["expert_kzz"][i],
+                    jitter=float(data["expert_jitter"][i]),
+                    lower_bound=float(data["expert_lower_bound"][i]),
+                    n_seen=int(data["expert_n_seen"][i]),
+                )
+                for i in range(n)
+            ]
+        model.n_features_in_ = model.experts_[0].input_dim
+        model.n_outputs_ = model.experts_[0].n_outputs
+        model._squeeze = meta["squeeze"]
+        model.n_batches_ = meta["n_batches"]
+        model.history_ = meta["history"]
+        model._rng = np.random.default_rng()
+        model._rng.bit_generator.state = meta["rng"]
+        model._stack = None
+        return model
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if hasattr(o, "__dataclass_fields__"):
+        return asdict(o)
+    raise TypeError(f"cannot serialise {type(o).__name__}")

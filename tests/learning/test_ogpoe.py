@@ -1,0 +1,137 @@
+"""OGPoE estimator: streaming, experts, hybrid mean function, persistence, background learner."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from continuumkit.learning import OGPoE, OnlineLearner
+
+
+def _sinc_stream(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    x = np.sort(rng.uniform(-4, 4, n))
+    return x[:, None], np.sinc(x) + 0.05 * rng.standard_normal(n)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    X, y = _sinc_stream()
+    model = OGPoE(num_inducing=8, cluster_size=0.5, lengthscale_bound=1.0, max_iter=60)
+    return model.fit(X, y, batch_size=25), X, y
+
+
+def test_streams_into_several_accurate_experts(fitted):
+    model = fitted[0]
+    assert model.n_experts >= 2
+    assert model.cluster_centers_.shape == (model.n_experts, 1)
+    xt = np.linspace(-4, 4, 200)[:, None]
+    for method in ("gpoe", "nle", "moe", "poe", "bcm", "rbcm"):
+        rmse = np.sqrt(np.mean((model.predict(xt, aggregation=method) - np.sinc(xt[:, 0])) ** 2))
+        assert rmse < 0.1, method
+    _, std = model.predict(xt, return_std=True)
+    assert std.shape == (200,) and np.all(std > 0)
+    means, stds = model.predict_experts(xt)
+    assert means.shape == (model.n_experts, 200, 1) and stds.shape == (model.n_experts, 200)
+
+
+def test_far_from_data_the_fused_prediction_is_the_prior(fitted):
+    model, _, _ = fitted
+    mean, std = model.predict([[60.0]], return_std=True)
+    assert mean[0] == pytest.approx(model.y_mean_[0], abs=1e-6)
+    prior_sd = np.sqrt(np.mean([e.variance for e in model.experts_])) * model.y_scale_[0]
+    assert std[0] == pytest.approx(prior_sd, rel=1e-6)
+
+
+def test_lengthscales_obey_the_bound(fitted):
+    model, _, _ = fitted
+    for e in model.experts_:
+        assert np.all(e.lengthscale <= 1.0 * 0.5 + 1e-12)
+
+
+def test_save_load_round_trip_is_exact(fitted, tmp_path):
+    model, X, y = fitted
+    path = model.save(tmp_path / "model.npz")
+    loaded = OGPoE.load(path)
+    xt = np.linspace(-5, 5, 50)[:, None]
+    assert np.array_equal(model.predict(xt), loaded.predict(xt))
+    # training continues identically (inducing-input draws come from the saved generator)
+    a, b = model.snapshot(), loaded
+    a.partial_fit(X[:20] + 0.01, y[:20])
+    b.partial_fit(X[:20] + 0.01, y[:20])
+    assert np.array_equal(a.predict(xt), b.predict(xt))
+
+
+def test_mean_function_hybrid():
+    X, y = _sinc_stream(100)
+    prior = lambda X: np.sinc(X[:, 0])  # noqa: E731  a perfect model
+    model = OGPoE(num_inducing=6, cluster_size=1.0, mean_function=prior)
+    xt = np.array([[0.3], [1.7]])
+    assert np.array_equal(model.predict(xt), prior(xt))  # before any data: the model itself
+    model.fit(X, y, batch_size=50)
+    assert np.max(np.abs(model.predict(xt) - prior(xt))) < 0.05
+
+
+def test_hybrid_model_needs_its_mean_function_to_load(tmp_path):
+    X, y = _sinc_stream(50)
+    model = OGPoE(num_inducing=5, cluster_size=1.0, mean_function=lambda X: 0 * X[:, 0])
+    path = model.fit(X, y, batch_size=50).save(tmp_path / "hybrid.npz")
+    with pytest.raises(ValueError, match="mean_function"):
+        OGPoE.load(path)
+
+
+def test_multi_output():
+    X, y = _sinc_stream(100)
+    Y = np.stack([y, -y, 2 * y], axis=1)
+    model = OGPoE(num_inducing=6, cluster_size=1.0, max_iter=30).fit(X, Y, batch_size=50)
+    assert model.predict(X[:4]).shape == (4, 3)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="aggregation"):
+        OGPoE(aggregation="mean").partial_fit([[0.0]], [0.0])
+    with pytest.raises(ValueError, match="cluster_size"):
+        OGPoE(cluster_size=0).partial_fit([[0.0]], [0.0])
+    with pytest.raises(ValueError, match="same number of rows"):
+        OGPoE().partial_fit(np.zeros((3, 1)), np.zeros(2))
+    with pytest.raises(RuntimeError, match="not fitted"):
+        OGPoE().predict([[0.0]])
+
+
+def test_online_learner_serves_predictions_while_training():
+    X, y = _sinc_stream(200)
+    model = OGPoE(num_inducing=8, cluster_size=0.5, standardize=False, max_iter=50)
+    model.partial_fit(X[:25], y[:25])
+    served = []
+    with OnlineLearner(model) as learner:
+        for i in range(25, 200, 25):
+            learner.submit(X[i : i + 25], y[i : i + 25])
+        # predictions answer at once from the last complete snapshot, while training runs
+        t0 = time.perf_counter()
+        while learner.pending and time.perf_counter() - t0 < 60:
+            served.append(learner.predict([[0.0]])[0])
+        assert learner.wait(timeout=120)
+        final = learner.predict([[0.0]])[0]
+    assert len(served) > 0 and np.all(np.isfinite(served))
+    assert learner.update_times and sum(learner.batch_sizes) == 175
+    assert abs(final - 1.0) < 0.15
+
+
+def test_online_learner_surfaces_training_errors():
+    class Broken:
+        is_fitted = False
+        mean_function = None
+
+        def partial_fit(self, X, y):
+            raise FloatingPointError("boom")
+
+        def snapshot(self):
+            return self
+
+    learner = OnlineLearner(Broken())
+    learner.submit(np.zeros((2, 1)), np.zeros(2))
+    with pytest.raises(RuntimeError, match="boom"):
+        learner.wait(timeout=10)
+    learner.close()
+    assert not any(t.name == "OnlineLearner" and t.is_alive() for t in threading.enumerate())

@@ -1,0 +1,195 @@
+"""SGPR and OSGPR against the exact GP, a dense derivation of the online bound, and each other."""
+
+import numpy as np
+import pytest
+from scipy.stats import multivariate_normal
+
+from continuumkit.learning import (
+    OSGPR,
+    SGPR,
+    CholeskyError,
+    SquaredExponential,
+    fit_sgpr,
+    osgpr_update,
+    predict_state,
+    prior_state,
+    sparse_gp,
+)
+
+
+def _data(n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-3, 3, (n, 2))
+    return X, np.sin(X[:, 0]) + 0.1 * rng.standard_normal(n), rng
+
+
+def test_kernel_formula():
+    k = SquaredExponential([0.5, 2.0], 1.7)
+    a, b = np.array([[0.1, 0.2]]), np.array([[0.4, -1.0]])
+    d = (a - b)[0] / k.lengthscale
+    assert k(a, b)[0, 0] == pytest.approx(1.7 * np.exp(-0.5 * d @ d), rel=1e-14)
+    assert np.allclose(
+        SquaredExponential.from_unconstrained(k.to_unconstrained()).lengthscale, [0.5, 2]
+    )
+    with pytest.raises(ValueError, match="lengthscale"):
+        SquaredExponential([1.0, -1.0], 1.0)
+
+
+def test_sgpr_with_all_points_equals_exact_gp():
+    X, y, rng = _data()
+    k, s2 = SquaredExponential([1.0, 1.5], 0.8), 0.05
+    state = fit_sgpr(X, y, X, k, s2, optimize=False)
+    Xs = rng.uniform(-3, 3, (15, 2))
+    K = k(X) + s2 * np.eye(len(X))
+    Ks = k(Xs, X)
+    mean = Ks @ np.linalg.solve(K, y)
+    var = 0.8 - np.sum(Ks * np.linalg.solve(K, Ks.T).T, axis=1)
+    m, v = predict_state(state, Xs)
+    assert np.max(np.abs(m[:, 0] - mean)) < 1e-6
+    assert np.max(np.abs(v - var)) < 1e-6
+    # the bound is the exact log marginal likelihood when Z = X (Eq. 3.2)
+    exact = multivariate_normal(np.zeros(len(X)), K).logpdf(y)
+    assert state.lower_bound == pytest.approx(exact, abs=1e-4)
+
+
+def _naive_online_bound(Z, k, s2, X, y, Za, ma, Sa, Kaa_old):
+    """Bui et al. (2017) collapsed bound written densely from its derivation:
+    log N([y, y_a] | 0, K_fb Kbb^-1 K_bf + diag(s2 I, D_a)) - tr(K_ff - Q_ff)/(2 s2)
+    - tr(D_a^-1 Q_a)/2 + y_a' D_a^-1 y_a / 2 + log|2 pi D_a|/2 - m_a' S_a^-1 m_a / 2
+    - (log|S_a| - log|K'_aa|)/2, with D_a = (S_a^-1 - K'_aa^-1)^-1, y_a = D_a S_a^-1 m_a."""
+    Kbb = k(Z) + 1e-8 * k.variance * np.eye(len(Z))
+    Kbf, Kba, Kaa, Kff = k(Z, X), k(Z, Za), k(Za), k(X)
+    P = np.linalg.inv(Sa) - np.linalg.inv(Kaa_old)
+    Da = np.linalg.inv(P)
+    ya = Da @ np.linalg.solve(Sa, ma)
+    Kfh = np.vstack([Kbf.T, Kba.T])
+    cov = Kfh @ np.linalg.solve(Kbb, Kfh.T)
+    n, na = len(X), len(Za)
+    Sig = np.block([[s2 * np.eye(n), np.zeros((n, na))], [np.zeros((na, n)), Da]])
+    yh = np.concatenate([y, ya])
+    Qa = Kaa - Kba.T @ np.linalg.solve(Kbb, Kba)
+    Qff = Kbf.T @ np.linalg.solve(Kbb, Kbf)
+    F = multivariate_normal(np.zeros(len(yh)), cov + Sig).logpdf(yh)
+    F += -0.5 / s2 * np.trace(Kff - Qff) - 0.5 * np.trace(P @ Qa)
+    F += 0.5 * ya @ P @ ya + 0.5 * np.linalg.slogdet(2 * np.pi * Da)[1]
+    F += -0.5 * ma @ np.linalg.solve(Sa, ma)
+    F += -0.5 * (np.linalg.slogdet(Sa)[1] - np.linalg.slogdet(Kaa_old)[1])
+    return F
+
+
+def test_online_bound_matches_dense_derivation_with_new_hyperparameters():
+    rng = np.random.default_rng(1)
+    X1 = rng.uniform(0, 3, (30, 1))
+    y1 = np.sin(2 * X1[:, 0]) + 0.1 * rng.standard_normal(30)
+    old = fit_sgpr(
+        X1, y1, rng.uniform(0, 3, (6, 1)), SquaredExponential([0.7], 1.2), 0.02, optimize=False
+    )
+    X2 = rng.uniform(2, 5, (25, 1))
+    y2 = np.sin(2 * X2[:, 0]) + 0.1 * rng.standard_normal(25)
+    k2, Z = SquaredExponential([0.4], 0.8), rng.uniform(0, 5, (7, 1))
+    new = osgpr_update(old, X2, y2, Z, kernel=k2, noise_variance=0.05, optimize=False)
+    ref = _naive_online_bound(
+        Z, k2, 0.05, X2, y2, old.inducing_inputs, old.q_mu[:, 0], old.q_cov, old.kzz
+    )
+    assert new.lower_bound == pytest.approx(ref, rel=1e-5)
+
+
+def test_online_update_from_the_prior_equals_sgpr():
+    X, y, rng = _data()
+    Z = X[:10]
+    k, s2 = SquaredExponential([1.0, 1.5], 0.8), 0.05
+    batch = fit_sgpr(X, y, Z, k, s2, optimize=False)
+    # old hyperparameters and inducing inputs deliberately different
+    prior = prior_state(rng.uniform(-3, 3, (7, 2)), SquaredExponential([0.7, 2.0], 1.3), 0.3)
+    online = osgpr_update(prior, X, y, Z, kernel=k, noise_variance=s2, optimize=False)
+    assert online.lower_bound == pytest.approx(batch.lower_bound, rel=1e-7)
+    assert np.allclose(online.q_mu, batch.q_mu, atol=1e-7)
+    assert np.allclose(online.q_cov, batch.q_cov, atol=1e-7)
+
+
+def test_sequential_updates_with_fixed_hyperparameters_are_exact():
+    X, y, _ = _data()
+    Z = X[:10]
+    k, s2 = SquaredExponential([1.0, 1.5], 0.8), 0.05
+    both = fit_sgpr(X, y, Z, k, s2, optimize=False)
+    first = fit_sgpr(X[:20], y[:20], Z, k, s2, optimize=False)
+    second = osgpr_update(first, X[20:], y[20:], Z, optimize=False)
+    assert np.allclose(second.q_mu, both.q_mu, atol=1e-6)
+    assert np.allclose(second.q_cov, both.q_cov, atol=1e-7)
+    # the online bound is the increment log p(y2 | y1) of the batch bound
+    assert first.lower_bound + second.lower_bound == pytest.approx(both.lower_bound, abs=1e-4)
+
+
+def test_osgpr_first_batch_is_sgpr():
+    X, y, _ = _data()
+    a = SGPR(num_inducing=8, seed=3).fit(X, y)
+    b = OSGPR(num_inducing=8, seed=3).partial_fit(X, y)
+    assert a.lower_bound_ == b.lower_bound_
+    assert np.array_equal(a.predict(X), b.predict(X))
+
+
+def test_streaming_three_shifted_batches_ends_near_batch_fit():
+    rng = np.random.default_rng(0)
+    x = np.sort(rng.uniform(0, 6, 300))
+    f = lambda t: np.sin(3 * t) + 0.5 * np.cos(5 * t)  # noqa: E731
+    y = f(x) + 0.1 * rng.standard_normal(300)
+    batch = SGPR(num_inducing=20).fit(x[:, None], y)
+    stream = OSGPR(num_inducing=20)
+    for b in range(3):
+        stream.partial_fit(x[b * 100 : (b + 1) * 100, None], y[b * 100 : (b + 1) * 100])
+    xt = np.linspace(0, 6, 300)[:, None]
+    mb, sb = batch.predict(xt, return_std=True)
+    ms, ss = stream.predict(xt, return_std=True)
+    assert np.max(np.abs(mb - ms)) < 0.03
+    assert np.max(np.abs(sb - ss)) < 0.03
+    assert np.sqrt(np.mean((ms - f(xt[:, 0])) ** 2)) < 0.05
+
+
+def test_lengthscale_bound_is_respected_at_the_optimum():
+    x = np.linspace(0, 1, 50)[:, None]
+    y = 0.3 * x[:, 0]  # a straight line wants an infinite lengthscale
+    gp = OSGPR(num_inducing=5, lengthscale_bound=0.2).partial_fit(x, y)
+    gp.partial_fit(x + 0.5, 0.3 * (x[:, 0] + 0.5))
+    assert gp.state_.lengthscale[0] <= 0.2
+    assert gp.state_.lengthscale[0] > 0.19  # it pushes against the bound
+
+
+def test_multi_output_shares_covariance():
+    X, y, _ = _data()
+    Y = np.stack([y, 2 * y], axis=1)
+    gp = SGPR(num_inducing=10, optimize=False).fit(X, Y)
+    m = gp.predict(X[:5])
+    assert m.shape == (5, 2)
+    assert np.allclose(m[:, 1], 2 * m[:, 0], atol=1e-10)
+
+
+def _state_with_cov(cov_eigenvalue_shift):
+    X, y, _ = _data()
+    st = fit_sgpr(X, y, X[:6], SquaredExponential([1.0, 1.5], 0.8), 0.05, optimize=False)
+    w, V = np.linalg.eigh(st.q_cov)
+    w = w.copy()
+    w[0] = cov_eigenvalue_shift * np.mean(np.diag(st.q_cov))
+    return X, y, sparse_gp.GPState(**{**st.__dict__, "q_cov": (V * w) @ V.T})
+
+
+def test_cholesky_failure_raises_clear_error():
+    X, y, st = _state_with_cov(-1.0)  # an indefinite old posterior: no jitter can save it
+    with pytest.raises(CholeskyError, match="jitter"):
+        osgpr_update(st, X, y, optimize=False)
+
+
+def test_jitter_escalation_recovers_and_is_reported():
+    X, y, st = _state_with_cov(-1e-6)  # slightly indefinite: 1e-8 fails, a larger jitter works
+    new = osgpr_update(st, X, y, optimize=False)
+    assert np.isfinite(new.lower_bound) and np.all(np.isfinite(new.q_mu))
+    assert new.jitter > 1e-6
+
+
+def test_bad_input():
+    gp = SGPR(num_inducing=3)
+    with pytest.raises(ValueError, match="same number of rows"):
+        gp.fit(np.zeros((4, 1)), np.zeros(3))
+    with pytest.raises(ValueError, match="finite"):
+        gp.fit(np.full((4, 1), np.nan), np.zeros(4))
+    with pytest.raises(RuntimeError, match="not fitted"):
+        SGPR().predict([[0.0]])
