@@ -237,6 +237,31 @@ def bench(
         json_path.write_text(json.dumps([r.to_dict() for r in results], indent=2))
 
 
+data_app = typer.Typer(no_args_is_help=True, help="Fetch or register data sets.")
+app.add_typer(data_app, name="data")
+
+
+@data_app.command("sarcos")
+def data_sarcos(
+    path: Annotated[
+        Path | None,
+        typer.Option(help="folder that already holds sarcos_inv.mat and sarcos_inv_test.mat"),
+    ] = None,
+) -> None:
+    """Download SARCOS (sha256 recorded and verified), or register a local copy with --path."""
+    from continuumkit import datasets
+
+    try:
+        folder = datasets.register_sarcos(path) if path else datasets.fetch_sarcos()
+    except datasets.DatasetNotFoundError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--path") from None
+    data = datasets.sarcos(folder)
+    console.print(
+        f"SARCOS ready in {folder}: {data.X_train.shape[0]} train / {data.X_test.shape[0]} "
+        "test samples"
+    )
+
+
 # click's UsageError (bad option, missing argument, BadParameter); typer re-exports only the
 # subclass, and newer typer versions vendor click, so find it from the subclass.
 _USAGE_ERROR = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")

@@ -7,6 +7,8 @@ from continuumkit.experiments import (  # noqa: F401  (registers them)
     cc_fixture,
     ctr_shapes,
     growing_control,
+    ogpoe_sarcos,
+    ogpoe_sinc,
 )
 from continuumkit.experiments.registry import Experiment, Progress, describe, names, run, select
 from continuumkit.experiments.result import DEFAULT_TOLERANCE, ComparisonRow, Result, figure_png

@@ -160,8 +160,30 @@ def _sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter):
     return bound, T.T @ c, T.T @ T, kzz
 
 
-def _osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, ma, Sa, Kaa_old, jitter):
-    """Online VFE bound of Bui et al. (2017) in Cholesky form, and the new q(b)."""
+def _old_terms(Za, ma, Sa, Kaa_old, jitter):
+    """What the online bound needs from the old posterior; independent of the new parameters,
+    so it is computed once per update rather than at every optimiser step:
+    S_a^-1 m_a, P = S_a^-1 - K'_aa^-1 = D_a^-1, and the constant
+    -m_a' S_a^-1 m_a / 2 + p (log|K'_aa| - log|S_a|) / 2."""
+    p = ma.shape[1]
+    LSa = _chol(Sa, jitter)
+    La = _chol(Kaa_old, jitter)
+    Sainv_ma = jsl.cho_solve((LSa, True), ma)
+    eye = jnp.eye(Sa.shape[0])
+    P = jsl.cho_solve((LSa, True), eye) - jsl.cho_solve((La, True), eye)
+    P = 0.5 * (P + P.T)
+    const = -0.5 * jnp.sum(ma * Sainv_ma) + p * (
+        jnp.sum(jnp.log(jnp.diag(La))) - jnp.sum(jnp.log(jnp.diag(LSa)))
+    )
+    return Za, Sainv_ma, P, const
+
+
+def _osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
+    """Online VFE bound of Bui et al. (2017) in Cholesky form, and the new q(b).
+
+    With W = Lb^-1 K_ba: D = I + Lb^-1 K_bf K_fb Lb^-T / sigma^2 + W P W', c = K_bf y / sigma^2 +
+    K_ba S_a^-1 m_a, and the trace term tr[P (K_aa - Q_aa)].
+    """
     M = Z.shape[0]
     p = Y.shape[1]
     N = jnp.sum(w)
@@ -173,36 +195,24 @@ def _osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, ma, Sa, Kaa_old, jitter):
     Kaa_cur = _se_ard(Za, Za, ell, sf2)
     Yw = Y * w[:, None]
 
-    LSa = _chol(Sa, jitter)
-    La = _chol(Kaa_old, jitter)
-    Sainv_ma = jsl.cho_solve((LSa, True), ma)
-
     c = Kbf @ Yw / noise + Kba @ Sainv_ma
     Lbinv_c = _tri(Lb, c)
-    Lbinv_Kba = _tri(Lb, Kba)
+    W = _tri(Lb, Kba)  # (M, Ma)
     Lbinv_Kbf = _tri(Lb, Kbf) / sigma
     d1 = Lbinv_Kbf @ Lbinv_Kbf.T
-    W = Lbinv_Kba.T  # (Ma, M)
-    U2 = _tri(LSa, W)
-    U3 = _tri(La, W)
-    D = jnp.eye(M) + d1 + U2.T @ U2 - U3.T @ U3
+    D = jnp.eye(M) + d1 + W @ P @ W.T
     LD = _chol(D, jitter)
     v = _tri(LD, Lbinv_c)
 
-    # tr[(S_a^-1 - K'_aa^-1)(K_aa - Q_aa)]
-    Kaa_diff = Kaa_cur - Lbinv_Kba.T @ Lbinv_Kba
-    tr = jnp.trace(jsl.cho_solve((LSa, True), Kaa_diff)) - jnp.trace(
-        jsl.cho_solve((La, True), Kaa_diff)
-    )
+    tr = jnp.sum(P * Kaa_cur) - jnp.sum(P * (W.T @ W))
     bound = (
         -0.5 * N * p * (_LOG2PI + jnp.log(noise))
         - 0.5 * jnp.sum(Yw * Yw) / noise
-        - 0.5 * jnp.sum(ma * Sainv_ma)
         + 0.5 * jnp.sum(v * v)
         - p * jnp.sum(jnp.log(jnp.diag(LD)))
         - 0.5 * p * (sf2 * N / noise - jnp.trace(d1))
-        + p * (jnp.sum(jnp.log(jnp.diag(La))) - jnp.sum(jnp.log(jnp.diag(LSa))))
         - 0.5 * p * tr
+        + const
     )
     T = _tri(LD, Lb.T)  # LD^-1 Lb^T: q_cov = T^T T, q_mu = T^T v
     kzz = Kbb + (jitter * jnp.mean(jnp.diag(Kbb))) * jnp.eye(M)
@@ -214,15 +224,16 @@ def _sgpr_objective(theta, X, Y, w, jitter, M, D):
     return -_sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter)[0]
 
 
-def _osgpr_objective(theta, X, Y, w, Za, ma, Sa, Kaa_old, jitter, M, D):
+def _osgpr_objective(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, D):
     Z, ell, sf2, noise = _unpack(theta, M, D)
-    return -_osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, ma, Sa, Kaa_old, jitter)[0]
+    return -_osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter)[0]
 
 
 _sgpr_vg = jax.jit(jax.value_and_grad(_sgpr_objective), static_argnums=(5, 6))
 _osgpr_vg = jax.jit(jax.value_and_grad(_osgpr_objective), static_argnums=(9, 10))
 _sgpr_terms_jit = jax.jit(_sgpr_terms)
 _osgpr_terms_jit = jax.jit(_osgpr_terms)
+_old_terms_jit = jax.jit(_old_terms)
 
 
 def _predict(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
@@ -422,9 +433,23 @@ def osgpr_update(
         ell = np.minimum(ell, _cap(lengthscale_max, D))
     noise = max(noise, min_noise_variance * 1.0001)
     Xp, Yp, w = _pad(X, Y)
-    old = (state.inducing_inputs, state.q_mu, state.q_cov, state.kzz)
     theta = _pack(Z, ell, max(kernel.variance, min_signal_variance * 1.0001), noise)
     jitter = JITTER_START
+    while True:  # the old posterior's factors, with jitter escalated if they fail
+        old = tuple(
+            np.asarray(a)
+            for a in _old_terms_jit(
+                state.inducing_inputs, state.q_mu, state.q_cov, state.kzz, jitter
+            )
+        )
+        if all(np.all(np.isfinite(a)) for a in old):
+            break
+        if jitter * 10 > JITTER_MAX * (1 + 1e-9):
+            raise CholeskyError(
+                f"OSGPR: the old posterior's covariance is not positive definite even with "
+                f"relative jitter {jitter:.0e}"
+            )
+        jitter *= 10
     if optimize:
         theta, jitter, _ = _optimize(
             _osgpr_vg,

@@ -1,0 +1,218 @@
+"""``ogpoe-sinc``: OGPoE on the 1-D sinc toy of chapter 3 (Fig. 3.2).
+
+y = sinc(x) + e (numpy's normalised sinc), e ~ N(0, 0.04); 500 inputs drawn uniformly on
+[-4, 4] without [-0.5, 0], streamed in increasing order in batches of 20; lambda = 0.5, M = 10.
+RMSE on the noise-free function over [-5, 5] for the fused GPoE prediction, the nearest local
+expert (NLE), the heuristic mixture of experts (MoE) and the best single expert.
+
+Two conventions the source leaves open are measured here (table ``conventions``): the DP-means
+distance (|x - mu| <= lambda, or |x - mu|^2 <= lambda as Kulis & Jordan) and whether inputs are
+standardised (statistics of the whole stream, fixed before streaming). Standardised inputs with the
+Euclidean rule give the published four experts and are the library default. With the published
+lengthscale bound l <= 2 lambda, however, the first expert (which sees only the flat, noise-level
+tail near x = -4) settles on a long lengthscale with a large noise, and every expert that inherits
+its posterior stays in that "flat + noise" optimum: the headline runs use l <= lambda instead, and
+table ``lengthscale bound`` reports both (see the notes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from continuumkit.experiments.registry import Progress, register
+from continuumkit.experiments.result import Result
+from continuumkit.learning import OGPoE
+
+_PUBLISHED = {
+    "rmse_gpoe": 0.059,
+    "rmse_nle": 0.085,
+    "rmse_moe": 0.084,
+    "rmse_best_expert": 0.091,
+    "n_experts": 4.0,
+}
+_SOURCE = "dissertation ch. 3, sinc toy (Fig. 3.2 and text)"
+_LAMBDA, _M, _BATCH = 0.5, 10, 20
+
+
+def sinc_stream(seed: int, n: int = 500):
+    """The published stream: inputs on [-4, 4] minus [-0.5, 0], sorted; noisy normalised sinc."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-4.0, 3.5, n)
+    x = np.sort(np.where(u >= -0.5, u + 0.5, u))  # map [-4, 3.5) onto [-4, 4] \ [-0.5, 0)
+    y = np.sinc(x) + np.sqrt(0.04) * rng.standard_normal(n)
+    return x[:, None], y
+
+
+def _fit(seed, standardize=True, distance="euclidean", bound=1.0):
+    X, y = sinc_stream(seed)
+    model = OGPoE(
+        num_inducing=_M,
+        cluster_size=_LAMBDA,
+        lengthscale_bound=bound,
+        standardize=standardize,
+        distance=distance,
+        seed=seed,
+    )
+    return model.fit(X, y, batch_size=_BATCH), X, y
+
+
+def _scores(model, xt, yt):
+    def rmse(p):
+        return float(np.sqrt(np.mean((p - yt) ** 2)))
+
+    out = {f"rmse_{a}": rmse(model.predict(xt, aggregation=a)) for a in ("gpoe", "nle", "moe")}
+    means, _ = model.predict_experts(xt)
+    out["rmse_best_expert"] = min(rmse(m[:, 0]) for m in means)
+    out["n_experts"] = float(model.n_experts)
+    return out
+
+
+def _figure(model, X, y, xt, yt):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharey=True)
+    means, _ = model.predict_experts(xt)
+    centers = model.cluster_centers_[:, 0]
+    for ax, method in zip(axes, ("gpoe", "nle", "moe"), strict=True):
+        ax.scatter(X[:, 0], y, s=4, color="0.7", label="data")
+        ax.plot(xt[:, 0], yt, "k--", lw=1, label="sinc(x)")
+        for k, m in enumerate(means):
+            ax.plot(xt[:, 0], m[:, 0], lw=0.8, alpha=0.7, label="experts" if k == 0 else None)
+        mean, std = model.predict(xt, return_std=True, aggregation=method)
+        ax.plot(xt[:, 0], mean, color="tab:red", lw=2, label=f"{method} mean")
+        ax.fill_between(
+            xt[:, 0], mean - std, mean + std, color="tab:red", alpha=0.2, label="+-1 sd"
+        )
+        ax.plot(centers, np.full_like(centers, -0.6), "kv", label="cluster means")
+        ax.set_ylim(-0.7, 1.4)
+        ax.set_xlabel("x")
+        ax.set_title(method.upper())
+    axes[0].set_ylabel("y")
+    axes[0].legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"OGPoE on the sinc toy: {model.n_experts} experts, lambda = 0.5, M = 10")
+    return fig
+
+
+def _mean_sd(values):
+    a = np.asarray(values, dtype=float)
+    return f"{a.mean():.3f} +- {a.std():.3f}"
+
+
+@register("ogpoe-sinc", "OGPoE on the sinc toy: fused vs nearest / mixture / single expert RMSE")
+def run(quick: bool, seed: int, progress: Progress) -> Result:
+    seeds = [seed + i for i in range(2 if quick else 10)]
+    conv_seeds = seeds[:1] if quick else seeds[:5]
+    xt = np.linspace(-5, 5, 1001)[:, None]
+    yt = np.sinc(xt[:, 0])
+    total = len(seeds) * 2 + 3 * len(conv_seeds)
+    done = 0
+
+    per_seed, first = [], None
+    for s in seeds:
+        progress(done, total, f"seed {s}")
+        model, X, y = _fit(s)
+        per_seed.append(_scores(model, xt, yt))
+        first = first or (model, X, y)
+        done += 1
+    keys = list(_PUBLISHED)
+    metrics = {k: float(np.mean([r[k] for r in per_seed])) for k in keys}
+    for k in keys:
+        metrics[f"{k}_sd"] = float(np.std([r[k] for r in per_seed]))
+
+    main_rows = [
+        {
+            "method": label,
+            "RMSE mean +- sd": _mean_sd([r[k] for r in per_seed]),
+            "published RMSE": _PUBLISHED[k],
+        }
+        for label, k in (
+            ("OGPoE (GPoE fusion)", "rmse_gpoe"),
+            ("nearest local expert", "rmse_nle"),
+            ("heuristic MoE", "rmse_moe"),
+            ("best single expert", "rmse_best_expert"),
+        )
+    ]
+    main_rows.append(
+        {
+            "method": "number of experts",
+            "RMSE mean +- sd": _mean_sd([r["n_experts"] for r in per_seed]),
+            "published RMSE": 4,
+        }
+    )
+
+    bound_rows, published_bound = [], []
+    for label, b in (("l <= lambda (headline)", 1.0), ("l <= 2 lambda (published)", 2.0)):
+        if b == 1.0:
+            res = per_seed
+        else:
+            res = []
+            for s in seeds:
+                progress(done, total, f"bound 2 lambda, seed {s}")
+                res.append(_scores(_fit(s, bound=b)[0], xt, yt))
+                done += 1
+            published_bound = res
+        bound_rows.append(
+            {
+                "lengthscale bound": label,
+                "GPoE RMSE": _mean_sd([r["rmse_gpoe"] for r in res]),
+                "best expert RMSE": _mean_sd([r["rmse_best_expert"] for r in res]),
+                "experts": _mean_sd([r["n_experts"] for r in res]),
+                "seeds with GPoE RMSE > 0.15": int(sum(r["rmse_gpoe"] > 0.15 for r in res)),
+            }
+        )
+    metrics["rmse_gpoe_published_bound"] = float(np.mean([r["rmse_gpoe"] for r in published_bound]))
+
+    conv_rows = []
+    for std, dist in ((True, "squared"), (False, "euclidean"), (False, "squared")):
+        res = []
+        for s in conv_seeds:
+            progress(done, total, f"convention {dist}, standardize={std}")
+            res.append(_scores(_fit(s, standardize=std, distance=dist)[0], xt, yt))
+            done += 1
+        conv_rows.append(
+            {
+                "inputs": "standardised" if std else "raw",
+                "distance rule": dist,
+                "experts": _mean_sd([r["n_experts"] for r in res]),
+                "GPoE RMSE": _mean_sd([r["rmse_gpoe"] for r in res]),
+            }
+        )
+    conv_rows.insert(
+        0,
+        {
+            "inputs": "standardised (default)",
+            "distance rule": "euclidean (default)",
+            "experts": _mean_sd([r["n_experts"] for r in per_seed[: len(conv_seeds)]]),
+            "GPoE RMSE": _mean_sd([r["rmse_gpoe"] for r in per_seed[: len(conv_seeds)]]),
+        },
+    )
+    progress(total, total, "done")
+
+    return Result(
+        name="ogpoe-sinc",
+        description="OGPoE on the sinc toy: fused vs nearest / mixture / single expert RMSE",
+        metrics=metrics,
+        published=_PUBLISHED,
+        sources=dict.fromkeys(_PUBLISHED, _SOURCE),
+        matched=frozenset({"n_experts"}),
+        tolerances={"n_experts": 0.25},
+        figures={"sinc_experts": _figure(*first, xt, yt)},
+        tables={
+            "RMSE over seeds": main_rows,
+            "lengthscale bound": bound_rows,
+            "conventions": conv_rows,
+        },
+        notes=(
+            f"{len(seeds)} seeds ({seeds[0]}..{seeds[-1]}); 500 samples, batches of 20, "
+            "lambda = 0.5, M = 10, inputs standardised with the statistics of the whole stream "
+            "(fixed before streaming), Euclidean DP-means rule. Deviation: lengthscales are "
+            "bounded by lambda, not 2 lambda; with 2 lambda the first expert, which only sees "
+            "the noise-level tail near x = -4, converges to a long lengthscale with a large "
+            "noise, and experts that inherit its posterior stay there (table 'lengthscale "
+            "bound'). The number of experts is compared two-sided (25% tolerance)."
+        ),
+        params={"seeds": seeds, "lambda": _LAMBDA, "M": _M, "batch": _BATCH},
+    )
