@@ -78,11 +78,11 @@ def test_stream_shapes_and_derivatives():
     assert d.X_train.shape == (500, 21) and d.X_test.shape == (100, 21)
     y, _ = d.target(1)
     assert y.shape == (500,) and np.all(np.isfinite(y))
-    # velocities are the derivatives of the positions (100 Hz)
-    q, qd = d.X_train[:, :7], d.X_train[:, 7:14]
-    fd = (q[2:] - q[:-2]) / 0.02
-    inner = slice(1, -1)
-    ok = np.abs(fd - qd[inner]) < 0.02
-    assert ok.mean() > 0.95  # except at segment boundaries and joint-limit clips
+    # velocities and accelerations are the derivatives of the positions (100 Hz)
+    q, qd, qdd = arm._movements(np.random.default_rng(2), 3000, 100.0, 10.0)
+    fd_v = (q[2:] - q[:-2]) / 0.02
+    fd_a = (qd[2:] - qd[:-2]) / 0.02
+    ok = (np.abs(fd_v - qd[1:-1]) < 0.02) & (np.abs(fd_a - qdd[1:-1]) < 0.05)
+    assert ok.mean() > 0.95  # except at movement boundaries and joint-limit clips
     with pytest.raises(ValueError, match="joint"):
         d.target(8)

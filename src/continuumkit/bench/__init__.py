@@ -97,4 +97,5 @@ def _load() -> None:
         constant_curvature,
         jacobian_control,
         localization,
+        ogpoe,
     )

@@ -42,7 +42,7 @@ def _load(quick: bool, seed: int):
         real = True
     except datasets.DatasetNotFoundError as exc:
         data = sarcos_like_stream(n_train, n_test, seed=seed)
-        name = "simulated 7-DoF arm (continuumkit.sim.arm); " + str(exc).split(". ")[0]
+        name = f"simulated 7-DoF arm (continuumkit.sim.arm). {exc}"
         real = False
     y, yt = data.target(1)
     X, Xt = data.X_train[:n_train], data.X_test[:n_test]

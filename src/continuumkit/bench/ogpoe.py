@@ -1,0 +1,127 @@
+"""OGPoE speed: one expert update (M = 50, batch 100, 21-D), a whole batch through the
+estimator, and single-query / batched prediction, against the published 0.3 s and 106 Hz.
+
+Baselines measured in the same run: refitting one offline SGPR on everything seen so far (what
+a batch method pays per new batch), and an exact GP's single-query prediction on 1000 points.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from continuumkit.bench import BenchResult, median_time, register
+from continuumkit.learning import OGPoE, fit_sgpr, osgpr_update
+from continuumkit.learning.sparse_gp import mix_inducing_inputs
+
+
+@register("ogpoe")
+def bench(quick: bool) -> list[BenchResult]:
+    from continuumkit.sim.arm import sarcos_like_stream
+
+    data = sarcos_like_stream(1100, 200, seed=0)
+    y, _ = data.target(1)
+    X = (data.X_train - data.X_train.mean(0)) / data.X_train.std(0)
+    y = (y - y.mean()) / y.std()
+    Xt = (data.X_test - data.X_train.mean(0)) / data.X_train.std(0)
+    repeats = 3 if quick else 7
+
+    # one expert: an SGPR state on 1000 samples, then online updates with the next batch of 100
+    rng = np.random.default_rng(0)
+    state = fit_sgpr(
+        X[:1000],
+        y[:1000],
+        X[rng.choice(1000, 50, replace=False)],
+        _kernel(21),
+        0.1,
+        lengthscale_max=7.0,
+        max_iter=100,
+    )
+    Xb, yb = X[1000:1100], y[1000:1100]
+    Z = mix_inducing_inputs(state.inducing_inputs, Xb, rng)
+    t0 = time.perf_counter()
+    osgpr_update(state, Xb, yb, Z, lengthscale_max=7.0, max_iter=100)
+    compile_s = time.perf_counter() - t0
+    t_update = median_time(
+        lambda: osgpr_update(state, Xb, yb, Z, lengthscale_max=7.0, max_iter=100), repeats
+    )
+    t_refit = median_time(
+        lambda: fit_sgpr(
+            X[:1100],
+            y[:1100],
+            state.inducing_inputs,
+            state.kernel,
+            state.noise_variance,
+            lengthscale_max=7.0,
+            max_iter=100,
+        ),
+        max(1, repeats // 2),
+    )
+
+    # the whole estimator: a batch of 100 through DP-means and the experts it touches
+    model = OGPoE(num_inducing=50, cluster_size=3.5, standardize=False).fit(
+        X[:1000], y[:1000], batch_size=100
+    )
+    snaps = [model.snapshot() for _ in range(repeats + 1)]
+    snaps[0].partial_fit(Xb, yb)  # compile
+    it = iter(snaps[1:])
+    t_batch = median_time(lambda: next(it).partial_fit(Xb, yb), repeats)
+
+    # prediction: single queries (the control-loop case) and a batch of 200
+    q = Xt[:1]
+    model.predict(q)
+    t_single = median_time(lambda: model.predict(q), repeats, 50)
+    model.predict(Xt)
+    t_batched = median_time(lambda: model.predict(Xt), repeats, 5)
+
+    # exact GP baseline: single-query prediction on 1000 points (factorisation done once)
+    from scipy.linalg import cho_factor, cho_solve
+
+    k = state.kernel
+    K = k(X[:1000]) + state.noise_variance * np.eye(1000)
+    alpha = cho_solve(cho_factor(K, lower=True), y[:1000])
+    t_exact = median_time(lambda: k(q, X[:1000]) @ alpha, repeats, 50)
+
+    return [
+        BenchResult(
+            "OGPoE expert update (M=50, batch 100, 21-D)",
+            t_update,
+            "s",
+            target=0.3,
+            higher_is_better=False,
+            compile_s=compile_s,
+            baseline="SGPR refit on 1100",
+            baseline_value=t_refit,
+            repeats=repeats,
+        ),
+        BenchResult(
+            f"OGPoE partial_fit, batch of 100 ({model.n_experts} experts)",
+            t_batch,
+            "s",
+            target=0.3,
+            higher_is_better=False,
+            repeats=repeats,
+        ),
+        BenchResult(
+            f"OGPoE single-query prediction ({model.n_experts} experts)",
+            1.0 / t_single,
+            "Hz",
+            target=106.0,
+            baseline="exact GP on 1000, mean only",
+            baseline_value=1.0 / t_exact,
+            repeats=repeats,
+        ),
+        BenchResult(
+            "OGPoE batched prediction (200 queries)",
+            len(Xt) / t_batched,
+            "queries/s",
+            repeats=repeats,
+        ),
+    ]
+
+
+def _kernel(D):
+    from continuumkit.learning import SquaredExponential
+
+    return SquaredExponential(np.full(D, 3.0), 1.0)

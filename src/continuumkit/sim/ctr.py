@@ -1,0 +1,175 @@
+"""Ground truth for learning concentric-tube-robot kinematics: a mismatched robot, a tracker with
+noise, and a rigid obstacle met by the tip (ogpoe.md experiment 3).
+
+* The *true* robot is the nominal :class:`~continuumkit.kinematics.ConcentricTubeRobot` with
+  deliberately different parameters (:func:`mismatched_robot`: straighter tubes, as clearance
+  between the tubes causes, and joint offsets), so the analytic model is wrong by millimetres.
+* The tracker reports the true tip plus isotropic Gaussian noise (0.3 mm by default).
+* An obstacle is a rigid plane. When the free tip would pass it, the tip is pushed back by a
+  frictionless normal force F = f n at the tip, solved with the Cosserat model's tip-force
+  boundary condition so that the deflected tip lies on the plane (complementarity: f >= 0, gap
+  >= 0, f gap = 0): the rest of the body bends as a real robot's would.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from continuumkit._validation import as_float_array, as_scalar
+from continuumkit.errors import ConvergenceError
+from continuumkit.kinematics import ConcentricTubeRobot
+
+__all__ = ["CTRWorld", "PlaneObstacle", "TipSample", "mismatched_robot"]
+
+
+def mismatched_robot(
+    nominal: ConcentricTubeRobot, curvature_scale=1.0, stiffness_scale=1.0
+) -> ConcentricTubeRobot:
+    """A copy of ``nominal`` with every tube's precurvature (and optionally stiffness) scaled.
+
+    ``curvature_scale`` may be a scalar or one value per tube.
+    """
+    n = nominal.n_tubes
+    cs = np.broadcast_to(as_float_array(curvature_scale, "curvature_scale"), (n,))
+    ss = np.broadcast_to(as_float_array(stiffness_scale, "stiffness_scale"), (n,))
+    if np.any(cs < 0) or np.any(ss <= 0):
+        raise ValueError("curvature_scale must be >= 0 and stiffness_scale > 0")
+    tubes = [
+        replace(
+            t,
+            curvature=t.curvature * c,
+            youngs_modulus=t.youngs_modulus * s,
+            shear_modulus=t.shear_modulus * s,
+        )
+        for t, c, s in zip(nominal.tubes, cs, ss, strict=True)
+    ]
+    return ConcentricTubeRobot(
+        tubes,
+        n_steps=nominal.n_steps,
+        tol=nominal.tol,
+        max_iterations=nominal.max_iterations,
+        n_restarts=nominal.n_restarts,
+    )
+
+
+@dataclass(frozen=True)
+class PlaneObstacle:
+    """The half-space n . (p - point) < 0 is solid; ``normal`` points into free space."""
+
+    point: np.ndarray
+    normal: np.ndarray
+
+    def __post_init__(self):
+        p = as_float_array(self.point, "point", ndim=1, trailing=(3,))
+        n = as_float_array(self.normal, "normal", ndim=1, trailing=(3,))
+        norm = np.linalg.norm(n)
+        if norm == 0:
+            raise ValueError("normal must be non-zero")
+        object.__setattr__(self, "point", p)
+        object.__setattr__(self, "normal", n / norm)
+
+    def gap(self, p) -> float:
+        """Signed distance of p from the plane (negative inside the obstacle)."""
+        return float(self.normal @ (np.asarray(p) - self.point))
+
+
+@dataclass(frozen=True)
+class TipSample:
+    measured: np.ndarray  # tracker reading (3,) [m]
+    true: np.ndarray  # true tip (3,) [m]
+    contact_force: np.ndarray  # force the obstacle applies at the tip (3,) [N]
+    in_contact: bool
+
+
+class CTRWorld:
+    """The true robot in its world, read through a noisy tracker.
+
+    Args:
+        robot: the true robot (e.g. from :func:`mismatched_robot`).
+        beta_offset, alpha_offset: (N,) offsets added to the commanded joints (calibration
+            errors of the real system).
+        tracker_noise: standard deviation of each coordinate of the tracker [m].
+        obstacle: a :class:`PlaneObstacle` or None; ``obstacle_active`` switches it on and off.
+        seed: seeds the tracker noise.
+    """
+
+    def __init__(
+        self,
+        robot: ConcentricTubeRobot,
+        beta_offset=None,
+        alpha_offset=None,
+        tracker_noise: float = 0.3e-3,
+        obstacle: PlaneObstacle | None = None,
+        seed=0,
+    ):
+        self.robot = robot
+        n = robot.n_tubes
+        self.beta_offset = (
+            np.zeros(n)
+            if beta_offset is None
+            else as_float_array(beta_offset, "beta_offset", ndim=1, trailing=(n,))
+        )
+        self.alpha_offset = (
+            np.zeros(n)
+            if alpha_offset is None
+            else as_float_array(alpha_offset, "alpha_offset", ndim=1, trailing=(n,))
+        )
+        self.tracker_noise = as_scalar(tracker_noise, "tracker_noise", nonnegative=True)
+        self.obstacle = obstacle
+        self.obstacle_active = obstacle is not None
+        self._rng = np.random.default_rng(seed)
+        self._last = None  # last shape: warm start along a trajectory
+
+    def _solve(self, beta, alpha, force=None):
+        shape = self.robot.solve(beta, alpha, tip_force=force, initial_guess=self._last)
+        if not shape.converged:  # a jump the warm start cannot follow: cold start
+            shape = self.robot.solve(beta, alpha, tip_force=force)
+        if not shape.converged:
+            raise ConvergenceError(f"true robot did not converge at beta={beta}, alpha={alpha}")
+        self._last = shape
+        return shape
+
+    def true_tip(self, beta, alpha):
+        """(true tip (3,), contact force (3,)) for commanded joints."""
+        beta = np.asarray(beta, dtype=float) + self.beta_offset
+        alpha = np.asarray(alpha, dtype=float) + self.alpha_offset
+        free = self._solve(beta, alpha)
+        obstacle = self.obstacle if self.obstacle_active else None
+        if obstacle is None or obstacle.gap(free.tip_position) >= 0:
+            return free.tip_position, np.zeros(3)
+        return self._contact(beta, alpha, obstacle, obstacle.gap(free.tip_position))
+
+    def _contact(self, beta, alpha, obstacle, gap0, tol=1e-7, max_iter=40):
+        # the gap rises monotonically with the normal force f: extrapolate with secants until
+        # the root is bracketed, then regula falsi with a bisection every third step
+        n = obstacle.normal
+        points = [(0.0, gap0)]
+        f = 0.02
+        for it in range(max_iter):
+            tip = self._solve(beta, alpha, f * n).tip_position
+            g = obstacle.gap(tip)
+            if abs(g) < tol:
+                return tip, f * n
+            points.append((f, g))
+            below = [p for p in points if p[1] < 0]
+            above = [p for p in points if p[1] > 0]
+            if not above:
+                (fa, ga), (fb, gb) = points[-2], points[-1]
+                slope = (gb - ga) / (fb - fa)
+                f = fb - gb / slope if slope > 0 else 2.0 * fb
+                f = min(max(f, 1.1 * fb), 10.0 * fb)
+                continue
+            lo = max(below, key=lambda p: p[0])
+            hi = min(above, key=lambda p: p[0])
+            f = lo[0] - lo[1] * (hi[0] - lo[0]) / (hi[1] - lo[1])
+            if it % 3 == 2 or not lo[0] < f < hi[0]:
+                f = 0.5 * (lo[0] + hi[0])
+        raise ConvergenceError(f"contact force did not converge (gap {g:.2e} m at f = {f:.3g} N)")
+
+    def sample(self, beta, alpha) -> TipSample:
+        """Move to the commanded joints and read the tracker."""
+        tip, force = self.true_tip(beta, alpha)
+        measured = tip + self.tracker_noise * self._rng.standard_normal(3)
+        return TipSample(measured, tip, force, bool(np.any(force != 0)))
