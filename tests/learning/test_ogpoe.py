@@ -135,3 +135,12 @@ def test_online_learner_surfaces_training_errors():
         learner.wait(timeout=10)
     learner.close()
     assert not any(t.name == "OnlineLearner" and t.is_alive() for t in threading.enumerate())
+
+
+def test_inducing_refresh_candidates_and_validation():
+    X, y = _sinc_stream(80)
+    model = OGPoE(num_inducing=6, cluster_size=1.0, inducing_refresh=(0.1, 0.5), max_iter=20)
+    model.fit(X, y, batch_size=40)
+    assert np.all(np.isfinite(model.predict(X[:3])))
+    with pytest.raises(ValueError, match="inducing_refresh"):
+        OGPoE(inducing_refresh=1.5).partial_fit(X[:5], y[:5])

@@ -7,6 +7,7 @@ from continuumkit.experiments import (  # noqa: F401  (registers them)
     cc_fixture,
     ctr_shapes,
     growing_control,
+    ogpoe_ctr,
     ogpoe_sarcos,
     ogpoe_sinc,
 )

@@ -166,7 +166,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         "wall_s": wall,
     }
     # the (lambda, M) = (3.5, 50) point is the main run when the sweep uses the whole stream
-    points = [(lam, _M) for lam in lams] + [(_LAMBDA, M) for M in Ms if M != _M]
+    points = list(dict.fromkeys([(lam, _M) for lam in lams] + [(_LAMBDA, M) for M in Ms]))
     todo = [p for p in points if not (n_sweep == len(X) and p == (_LAMBDA, _M))]
     done = dict(
         zip(

@@ -134,6 +134,12 @@ class OnlineLearner:
         return self._snapshot is not None
 
     @property
+    def snapshot(self):
+        """The last complete model snapshot (None before the first update of an unfitted model)."""
+        with self._lock:
+            return self._snapshot
+
+    @property
     def pending(self) -> int:
         """Batches queued or in training."""
         return self._queue.unfinished_tasks

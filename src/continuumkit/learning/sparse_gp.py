@@ -635,7 +635,7 @@ def mix_inducing_inputs(Z_old, X_new, rng, fraction: float = 0.5):
     """Initial Z_b: the old inducing inputs with up to ``fraction`` of them (and at most one per
     new sample) replaced by randomly chosen new inputs; M stays fixed."""
     M = Z_old.shape[0]
-    k = min(round(fraction * M), X_new.shape[0])
+    k = min(max(round(fraction * M), 1 if fraction > 0 else 0), X_new.shape[0])
     Z = np.array(Z_old, copy=True)
     if k > 0:
         Z[rng.choice(M, k, replace=False)] = X_new[rng.choice(X_new.shape[0], k, replace=False)]

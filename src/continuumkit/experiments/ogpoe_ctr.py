@@ -1,0 +1,324 @@
+"""``ogpoe-ctr-free`` and ``ogpoe-ctr-obstacle``: online learning of concentric-tube-robot tip
+positions from joint values (chapter 3, experiment 3; Figs. 3.6-3.7).
+
+Truth (:mod:`continuumkit.sim.ctr`): the reference robot with straighter tubes (precurvatures
+x 0.91, 0.94, 0.95: clearance between the tubes), joint offsets (alpha_2 +3.4 deg, alpha_3
+-3.4 deg, beta_3 +2 mm) and a tracker with 0.3 mm noise per axis. The mismatch was chosen once so
+that the analytic model's error is of the published size (about 5 mm); it is not tuned per seed.
+
+Protocol: 50 samples uniformly within +-2.5 mm / +-5 deg of home initialise two OGPoE models
+(M = 25, lambda = 3.75 on inputs in mm (beta) and rad (alpha); outputs standardised from the
+initialisation): *learned* (GP on the tip
+position) and *hybrid* (the nominal Cosserat model as mean function, GP on the residual). Then an
+open-loop joint trajectory of 600 points is traversed twice. At each point the three models
+predict the tip *before* the sample is learned; the measured tip is then queued to the
+background :class:`~continuumkit.learning.OnlineLearner` of each model, which trains while the
+loop goes on at a 20 Hz tracker rate (predictions come from the last complete model, as on the
+real system), so the batch sizes and the exact numbers depend on the machine's speed. Errors
+are against the tracker reading (what the published experiment could measure) and, in a second
+table, against the true tip.
+
+With the obstacle, a rigid plane meets the tip during the first pass (the tip is deflected onto
+it by the contact force, solved with the tip-force model) and is removed for the second pass.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from continuumkit.experiments.registry import Progress, register
+from continuumkit.experiments.result import Result
+from continuumkit.kinematics import ConcentricTubeRobot
+from continuumkit.learning import OGPoE, OnlineLearner
+from continuumkit.sim.ctr import CTRWorld, PlaneObstacle, mismatched_robot
+
+_HOME_BETA = np.array([-0.12, -0.10, -0.08])
+_CURVATURE_SCALE = (0.91, 0.94, 0.95)
+_ALPHA_OFFSET = np.array([0.0, 0.06, -0.06])
+_BETA_OFFSET = np.array([0.0, 0.0, 0.002])
+_LAMBDA, _M = 3.75, 25
+_MAX_BATCH = 64  # at most this many queued samples per background update
+_SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
+_SRC = "dissertation ch. 3, CTR online learning (Figs. 3.6-3.7)"
+_PUBLISHED = {
+    "free": {
+        "analytic_error_mean_mm": 4.8,
+        "learned_error_mean_mm": 0.79,
+        "hybrid_error_mean_mm": 0.58,
+    },
+    "obstacle": {
+        "analytic_error_mean_mm": 4.73,
+        "learned_error_mean_mm": 0.75,
+        "hybrid_error_mean_mm": 0.72,
+        "analytic_error_max_mm": 13.42,
+        "learned_error_max_mm": 4.67,
+        "hybrid_error_max_mm": 5.00,
+    },
+}
+_PUBLISHED_SD = {
+    "free": {"analytic": 1.52, "learned": 0.48, "hybrid": 0.40},
+    "obstacle": {"analytic": 2.23, "learned": 0.49, "hybrid": 0.84},
+}
+
+
+def trajectory(n: int):
+    """The open-loop joint trajectory: one smooth closed loop about home (betas, alphas (n, 3))."""
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    common = 0.008 * np.sin(t)[:, None]
+    own = 0.004 * np.stack([np.sin(2 * t + 0.3), np.sin(3 * t + 1.0), np.sin(2 * t + 2.0)], 1)
+    betas = _HOME_BETA + common + own
+    alphas = np.stack([0.9 * np.sin(t + 0.5), 1.0 * np.sin(2 * t), 0.8 * np.sin(3 * t + 1.2)], 1)
+    return betas, alphas
+
+
+def _init_samples(n, rng):
+    betas = _HOME_BETA + rng.uniform(-2.5e-3, 2.5e-3, (n, 3))
+    alphas = rng.uniform(-np.deg2rad(5), np.deg2rad(5), (n, 3))
+    return betas, alphas
+
+
+def _features(betas, alphas):
+    """Learning inputs: beta in mm and alpha in rad (the units lambda = 3.75 is a length in)."""
+    return np.concatenate([1e3 * betas, alphas], axis=1)
+
+
+def _solve_path(robot, betas, alphas, offsets=(0.0, 0.0)):
+    out, last = np.empty((len(betas), 3)), None
+    for i in range(len(betas)):
+        s = robot.solve(betas[i] + offsets[0], alphas[i] + offsets[1], initial_guess=last)
+        if not s.converged:
+            s = robot.solve(betas[i] + offsets[0], alphas[i] + offsets[1])
+        out[i], last = s.tip_position, s
+    return out
+
+
+class _CachedModel:
+    """The nominal model as a mean function: tips of the joints it has already solved."""
+
+    def __init__(self, robot, X, tips):
+        self.robot = robot
+        self.cache = {self._key(x): t for x, t in zip(X, tips, strict=True)}
+
+    @staticmethod
+    def _key(x):
+        return np.asarray(x, dtype=float).tobytes()
+
+    def __call__(self, X):
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        out = np.empty((len(X), 3))
+        for i, x in enumerate(X):
+            tip = self.cache.get(self._key(x))
+            if tip is None:
+                tip = self.robot.solve(x[:3] * 1e-3, x[3:]).tip_position
+                self.cache[self._key(x)] = tip
+            out[i] = tip
+        return out
+
+
+def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"analytic": "tab:red", "learned": "tab:blue", "hybrid": "tab:green"}
+    fig1, axes = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, (i, j), lab in zip(axes, ((0, 1), (0, 2)), ("x-y", "x-z"), strict=True):
+        ax.plot(meas[:, i] * 1e3, meas[:, j] * 1e3, "k.", ms=2, label="measured")
+        for k, p in preds.items():
+            ax.plot(p[:, i] * 1e3, p[:, j] * 1e3, "-", lw=0.8, color=colors[k], label=k)
+        ax.set_xlabel("xyz"[i] + " [mm]")
+        ax.set_ylabel("xyz"[j] + " [mm]")
+        ax.set_title(f"tip path, {lab} plane")
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=8)
+    fig1.suptitle(title + ": predicted (before learning each sample) vs measured tip")
+
+    fig2, (ax1, ax2) = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+    steps = np.arange(len(meas))
+    for k, e in errors.items():
+        ax1.plot(steps, e, lw=0.8, color=colors[k], label=k)
+    if obstacle_steps is not None and obstacle_steps.any():
+        ax1.fill_between(
+            steps,
+            0,
+            1,
+            where=obstacle_steps,
+            color="0.85",
+            transform=ax1.get_xaxis_transform(),
+            label="in contact",
+        )
+    ax1.set_ylabel("tip error [mm]")
+    ax1.set_yscale("log")
+    ax1.legend(fontsize=8, ncol=4)
+    half = (len(meas)) // 2
+    ax1.axvline(half, color="k", lw=0.8, ls=":")
+    for k, n in n_experts.items():
+        ax2.step(steps, n, where="post", color=colors[k], label=k)
+    ax2.set_ylabel("experts")
+    ax2.set_xlabel(f"trajectory sample (after {n_init} initialisation samples; pass 2 from {half})")
+    ax2.legend(fontsize=8)
+    fig2.suptitle(title + ": error and number of experts over time")
+    return fig1, fig2
+
+
+def _run(name, obstacle, quick, seed, progress):
+    rng = np.random.default_rng(seed)
+    nominal = ConcentricTubeRobot.reference()
+    true = mismatched_robot(nominal, _CURVATURE_SCALE)
+    n_traj = 60 if quick else 600
+    tb, ta = trajectory(n_traj)
+    ib, ia = _init_samples(50, rng)
+    offsets = (_BETA_OFFSET, _ALPHA_OFFSET)
+
+    progress(0, 4, "nominal model along the path")
+    X_init, X_traj = _features(ib, ia), _features(tb, ta)
+    analytic_init = _solve_path(nominal, ib, ia)
+    analytic_traj = _solve_path(nominal, tb, ta)
+    model_fn = _CachedModel(
+        nominal, np.concatenate([X_init, X_traj]), np.concatenate([analytic_init, analytic_traj])
+    )
+
+    plane = None
+    if obstacle:
+        # a wall normal to x that the free tip crosses on about a fifth of the path
+        free = _solve_path(true, tb, ta, offsets)
+        plane = PlaneObstacle(point=[np.quantile(free[:, 0], 0.8), 0.0, 0.0], normal=[-1, 0, 0])
+    world = CTRWorld(true, _BETA_OFFSET, _ALPHA_OFFSET, 0.3e-3, plane, seed=seed)
+
+    progress(1, 4, "initialisation")
+    init_meas = np.array([world.sample(b, a).measured for b, a in zip(ib, ia, strict=True)])
+    options = dict(num_inducing=_M, cluster_size=_LAMBDA, standardize="outputs", seed=seed)
+    learned = OGPoE(**options)
+    hybrid = OGPoE(**options, mean_function=model_fn)
+    learned.partial_fit(X_init, init_meas)
+    hybrid.partial_fit(X_init, init_meas)
+    # compile the update for every padded batch size once, before the clock runs (a real
+    # system does this at start-up); both models share the compiled code
+    warm = learned.snapshot()
+    for n in (1, 9, 17, 33, 65):
+        idx = np.arange(n) % len(X_init)
+        warm.partial_fit(X_init[idx], init_meas[idx])
+    warm.predict(X_init[:1])
+
+    progress(2, 4, "online loop")
+    steps = 2 * n_traj
+    meas, true_tips = np.empty((steps, 3)), np.empty((steps, 3))
+    preds = {k: np.empty((steps, 3)) for k in ("analytic", "learned", "hybrid")}
+    contact = np.zeros(steps, dtype=bool)
+    experts = {"learned": np.empty(steps, int), "hybrid": np.empty(steps, int)}
+    predict_s = []
+    with (
+        OnlineLearner(learned, max_merge=_MAX_BATCH) as L_learned,
+        OnlineLearner(hybrid, max_merge=_MAX_BATCH) as L_hybrid,
+    ):
+        t_start = time.perf_counter()
+        for k in range(steps):
+            i = k % n_traj
+            x = X_traj[i : i + 1]
+            preds["analytic"][k] = analytic_traj[i]
+            preds["learned"][k] = L_learned.predict(x)[0]
+            t0 = time.perf_counter()
+            preds["hybrid"][k] = L_hybrid.predict(x)[0]
+            predict_s.append(time.perf_counter() - t0)
+            world.obstacle_active = obstacle and k < n_traj  # removed for the second pass
+            s = world.sample(tb[i], ta[i])
+            meas[k], true_tips[k], contact[k] = s.measured, s.true, s.in_contact
+            experts["learned"][k] = L_learned.snapshot.n_experts
+            experts["hybrid"][k] = L_hybrid.snapshot.n_experts
+            L_learned.submit(x, meas[k : k + 1])
+            L_hybrid.submit(x, meas[k : k + 1])
+            if k % 20 == 0:
+                progress(2 + k / steps, 4, f"sample {k}/{steps}")
+            # keep the tracker's rate: the learners train in the time that is left
+            wait = t_start + (k + 1) * _SAMPLE_PERIOD_S - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+        L_learned.wait()
+        L_hybrid.wait()
+    updates = np.asarray(L_learned.update_times + L_hybrid.update_times)
+    batch_sizes = np.asarray(L_learned.batch_sizes + L_hybrid.batch_sizes)
+
+    progress(3, 4, "tables and figures")
+    err_meas = {k: 1e3 * np.linalg.norm(p - meas, axis=1) for k, p in preds.items()}
+    err_true = {k: 1e3 * np.linalg.norm(p - true_tips, axis=1) for k, p in preds.items()}
+    metrics, rows, rows_true = {}, [], []
+    kind = "obstacle" if obstacle else "free"
+    for k in ("analytic", "learned", "hybrid"):
+        e = err_meas[k]
+        metrics[f"{k}_error_mean_mm"] = float(e.mean())
+        metrics[f"{k}_error_sd_mm"] = float(e.std())
+        metrics[f"{k}_error_max_mm"] = float(e.max())
+        for p, sl in (("1", slice(0, n_traj)), ("2", slice(n_traj, steps))):
+            metrics[f"{k}_error_mean_pass{p}_mm"] = float(e[sl].mean())
+        rows.append(
+            {
+                "model": k,
+                "mean +- sd [mm]": f"{e.mean():.2f} +- {e.std():.2f}",
+                "max [mm]": round(float(e.max()), 2),
+                "pass 1 / pass 2 mean [mm]": f"{e[:n_traj].mean():.2f} / {e[n_traj:].mean():.2f}",
+                "published mean +- sd [mm]": f"{_PUBLISHED[kind][f'{k}_error_mean_mm']} +- "
+                f"{_PUBLISHED_SD[kind][k]}",
+            }
+        )
+        et = err_true[k]
+        rows_true.append(
+            {
+                "model": k,
+                "mean +- sd [mm]": f"{et.mean():.2f} +- {et.std():.2f}",
+                "max [mm]": round(float(et.max()), 2),
+            }
+        )
+    metrics["update_median_s"] = float(np.median(updates)) if updates.size else float("nan")
+    metrics["update_batch_median"] = float(np.median(batch_sizes)) if batch_sizes.size else 0.0
+    metrics["prediction_rate_hz"] = 1.0 / float(np.median(predict_s))
+    metrics["experts_learned_final"] = float(experts["learned"][-1])
+    metrics["experts_hybrid_final"] = float(experts["hybrid"][-1])
+    metrics["contact_fraction_pass1"] = float(contact[:n_traj].mean())
+    published = dict(_PUBLISHED[kind])
+    published.update(update_median_s=0.3, prediction_rate_hz=106.0)
+    sources = dict.fromkeys(published, _SRC)
+    sources["update_median_s"] = "dissertation ch. 3 (0.3 s update)"
+    sources["prediction_rate_hz"] = "dissertation ch. 3 (106 Hz prediction)"
+    title = "CTR online learning, " + ("obstacle on pass 1" if obstacle else "free space")
+    fig1, fig2 = _figures(meas, preds, err_meas, experts, contact if obstacle else None, 50, title)
+    progress(4, 4, "done")
+    return Result(
+        name=name,
+        description=title + ": analytic vs learned vs hybrid tip prediction",
+        metrics=metrics,
+        published=published,
+        sources=sources,
+        higher_is_better=frozenset({"prediction_rate_hz"}),
+        figures={"tip_paths": fig1, "error_and_experts": fig2},
+        tables={"errors vs tracker": rows, "errors vs true tip": rows_true},
+        notes=(
+            f"{n_traj}-point trajectory traversed twice after 50 initialisation samples; "
+            f"M = {_M}, lambda = {_LAMBDA}; truth: precurvatures x {_CURVATURE_SCALE}, alpha "
+            f"offsets {np.rad2deg(_ALPHA_OFFSET).round(1).tolist()} deg, beta offsets "
+            f"{(1e3 * _BETA_OFFSET).tolist()} mm, tracker noise 0.3 mm per axis (its mean norm, "
+            "0.48 mm, is a floor for any model scored against the tracker). Training runs in "
+            "background threads while the loop predicts at 20 Hz, so the batch sizes (median "
+            f"{metrics['update_batch_median']:.0f} samples) and the numbers depend on the "
+            "machine. "
+            + (
+                f"A wall normal to x meets the tip on {100 * contact[:n_traj].mean():.0f}% of "
+                "the first pass and is removed for the second."
+                if obstacle
+                else ""
+            )
+        ),
+        params={"n_traj": n_traj, "seed": seed, "lambda": _LAMBDA, "M": _M},
+    )
+
+
+@register("ogpoe-ctr-free", "online learning of CTR tip positions in free space")
+def run_free(quick: bool, seed: int, progress: Progress) -> Result:
+    return _run("ogpoe-ctr-free", False, quick, seed, progress)
+
+
+@register("ogpoe-ctr-obstacle", "online learning of CTR tip positions with an obstacle")
+def run_obstacle(quick: bool, seed: int, progress: Progress) -> Result:
+    return _run("ogpoe-ctr-obstacle", True, quick, seed, progress)

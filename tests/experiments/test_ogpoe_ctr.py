@@ -1,0 +1,40 @@
+"""CTR online learning: the hybrid prior before data, and the quick obstacle run."""
+
+import numpy as np
+
+import continuumkit as ck
+from continuumkit.experiments.ogpoe_ctr import _CachedModel, _features, trajectory
+from continuumkit.kinematics import ConcentricTubeRobot
+from continuumkit.learning import OGPoE
+
+
+def test_hybrid_mean_equals_the_ctr_model_before_any_data():
+    robot = ConcentricTubeRobot.reference()
+    betas, alphas = trajectory(5)
+    X = _features(betas, alphas)
+    model_fn = _CachedModel(robot, X[:0], np.zeros((0, 3)))  # empty cache: solves on demand
+    hybrid = OGPoE(num_inducing=5, cluster_size=3.75, mean_function=model_fn)
+    expected = robot.tip_positions(betas, alphas)
+    assert np.allclose(hybrid.predict(X), expected, atol=1e-9)
+
+
+def test_trajectory_respects_the_joint_limits():
+    betas, alphas = trajectory(600)
+    robot = ConcentricTubeRobot.reference()
+    ends = betas + np.array([t.length for t in robot.tubes])
+    assert np.all(betas <= 0) and np.all(np.diff(betas, axis=1) >= 0)
+    assert np.all(np.diff(ends, axis=1) <= 0)
+    assert np.all(np.abs(alphas) <= 1.0)
+
+
+def test_quick_obstacle_run():
+    r = ck.experiments.run("ogpoe-ctr-obstacle", quick=True, seed=0)
+    m = r.metrics
+    assert 0 < m["contact_fraction_pass1"] < 1  # the wall is met on part of the first pass
+    # the wall pushes the true tip away from the free-space model: analytic errors grow there
+    assert m["analytic_error_mean_pass1_mm"] > m["analytic_error_mean_pass2_mm"]
+    # the hybrid model beats the analytic one; everything finite
+    assert m["hybrid_error_mean_mm"] < m["analytic_error_mean_mm"]
+    assert all(np.isfinite(v) for v in m.values())
+    assert {"tip_paths", "error_and_experts"} <= set(r.figures)
+    assert r.published["hybrid_error_max_mm"] == 5.0
