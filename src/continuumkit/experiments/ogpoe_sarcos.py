@@ -152,29 +152,24 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     pred_full = _full_gp((X[sub_f] - mu) / sd, y[sub_f], (Xt - mu) / sd, seed)
     rmse_full = float(np.sqrt(np.mean((pred_full - yt) ** 2)))
 
-    progress(3, steps, "lambda sweep")
-    n_sweep = len(X) if quick else min(len(X), 10000)
+    progress(3, steps, "lambda and M sweeps")
+    # sweeps on a prefix of the stream, scored on every 10th sample of that prefix held out
+    # (a test set drawn from the whole stream would score movements the prefix never saw)
+    n_sweep = min(len(X), 800 if quick else 10000)
+    held = np.zeros(n_sweep, dtype=bool)
+    held[::10] = True
+    Xs, ys = X[:n_sweep], y[:n_sweep]
+    common = (Xs[~held], ys[~held], Xs[held], ys[held])
     lams = [3.5, 6.0] if quick else [3.25, 4.0, 5.0, 6.0, 7.0]
     Ms = [20, 50] if quick else [20, 35, 50, 70]
-    common = (X[:n_sweep], y[:n_sweep], Xt, yt)
-    main_point = {
-        "lambda": _LAMBDA,
-        "M": _M,
-        "rmse": rmse,
-        "experts": model.n_experts,
-        "update_median_s": float(np.median(model.history_["update_s"][1:])),
-        "wall_s": wall,
-    }
-    # the (lambda, M) = (3.5, 50) point is the main run when the sweep uses the whole stream
     points = list(dict.fromkeys([(lam, _M) for lam in lams] + [(_LAMBDA, M) for M in Ms]))
-    todo = [p for p in points if not (n_sweep == len(X) and p == (_LAMBDA, _M))]
     done = dict(
         zip(
-            todo, sweep_map(_sweep_point, [(*common, lam, M, seed) for lam, M in todo]), strict=True
+            points,
+            sweep_map(_sweep_point, [(*common, lam, M, seed) for lam, M in points]),
+            strict=True,
         )
     )
-    if n_sweep == len(X):
-        done[(_LAMBDA, _M)] = main_point
     lam_rows = [done[(lam, _M)] for lam in lams]
     m_rows = [done[(_LAMBDA, M)] for M in Ms]
     progress(5, steps, "figures")
@@ -238,7 +233,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         notes=(
             f"Data: {data_name}. {len(X)} training samples streamed in batches of {_BATCH}, "
             f"{len(Xt)} test samples; M = {_M}, lambda = {_LAMBDA}, {_MAX_ITER} L-BFGS-B "
-            f"iterations per expert update; sweeps on the first {n_sweep} samples. The update "
+            f"iterations per expert update; sweeps on the first {n_sweep} samples, scored on every "
+            "10th of them held out. The update "
             "times include the few JIT compilations (one per padded batch size), which is why "
             "the 95th percentile is far above the median. "
             + (
