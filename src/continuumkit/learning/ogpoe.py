@@ -34,8 +34,10 @@ from continuumkit.learning.dpmeans import DISTANCES, DPMeans
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import (
     GPState,
+    _check_xy,
     _predict_many,
     fit_sgpr,
+    initial_inducing_inputs,
     mix_inducing_inputs,
     osgpr_update,
 )
@@ -149,25 +151,9 @@ class OGPoE:
     # ------------------------------------------------------------ data handling
 
     def _check_xy(self, X, y):
-        X = as_float_array(X, "X", ndim=2)
-        Y = as_float_array(y, "y")
-        if Y.ndim == 1:
-            Y = Y[:, None]
-        if Y.ndim != 2:
-            raise ValueError(f"y must have shape (N,) or (N, p), got {Y.shape}")
-        if X.shape[0] != Y.shape[0]:
-            raise ValueError(
-                f"X and y must have the same number of rows, got {X.shape[0]} and {Y.shape[0]}"
-            )
-        if X.shape[0] == 0:
-            raise ValueError("X must contain at least one sample")
-        if self.is_fitted:
-            if X.shape[1] != self.n_features_in_:
-                raise ValueError(f"X must have {self.n_features_in_} columns, got {X.shape[1]}")
-            if Y.shape[1] != self.n_outputs_:
-                raise ValueError(
-                    f"y must have {self.n_outputs_} output column(s), got {Y.shape[1]}"
-                )
+        X, Y = _check_xy(X, y, self.n_features_in_ if self.is_fitted else None)
+        if self.is_fitted and Y.shape[1] != self.n_outputs_:
+            raise ValueError(f"y must have {self.n_outputs_} output column(s), got {Y.shape[1]}")
         return X, Y
 
     def _prior_mean(self, X, p):
@@ -277,14 +263,8 @@ class OGPoE:
         return (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_
 
     def _initial_expert(self, Xs, Rs) -> GPState:
-        M, (n, D) = int(self.num_inducing), Xs.shape
-        if n >= M:
-            Z = Xs[self._rng.choice(n, M, replace=False)]
-        else:  # fewer samples than inducing inputs: repeats with a small spread
-            spread = 1e-2 * (Xs.std(axis=0) + 1e-3)
-            Z = Xs[self._rng.choice(n, M, replace=True)] + spread * self._rng.standard_normal(
-                (M, D)
-            )
+        n, D = Xs.shape
+        Z = initial_inducing_inputs(Xs, int(self.num_inducing), self._rng)
         ell = np.full(D, float(self.cluster_size))
         if self._lengthscale_max is not None:
             ell = np.minimum(ell, 0.5 * self._lengthscale_max)

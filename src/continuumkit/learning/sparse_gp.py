@@ -35,7 +35,7 @@ handful of times only.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -310,19 +310,27 @@ def _optimize(vg, theta0, args, static, bounds, max_iter, jitter):
     return res.x, state["jitter"], res
 
 
+def _until_finite(fn, jitter, failure: str, hint: str = ""):
+    """Call ``fn(jitter)`` (a tuple of arrays), escalating the jitter tenfold until every output
+    is finite; raise :class:`CholeskyError` with ``failure`` once JITTER_MAX did not suffice."""
+    while True:
+        out = tuple(np.asarray(o) for o in fn(jitter))
+        if all(np.all(np.isfinite(o)) for o in out):
+            return out, jitter
+        if jitter * 10 > JITTER_MAX * (1 + 1e-9):
+            raise CholeskyError(f"{failure} even with relative jitter {jitter:.0e}{hint}")
+        jitter *= 10
+
+
 def _checked_terms(terms_fn, theta_or_parts, args, jitter, what):
     """Evaluate bound and posterior, escalating jitter until every factor is finite."""
-    while True:
-        out = terms_fn(*theta_or_parts, *args, jitter)
-        bound, q_mu, q_cov, kzz = (np.asarray(o) for o in out)
-        if np.isfinite(bound) and np.all(np.isfinite(q_mu)) and np.all(np.isfinite(q_cov)):
-            return float(bound), q_mu, 0.5 * (q_cov + q_cov.T), kzz, jitter
-        if jitter * 10 > JITTER_MAX * (1 + 1e-9):
-            raise CholeskyError(
-                f"{what}: Cholesky factorisation failed even with relative jitter {jitter:.0e}; "
-                "the inputs may contain many duplicates or the hyperparameters are degenerate"
-            )
-        jitter *= 10
+    (bound, q_mu, q_cov, kzz), jitter = _until_finite(
+        lambda j: terms_fn(*theta_or_parts, *args, j),
+        jitter,
+        f"{what}: Cholesky factorisation failed",
+        "; the inputs may contain many duplicates or the hyperparameters are degenerate",
+    )
+    return float(bound), q_mu, 0.5 * (q_cov + q_cov.T), kzz, jitter
 
 
 def _check_xy(X, Y, input_dim=None):
@@ -434,22 +442,12 @@ def osgpr_update(
     noise = max(noise, min_noise_variance * 1.0001)
     Xp, Yp, w = _pad(X, Y)
     theta = _pack(Z, ell, max(kernel.variance, min_signal_variance * 1.0001), noise)
-    jitter = JITTER_START
-    while True:  # the old posterior's factors, with jitter escalated if they fail
-        old = tuple(
-            np.asarray(a)
-            for a in _old_terms_jit(
-                state.inducing_inputs, state.q_mu, state.q_cov, state.kzz, jitter
-            )
-        )
-        if all(np.all(np.isfinite(a)) for a in old):
-            break
-        if jitter * 10 > JITTER_MAX * (1 + 1e-9):
-            raise CholeskyError(
-                f"OSGPR: the old posterior's covariance is not positive definite even with "
-                f"relative jitter {jitter:.0e}"
-            )
-        jitter *= 10
+    # the old posterior's factors, with jitter escalated if they fail
+    old, jitter = _until_finite(
+        lambda j: _old_terms_jit(state.inducing_inputs, state.q_mu, state.q_cov, state.kzz, j),
+        JITTER_START,
+        "OSGPR: the old posterior's covariance is not positive definite",
+    )
     if optimize:
         theta, jitter, _ = _optimize(
             _osgpr_vg,
@@ -545,13 +543,8 @@ class _SparseGPBase:
                 raise ValueError("lengthscale_bound must be > 0")
 
     def _initial_fit(self, X, Y, rng):
-        M = self.num_inducing
         n = X.shape[0]
-        if n >= M:
-            Z = X[rng.choice(n, M, replace=False)]
-        else:  # fewer samples than inducing inputs: repeat them with a small spread
-            spread = 1e-3 * (np.std(X, 0) + 1e-12 * (np.std(X, 0) == 0) + 1e-3)
-            Z = X[rng.choice(n, M, replace=True)] + spread * rng.standard_normal((M, X.shape[1]))
+        Z = initial_inducing_inputs(X, self.num_inducing, rng)
         ell = np.where(np.std(X, 0) > 0, np.std(X, 0), 1.0)
         if self.lengthscale_bound is not None:
             ell = np.minimum(ell, 0.5 * np.asarray(self.lengthscale_bound, dtype=float))
@@ -631,6 +624,16 @@ class OSGPR(_SparseGPBase):
         return self
 
 
+def initial_inducing_inputs(X, M: int, rng):
+    """M initial inducing inputs: a random subset of X, or, with fewer than M samples, the
+    samples repeated with a small spread (1% of each input's spread, plus 1e-5)."""
+    n, D = X.shape
+    if n >= M:
+        return X[rng.choice(n, M, replace=False)]
+    spread = 1e-2 * (X.std(axis=0) + 1e-3)
+    return X[rng.choice(n, M, replace=True)] + spread * rng.standard_normal((M, D))
+
+
 def mix_inducing_inputs(Z_old, X_new, rng, fraction: float = 0.5):
     """Initial Z_b: the old inducing inputs with up to ``fraction`` of them (and at most one per
     new sample) replaced by randomly chosen new inputs; M stays fixed."""
@@ -640,8 +643,3 @@ def mix_inducing_inputs(Z_old, X_new, rng, fraction: float = 0.5):
     if k > 0:
         Z[rng.choice(M, k, replace=False)] = X_new[rng.choice(X_new.shape[0], k, replace=False)]
     return Z
-
-
-def with_state(state: GPState, **changes) -> GPState:
-    """A copy of ``state`` with fields replaced (used to seed a new expert)."""
-    return replace(state, **changes)
