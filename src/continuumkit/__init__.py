@@ -10,6 +10,7 @@ jax.config.update("jax_enable_x64", True)
 
 from continuumkit import (  # noqa: E402
     control,
+    dynamics,
     experiments,
     geometry,
     kinematics,
@@ -22,6 +23,7 @@ __version__ = "0.1.0"
 __all__ = [
     "__version__",
     "control",
+    "dynamics",
     "experiments",
     "geometry",
     "kinematics",

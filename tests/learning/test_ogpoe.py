@@ -144,3 +144,26 @@ def test_inducing_refresh_candidates_and_validation():
     assert np.all(np.isfinite(model.predict(X[:3])))
     with pytest.raises(ValueError, match="inducing_refresh"):
         OGPoE(inducing_refresh=1.5).partial_fit(X[:5], y[:5])
+
+
+def test_fusing_only_the_nearest_experts(fitted):
+    model = fitted[0]
+    K = model.n_experts
+    assert K >= 3
+    xt = np.linspace(-4, 4, 101)[:, None]
+    for method in ("gpoe", "nle", "moe", "poe"):
+        full = model.predict(xt, aggregation=method)
+        # all experts "nearest": the same computation, to round-off
+        np.testing.assert_allclose(model.predict(xt, aggregation=method, nearest=K), full)
+        np.testing.assert_allclose(
+            model.predict(xt, aggregation=method, nearest=K - 1), full, atol=0.05
+        )
+    # one nearest expert fused by GPoE is that expert's own prediction: NLE
+    np.testing.assert_allclose(
+        model.predict(xt, nearest=1), model.predict(xt, aggregation="nle"), atol=1e-10
+    )
+    # the standard deviation comes with it, one query at a time as in a control loop
+    m, s = model.predict(xt[:1], return_std=True, nearest=2)
+    assert m.shape == (1,) and s.shape == (1,) and s[0] > 0
+    with pytest.raises(ValueError, match="nearest"):
+        model.predict(xt, nearest=0)

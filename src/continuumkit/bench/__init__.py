@@ -93,6 +93,7 @@ def run_all(pattern: str | None = None, quick: bool = False) -> list[BenchResult
 
 def _load() -> None:
     from continuumkit.bench import (  # noqa: F401
+        cable_dynamics,
         concentric_tube,
         constant_curvature,
         jacobian_control,

@@ -7,11 +7,13 @@ from continuumkit.control.jacobian import (
     finite_difference_jacobian,
     resolved_rate,
 )
+from continuumkit.control.trajectory import quintic
 
 __all__ = [
     "BroydenJacobian",
     "OnlineJacobian",
     "UpdateInfo",
     "finite_difference_jacobian",
+    "quintic",
     "resolved_rate",
 ]

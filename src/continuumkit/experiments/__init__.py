@@ -4,6 +4,8 @@ Each module registers its experiments on import; the list below is the registry'
 """
 
 from continuumkit.experiments import (  # noqa: F401  (registers them)
+    cable_disturbance,
+    cable_step,
     cc_fixture,
     ctr_shapes,
     growing_control,

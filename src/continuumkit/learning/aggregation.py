@@ -29,7 +29,10 @@ AGGREGATIONS = ("gpoe", "poe", "bcm", "rbcm", "nle", "moe")
 
 
 def _entropy_weights(var, prior_var):
-    return np.maximum(0.5 * (np.log(prior_var)[:, None] - np.log(var)), 0.0)
+    log_prior = np.log(prior_var)
+    if log_prior.ndim == 1:
+        log_prior = log_prior[:, None]
+    return np.maximum(0.5 * (log_prior - np.log(var)), 0.0)
 
 
 def aggregate(method, means, variances, prior_variances, distances=None, cluster_size=None):
@@ -39,7 +42,8 @@ def aggregate(method, means, variances, prior_variances, distances=None, cluster
         method: one of :data:`AGGREGATIONS`.
         means: (K, n, p) expert means.
         variances: (K, n) expert latent variances (> 0).
-        prior_variances: (K,) each expert's prior variance.
+        prior_variances: (K,) each expert's prior variance, or (K, n) when each test input is
+            fused from its own K experts.
         distances: (K, n) distances of the test inputs to the cluster means (``nle``, ``moe``).
         cluster_size: lambda for ``moe``.
 

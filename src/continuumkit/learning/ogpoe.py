@@ -36,6 +36,7 @@ from continuumkit.learning.sparse_gp import (
     GPState,
     _check_xy,
     _predict_many,
+    _predict_pairs,
     fit_sgpr,
     initial_inducing_inputs,
     mix_inducing_inputs,
@@ -47,6 +48,10 @@ __all__ = ["FORMAT_VERSION", "OGPoE"]
 FORMAT_VERSION = 1
 _STANDARDIZE = (True, False, "inputs", "outputs")
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
+
+
+def _bucket_size(n: int) -> int:
+    return max(8, 1 << (n - 1).bit_length())
 
 
 class OGPoE:
@@ -330,10 +335,49 @@ class OGPoE:
         means, var = _predict_many(*self._stacked(), Xs)
         return X, np.asarray(means), np.asarray(var)
 
-    def predict(self, X, return_std: bool = False, aggregation: str | None = None):
+    def _nearest_scaled(self, X, k, prior_var, chunk=4096):
+        """Predictions of each input's k nearest experts: (k, n, p), (k, n), distances, priors."""
+        if not self.is_fitted:
+            raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
+        X = as_float_array(X, "X", trailing=(self.n_features_in_,), ndim=2)
+        Xs = (X - self.x_mean_) / self.x_scale_
+        d = self._dp.distances(Xs)  # (n, K)
+        idx = np.argpartition(d, k - 1, axis=1)[:, :k]  # (n, k)
+        stack = self._stacked()
+        pairs_e = idx.reshape(-1)
+        pairs_x = np.repeat(np.arange(X.shape[0]), k)
+        means, var = [], []
+        size = min(chunk, _bucket_size(pairs_e.size))
+        for start in range(0, pairs_e.size, size):
+            e = pairs_e[start : start + size]
+            x = pairs_x[start : start + size]
+            pad = size - e.size  # static shapes: pad the last chunk with its first pair
+            e = np.concatenate([e, np.full(pad, e[0])])
+            x = np.concatenate([x, np.full(pad, x[0])])
+            m, v = _predict_pairs(*(a[e] for a in stack), Xs[x][:, None, :])
+            means.append(np.asarray(m)[: size - pad, 0])
+            var.append(np.asarray(v)[: size - pad, 0])
+        n = X.shape[0]
+        means = np.concatenate(means).reshape(n, k, -1).transpose(1, 0, 2)
+        var = np.concatenate(var).reshape(n, k).T
+        dist = np.take_along_axis(d, idx, axis=1).T
+        return X, means, var, dist, prior_var[idx].T
+
+    def predict(
+        self,
+        X,
+        return_std: bool = False,
+        aggregation: str | None = None,
+        nearest: int | None = None,
+    ):
         """Fused prediction at X: mean (n,) for a 1-D target or (n, p); with ``return_std`` also
         the latent standard deviation (n,) (shared by the outputs; in the units of a 1-D target,
         the rms output scale otherwise).
+
+        ``nearest``: fuse, for each test input, only the experts whose cluster centres are the
+        ``nearest`` closest (default: all). With many experts this bounds the cost of a query;
+        far experts predict close to their prior, so GPoE gives them a weight near zero anyway
+        and the fused prediction hardly changes (measured in the ``ogpoe-sarcos`` experiment).
 
         Before any data, a model with a ``mean_function`` predicts that mean function (a
         standard deviation is not defined yet and ``return_std`` raises).
@@ -345,11 +389,14 @@ class OGPoE:
             X = as_float_array(X, "X", ndim=2)
             m = np.asarray(self.mean_function(X), dtype=float)
             return m[:, 0] if m.ndim == 2 and m.shape[1] == 1 else m
-        X, means, var = self._experts_scaled(X)
-        distances = None
-        if method in ("nle", "moe"):
-            distances = self._dp.distances((X - self.x_mean_) / self.x_scale_).T
         prior_var = np.array([e.variance for e in self.experts_])
+        if nearest is not None and as_int(nearest, "nearest", minimum=1) < len(self.experts_):
+            X, means, var, distances, prior_var = self._nearest_scaled(X, nearest, prior_var)
+        else:
+            X, means, var = self._experts_scaled(X)
+            distances = None
+            if method in ("nle", "moe"):
+                distances = self._dp.distances((X - self.x_mean_) / self.x_scale_).T
         mean, fused_var, _ = aggregate(
             method, means, var, prior_var, distances, float(self.cluster_size)
         )

@@ -248,6 +248,8 @@ def _predict(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
 _predict_jit = jax.jit(_predict)
 #: every expert at once: leading axis over experts, shared test inputs
 _predict_many = jax.jit(jax.vmap(_predict, in_axes=(0, 0, 0, 0, 0, 0, None)))
+#: one (expert, test input) pair per leading index: each query fused from its own experts
+_predict_pairs = jax.jit(jax.vmap(_predict))
 
 
 # ---------------------------------------------------------------- NumPy-level driver

@@ -1,0 +1,27 @@
+"""Cable-driven continuum robot dynamics: model, identification, friction, observer, control."""
+
+from continuumkit.dynamics.cable_driven import (
+    CableDrivenModel,
+    CableRobotParameters,
+    SimulationResult,
+    tip_angles_from_position,
+)
+from continuumkit.dynamics.controller import QuasiStaticController, ReferenceIntegralController
+from continuumkit.dynamics.friction import GPFriction, ViscousFriction
+from continuumkit.dynamics.identification import IdentificationResult, identify
+from continuumkit.dynamics.observer import HighGainObserver, friction_bias
+
+__all__ = [
+    "CableDrivenModel",
+    "CableRobotParameters",
+    "GPFriction",
+    "HighGainObserver",
+    "IdentificationResult",
+    "QuasiStaticController",
+    "ReferenceIntegralController",
+    "SimulationResult",
+    "ViscousFriction",
+    "friction_bias",
+    "identify",
+    "tip_angles_from_position",
+]

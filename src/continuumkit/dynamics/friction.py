@@ -1,0 +1,146 @@
+"""Motor friction models f_m(q, q', pull) for the cable-driven model and its observer.
+
+The motor equation of Eq. (4.13) is Phi q'' + Ks (q - l(x)) = u - f_m with u = -pull. Friction
+is the model's least certain term: the observer's cable-length estimate is biased by exactly the
+friction error divided by the cable stiffness (Eq. 4.27), so a better friction model is a better
+configuration estimate. Two models:
+
+- :class:`ViscousFriction`: f_m = b q' (the identified b of Table 4.1);
+- :class:`GPFriction`: a Gaussian process on (q, q', pull) trained on measured data with
+  f = u - Ks (q - l(x_measured)) (the motor's force balance at low acceleration), isotropic SE
+  kernel on standardised inputs. One GP is shared by the cables (identical motors); its training
+  set is the cables' samples stacked.
+
+Both are callables ``f(q, q_dot, pull) -> (..., n)`` written in JAX, so they run inside jitted
+simulations and observers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.optimize
+
+from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.errors import ConvergenceError
+
+__all__ = ["GPFriction", "ViscousFriction"]
+
+
+@dataclass(frozen=True)
+class ViscousFriction:
+    """f_m = b q' [N], b in kg/s."""
+
+    b: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "b", as_scalar(self.b, "b", nonnegative=True))
+
+    def __call__(self, q, q_dot, pull):
+        return self.b * q_dot
+
+
+def _se_iso(A, B, lengthscale, variance):
+    d2 = jnp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
+    return variance * jnp.exp(-0.5 * d2 / lengthscale**2)
+
+
+def _neg_log_marginal(theta, X, y):
+    """-log p(y | X) of a zero-mean GP, theta = log [lengthscale, variance, noise variance]."""
+    ell, sf2, sn2 = jnp.exp(theta)
+    K = _se_iso(X, X, ell, sf2) + (sn2 + 1e-10 * sf2) * jnp.eye(X.shape[0])
+    L = jnp.linalg.cholesky(K)
+    a = jax.scipy.linalg.cho_solve((L, True), y)
+    return 0.5 * y @ a + jnp.sum(jnp.log(jnp.diag(L))) + 0.5 * y.shape[0] * jnp.log(2 * jnp.pi)
+
+
+class GPFriction:
+    """Gaussian-process friction model f_m(q, q', pull) (chapter 4's learned friction).
+
+    Inputs are standardised with the training statistics; the output is modelled as a linear
+    viscous part ``b q'`` (b from least squares on the training data) plus a zero-mean GP with an
+    isotropic squared-exponential kernel on the residual. The kernel has two hyperparameters
+    (lengthscale, signal variance) and the likelihood one (noise variance), fitted by maximising
+    the marginal likelihood (L-BFGS-B on a jitted JAX gradient).
+
+    Build with :meth:`fit`. The published model used 85,500 samples downsampled by 50 (about 1,700
+    points); ``max_points`` caps the training set the same way (every k-th sample).
+    """
+
+    def __init__(self, X_mean, X_scale, X_train, alpha, lengthscale, variance, noise, b):
+        self.X_mean = np.asarray(X_mean, float)
+        self.X_scale = np.asarray(X_scale, float)
+        self.X_train = np.asarray(X_train, float)
+        self.alpha = np.asarray(alpha, float)
+        self.lengthscale, self.variance, self.noise = (
+            float(lengthscale),
+            float(variance),
+            float(noise),
+        )
+        self.b = float(b)
+        self._Xj = jnp.asarray(self.X_train)
+        self._aj = jnp.asarray(self.alpha)
+
+    @classmethod
+    def fit(cls, q, q_dot, pull, friction, max_points: int = 1700, max_iter: int = 200):
+        """Fit to samples (each argument ``(N, n)`` or ``(N,)``; cables are stacked).
+
+        Args:
+            q, q_dot: motor positions [m] and velocities [m/s] in cable-length units.
+            pull: commanded pulls [N] (>= 0 pulls; the source's u = -pull).
+            friction: measured friction force f = u - Ks (q - l(x_measured)) [N].
+            max_points: keep every k-th sample so that at most this many remain.
+        """
+        arrays = [
+            as_float_array(a, n).reshape(-1)
+            for a, n in ((q, "q"), (q_dot, "q_dot"), (pull, "pull"), (friction, "friction"))
+        ]
+        if len({a.size for a in arrays}) != 1:
+            raise ValueError("q, q_dot, pull and friction must have the same number of samples")
+        max_points = as_int(max_points, "max_points", minimum=10)
+        n = arrays[0].size
+        if n < 10:
+            raise ValueError(f"need at least 10 samples to fit a friction GP, got {n}")
+        step = max(1, int(np.ceil(n / max_points)))
+        qs, qd, pu, f = (a[::step] for a in arrays)
+        X = np.stack([qs, qd, pu], axis=-1)
+        mean, scale = X.mean(axis=0), X.std(axis=0)
+        scale = np.where(scale > 0, scale, 1.0)
+        Xs = (X - mean) / scale
+        b = float(np.dot(qd, f) / max(np.dot(qd, qd), 1e-300))
+        r = f - b * qd
+        var0 = max(float(np.var(r)), 1e-12)
+        Xj, rj = jnp.asarray(Xs), jnp.asarray(r)
+        vg = jax.jit(jax.value_and_grad(_neg_log_marginal))
+
+        def fun(theta):
+            v, g = vg(jnp.asarray(theta), Xj, rj)
+            return float(v), np.asarray(g, float)
+
+        theta0 = np.log([1.0, var0, 0.1 * var0])
+        bounds = [(np.log(1e-2), np.log(1e2)), (np.log(1e-6 * var0), np.log(1e3 * var0))]
+        bounds.append((np.log(1e-8 * var0), np.log(10 * var0)))
+        res = scipy.optimize.minimize(
+            fun,
+            theta0,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"maxiter": max_iter},
+        )
+        if not np.isfinite(res.fun):
+            raise ConvergenceError(f"friction GP fit failed: {res.message}")
+        ell, sf2, sn2 = np.exp(res.x)
+        K = np.asarray(_se_iso(Xj, Xj, ell, sf2)) + (sn2 + 1e-10 * sf2) * np.eye(len(r))
+        alpha = scipy.linalg.cho_solve(scipy.linalg.cho_factor(K, lower=True), r)
+        return cls(mean, scale, Xs, alpha, ell, sf2, sn2, b)
+
+    def __call__(self, q, q_dot, pull):
+        q, q_dot, pull = jnp.broadcast_arrays(jnp.asarray(q), jnp.asarray(q_dot), jnp.asarray(pull))
+        X = (jnp.stack([q, q_dot, pull], axis=-1) - self.X_mean) / self.X_scale
+        flat = X.reshape(-1, 3)
+        k = _se_iso(flat, self._Xj, self.lengthscale, self.variance)
+        return self.b * q_dot + (k @ self._aj).reshape(q.shape)
