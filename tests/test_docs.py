@@ -16,6 +16,8 @@ MODULES = [
     "continuumkit.kinematics.concentric_tube",
     "continuumkit.kinematics.vine",
     "continuumkit.control.jacobian",
+    "continuumkit.control.trajectory",
+    "continuumkit.dynamics.cable_driven",
 ]
 
 

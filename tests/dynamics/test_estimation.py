@@ -160,5 +160,18 @@ def test_gp_friction_learns_coulomb_friction_that_viscous_cannot():
     assert np.sqrt(np.mean((visc - truth) ** 2)) > 0.2
     with pytest.raises(ValueError, match="same number"):
         GPFriction.fit(q, qd[:-1], pull, f)
+
+
+def test_friction_gp_and_parameters_round_trip_exactly(tmp_path):
+    rng = np.random.default_rng(1)
+    qd = rng.uniform(-0.02, 0.02, 200)
+    gp = GPFriction.fit(0.29 + 0 * qd, qd, 0 * qd + 2.0, 40.0 * qd + 0.1 * np.tanh(qd / 1e-3))
+    path = gp.save(tmp_path / "friction.npz")
+    back = GPFriction.load(path)
+    x = np.linspace(-0.02, 0.02, 7)
+    np.testing.assert_array_equal(np.asarray(back(0.29, x, 2.0)), np.asarray(gp(0.29, x, 2.0)))
+    identified = P.replace(motor_friction=51.234567891, bending_stiffness=(0.0361, 0.0379))
+    p2 = CableRobotParameters.load(identified.save(tmp_path / "params.npz"))
+    assert p2 == identified
     with pytest.raises(ValueError, match="b"):
         ViscousFriction(-1.0)

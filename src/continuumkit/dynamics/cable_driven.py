@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -32,6 +33,9 @@ from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics._integrate import ros2_hold
 from continuumkit.dynamics.friction import ViscousFriction
 from continuumkit.kinematics.constant_curvature import _tip_pose
+
+#: version of the ``.npz`` written by :meth:`CableRobotParameters.save`
+FORMAT_VERSION = 1
 
 __all__ = [
     "CableDrivenModel",
@@ -108,6 +112,26 @@ class CableRobotParameters:
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def save(self, path) -> Path:
+        """Write the parameters (e.g. identified ones) to one ``.npz`` with a format version."""
+        path = Path(path)
+        arrays = {k: np.asarray(v) for k, v in self.to_dict().items()}
+        np.savez(path, format_version=np.asarray(FORMAT_VERSION), **arrays)
+        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+
+    @classmethod
+    def load(cls, path) -> CableRobotParameters:
+        """Read parameters written by :meth:`save` (exact round trip)."""
+        with np.load(Path(path)) as data:
+            version = int(data["format_version"])
+            if version != FORMAT_VERSION:
+                raise ValueError(f"unsupported parameter file version {version}")
+            kw = {}
+            for f in fields(cls):
+                v = data[f.name]
+                kw[f.name] = tuple(v.tolist()) if v.ndim else v.item()
+        return cls(**kw)
 
     @property
     def cable_angles(self) -> np.ndarray:

@@ -138,6 +138,30 @@ class GPFriction:
         alpha = scipy.linalg.cho_solve(scipy.linalg.cho_factor(K, lower=True), r)
         return cls(mean, scale, Xs, alpha, ell, sf2, sn2, b)
 
+    def save(self, path):
+        """Write the fitted model to one ``.npz`` (format version 1); :meth:`load` is exact."""
+        from pathlib import Path
+
+        path = Path(path)
+        np.savez(
+            path,
+            format_version=np.asarray(1),
+            X_mean=self.X_mean,
+            X_scale=self.X_scale,
+            X_train=self.X_train,
+            alpha=self.alpha,
+            hyper=np.array([self.lengthscale, self.variance, self.noise, self.b]),
+        )
+        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+
+    @classmethod
+    def load(cls, path):
+        with np.load(path) as d:
+            if int(d["format_version"]) != 1:
+                raise ValueError(f"unsupported friction GP file version {int(d['format_version'])}")
+            ell, sf2, sn2, b = d["hyper"]
+            return cls(d["X_mean"], d["X_scale"], d["X_train"], d["alpha"], ell, sf2, sn2, b)
+
     def __call__(self, q, q_dot, pull):
         q, q_dot, pull = jnp.broadcast_arrays(jnp.asarray(q), jnp.asarray(q_dot), jnp.asarray(pull))
         X = (jnp.stack([q, q_dot, pull], axis=-1) - self.X_mean) / self.X_scale

@@ -145,6 +145,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         ),
     }
     errors = {name: [] for name in variants}
+    # where the error comes from, compensated runs: observer error |x^ - J# (l - h)| and the
+    # gap between the arc the cables imply and the arc through the tip |J# (l - h) - x|
+    observer_err, shape_gap, cable_err = [], [], []
     shown = {}
     done = 1
     for k, target in enumerate(targets):
@@ -153,6 +156,13 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             progress(done, total, f"target {k + 1}: {name}")
             rec = closed_loop(plant, controller, xt, observer=observer, seed=seed + k)
             errors[name].append(1e3 * _final_error(rec, model, target))
+            if name == "compensated (viscous)":
+                last = slice(-int(CONTROL_RATE), None)
+                observer_err.append(
+                    np.linalg.norm(rec.x_hat[last] - rec.x_cables[last], axis=1).mean()
+                )
+                shape_gap.append(np.linalg.norm(rec.x_cables[last] - rec.x[last], axis=1).mean())
+                cable_err.append(np.linalg.norm(rec.x_cables[last] - target, axis=1).mean())
             if k == 0:
                 shown[name] = rec
             done += 1
@@ -172,6 +182,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     metrics["mean_with_gp_mm"] = mean["compensated (GP)"]
     metrics["mean_reduction_gp_mm"] = mean["uncompensated"] - mean["compensated (GP)"]
     metrics["mean_reduction_viscous_mm"] = mean["uncompensated"] - mean["compensated (viscous)"]
+    metrics["viscous_observer_error_rad"] = float(np.mean(observer_err))
+    metrics["viscous_cable_configuration_error_rad"] = float(np.mean(cable_err))
+    metrics["viscous_shape_gap_rad"] = float(np.mean(shape_gap))
     # per-target values are in the table: the published targets are hardware targets, not ours
     published["mean_without_mm"] = float(np.mean(PUBLISHED_WITHOUT))
     published["mean_with_gp_mm"] = float(np.mean(PUBLISHED_WITH))
@@ -197,7 +210,11 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         f"on {q.size} samples (cables stacked; kept {gp.X_train.shape[0]}) from an open-loop run "
         "without payload. The published values are hardware measurements with their own targets: "
         "compare the sizes and the reduction, not target by target. 'published with' is the "
-        "published compensated error (GP friction). Published means over the six: without "
+        "published compensated error (GP friction). Diagnostics (compensated, viscous, last "
+        "second): observer error |x^ - J#(l - h)|, configuration error of the cable lengths "
+        "|J#(l - h) - x*|, and the gap |J#(l - h) - x| between the arc the cables imply and the "
+        "arc through the tip, which no cable-length observer can see. Published means over "
+        "the six: without "
         f"{np.mean(PUBLISHED_WITHOUT):.2f} mm, with {np.mean(PUBLISHED_WITH):.2f} mm."
     )
     figures = {

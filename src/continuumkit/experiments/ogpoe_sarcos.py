@@ -28,6 +28,7 @@ from continuumkit.experiments.result import Result
 from continuumkit.learning import SGPR, OGPoE
 
 _LAMBDA, _M, _BATCH, _MAX_ITER = 3.5, 50, 100, 50
+_NEAREST = 8  # experts fused per query in the bounded-cost prediction
 _SRC = "dissertation ch. 3, SARCOS torque 1 (RA-L 2022 Table)"
 
 
@@ -73,11 +74,11 @@ def _sweep_point(args):
     }
 
 
-def _prediction_rate(model, Xt, n=200):
-    model.predict(Xt[:1])
+def _prediction_rate(model, Xt, n=200, nearest=None):
+    model.predict(Xt[:1], nearest=nearest)
     t0 = time.perf_counter()
     for i in range(n):
-        model.predict(Xt[i % len(Xt) : i % len(Xt) + 1])
+        model.predict(Xt[i % len(Xt) : i % len(Xt) + 1], nearest=nearest)
     return n / (time.perf_counter() - t0)
 
 
@@ -130,6 +131,10 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     pred = model.predict(Xt)
     rmse = float(np.sqrt(np.mean((pred - yt) ** 2)))
     rate = _prediction_rate(model, Xt)
+    # fusing only the nearest experts bounds the cost of a query as experts accumulate
+    pred_near = model.predict(Xt, nearest=_NEAREST)
+    rmse_near = float(np.sqrt(np.mean((pred_near - yt) ** 2)))
+    rate_near = _prediction_rate(model, Xt, nearest=_NEAREST)
     batch_pred = Xt[: min(1000, len(Xt))]
     model.predict(batch_pred)
     t0 = time.perf_counter()
@@ -185,6 +190,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         "update_median_s": float(np.median(updates)),
         "update_p95_s": float(np.percentile(updates, 95)),
         "prediction_rate_hz": rate,
+        f"rmse_ogpoe_nearest{_NEAREST}": rmse_near,
+        f"prediction_rate_nearest{_NEAREST}_hz": rate_near,
         "batched_prediction_rate_hz": batch_rate,
         "stream_wall_s": wall,
     }
@@ -196,6 +203,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     published["update_median_s"] = 0.3
     sources["update_median_s"] = "dissertation ch. 3 (0.3 s per update, hardware of the time)"
     published["prediction_rate_hz"] = 106.0
+    published[f"prediction_rate_nearest{_NEAREST}_hz"] = 106.0
+    sources[f"prediction_rate_nearest{_NEAREST}_hz"] = "dissertation ch. 3 (106 Hz prediction)"
     sources["prediction_rate_hz"] = "dissertation ch. 3 (106 Hz prediction)"
     progress(steps, steps, "done")
     return Result(
@@ -204,7 +213,13 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         metrics=metrics,
         published=published,
         sources=sources,
-        higher_is_better=frozenset({"prediction_rate_hz", "batched_prediction_rate_hz"}),
+        higher_is_better=frozenset(
+            {
+                "prediction_rate_hz",
+                "batched_prediction_rate_hz",
+                f"prediction_rate_nearest{_NEAREST}_hz",
+            }
+        ),
         figures={"sweeps": _figure(lam_rows, m_rows)},
         tables={
             "models": [

@@ -389,11 +389,14 @@ class OGPoE:
             X = as_float_array(X, "X", ndim=2)
             m = np.asarray(self.mean_function(X), dtype=float)
             return m[:, 0] if m.ndim == 2 and m.shape[1] == 1 else m
-        prior_var = np.array([e.variance for e in self.experts_])
-        if nearest is not None and as_int(nearest, "nearest", minimum=1) < len(self.experts_):
+        if nearest is not None:
+            as_int(nearest, "nearest", minimum=1)
+        if nearest is not None and self.is_fitted and nearest < len(self.experts_):
+            prior_var = np.array([e.variance for e in self.experts_])
             X, means, var, distances, prior_var = self._nearest_scaled(X, nearest, prior_var)
         else:
             X, means, var = self._experts_scaled(X)
+            prior_var = np.array([e.variance for e in self.experts_])
             distances = None
             if method in ("nle", "moe"):
                 distances = self._dp.distances((X - self.x_mean_) / self.x_scale_).T

@@ -335,7 +335,9 @@ class ClosedLoopRecord:
 
     Attributes:
         time (T,), tip_position (T, 3) true tip, x (T, 2) angles of the arc through the true tip,
-        x_hat (T, 2) observer estimate (NaN-free; zeros without an observer), x_target (T, 2),
+        x_hat (T, 2) observer estimate (zeros without an observer), x_cables (T, 2) the bending
+        angles the true cable lengths imply under the arc law, J# (l - h 1) (what a perfect
+        observer would estimate; differs from x when the body is not an arc), x_target (T, 2),
         x_reference (T, 2) the reference given to the quasi-static map (x** when compensated),
         pull (T, n) commands, tracker_time (K,), tracker_position (K, 3).
     """
@@ -344,6 +346,7 @@ class ClosedLoopRecord:
     tip_position: np.ndarray
     x: np.ndarray
     x_hat: np.ndarray
+    x_cables: np.ndarray
     x_target: np.ndarray
     x_reference: np.ndarray
     pull: np.ndarray
@@ -381,7 +384,7 @@ def closed_loop(
     outputs = _closed_loop_scan(
         plant, controller, observer, (s0, z0, c0, q0, pull0), jnp.asarray(x_targets)
     )
-    tips, x_hat, x_ref, pulls = (np.asarray(a) for a in outputs)
+    tips, x_hat, x_ref, pulls, x_cables = (np.asarray(a) for a in outputs)
     if not np.all(np.isfinite(tips)):
         raise FloatingPointError("the closed-loop simulation diverged (non-finite state)")
     t = dt * np.arange(1, x_targets.shape[0] + 1)
@@ -394,6 +397,7 @@ def closed_loop(
         tip_position=tips,
         x=tip_angles_from_position(tips),
         x_hat=x_hat,
+        x_cables=x_cables,
         x_target=x_targets,
         x_reference=x_ref,
         pull=pulls,
@@ -419,7 +423,11 @@ def _closed_loop_scan(plant, controller, observer, carry0, x_targets):
         c, pull = controller.step(c, xt, q, qd, x_hat)
         s = plant.step(s, pull)
         x_ref = xt + c["offset"] if "offset" in c else xt
-        out = (plant.tip_position_of(s), jnp.zeros(2) if x_hat is None else x_hat, x_ref, pull)
+        lengths = plant._cable_lengths(s[: 2 * N].reshape(N, 2))
+        x_cables = Jp @ (lengths - plant.params.length)
+        x_hat = jnp.zeros(2) if x_hat is None else x_hat
+        out = (plant.tip_position_of(s), x_hat, x_ref, pull, x_cables)
         return (s, z, c, q, pull), out
 
+    Jp = np.linalg.pinv(plant.params.cable_jacobian)
     return jax.lax.scan(body, carry0, x_targets)[1]
