@@ -88,8 +88,10 @@ class CableRobotParameters:
             "pulley_diameter",
         ):
             object.__setattr__(self, name, as_scalar(getattr(self, name), name, positive=True))
-        self.__dict__["motor_friction"] = as_scalar(
-            self.motor_friction, "motor_friction", nonnegative=True
+        object.__setattr__(
+            self,
+            "motor_friction",
+            as_scalar(self.motor_friction, "motor_friction", nonnegative=True),
         )
         for name, positive in (("bending_stiffness", True), ("bending_damping", False)):
             v = as_float_array(getattr(self, name), name)
@@ -263,10 +265,8 @@ class CableDrivenModel:
     def tip_pose(self, x) -> np.ndarray:
         """Tip pose of the arc with bending angles x, ``(..., 2) -> (..., 4, 4)``."""
         x = as_float_array(x, "x", trailing=(2,))
-        h = self.params.length
-        return np.asarray(jax.vmap(lambda k: _tip_pose(k / h, h))(x.reshape(-1, 2))).reshape(
-            (*x.shape[:-1], 4, 4)
-        )
+        poses = np.asarray(self._tip_pose_jit(x.reshape(-1, 2)))
+        return poses.reshape((*x.shape[:-1], 4, 4))
 
     def tip_position(self, x) -> np.ndarray:
         return self.tip_pose(x)[..., :3, 3]
@@ -299,9 +299,7 @@ class CableDrivenModel:
         """Simulate with the pull held constant over each step of ``dt`` (zero-order hold).
 
         Args:
-            pull: ``(T, n)`` pulls [N], or a callable ``pull(t) -> (n,)`` evaluated at the T
-                sample times (then give ``duration`` through the length of ``pull``: pass an
-                array).
+            pull: ``(T, n)`` pulls [N], one per sample period.
             dt: sample (control) period [s]; ``substeps`` ROS2 steps integrate each period
                 (8 at 150 Hz is a 1.2 kHz integrator).
             initial_state: [x, x', q, q'] (default: the rest state under the first pull).
@@ -357,6 +355,11 @@ class CableDrivenModel:
         return _derivative(p, self.n_cables, self.friction, state, pull, tip_force)
 
     @cached_property
+    def _tip_pose_jit(self):
+        h = self.params.length
+        return jax.jit(jax.vmap(lambda x: _tip_pose(x / h, h)))
+
+    @cached_property
     def _derivative_jit(self):
         return jax.jit(lambda s, u, F: self._f(s, u, F))
 
@@ -391,15 +394,11 @@ class CableDrivenModel:
         )
 
 
-def simulate_states(f, state0, pulls, tip_force, dt, substeps, params=None):
-    """States at the control instants of y' = f(y, pull, F[, params]) under held pulls (T+1, n)."""
+def simulate_states(f, state0, pulls, tip_force, dt, substeps):
+    """States at the control instants of y' = f(y, pull, F) under held pulls (T+1, n)."""
 
     def body(s, u):
-        if params is None:
-            g = lambda y: f(y, u, tip_force)  # noqa: E731
-        else:
-            g = lambda y: f(y, u, tip_force, params)  # noqa: E731
-        s = ros2_hold(g, s, dt, substeps)
+        s = ros2_hold(lambda y: f(y, u, tip_force), s, dt, substeps)
         return s, s
 
     _, states = jax.lax.scan(body, state0, pulls)

@@ -124,10 +124,10 @@ def identify(
         q0 = p["h"] + J @ x0 - pulls_j[0] / p["Ks"]
         s0 = jnp.concatenate([x0, jnp.zeros(2), q0, jnp.zeros(n)])
 
-        def f(y, u, F, pp):
-            return _derivative(pp, n, lambda q, qd, uu: pp["b"] * qd, y, u, None)
+        def f(y, u, F):
+            return _derivative(p, n, lambda q, qd, uu: p["b"] * qd, y, u, None)
 
-        S = simulate_states(f, s0, pulls_j, None, dt, substeps, params=p)
+        S = simulate_states(f, s0, pulls_j, None, dt, substeps)
         ex = jnp.mean((S[:, :2] - xm) ** 2) / var_x
         ev = jnp.mean((S[:, 4 + n :] - qdm) ** 2) / var_qd
         return ex + ev

@@ -26,6 +26,7 @@ from continuumkit.dynamics import (
     HighGainObserver,
     QuasiStaticController,
     ReferenceIntegralController,
+    tip_angles_from_position,
 )
 from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
@@ -56,8 +57,6 @@ def friction_training_data(
     pulls = np.repeat(levels, per, axis=0)
     rec = plant.simulate(pulls, seed=seed)
     idx = np.searchsorted(rec.time, rec.tracker_time)
-    from continuumkit.dynamics import tip_angles_from_position
-
     x_meas = tip_angles_from_position(rec.tracker_position)
     l_meas = model.cable_lengths(x_meas)
     q, qd, pull = rec.q_measured[idx], rec.q_dot_measured[idx], rec.pull[idx]

@@ -34,6 +34,7 @@ from continuumkit.learning.dpmeans import DISTANCES, DPMeans
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import (
     GPState,
+    _bucket,
     _check_xy,
     _predict_many,
     _predict_pairs,
@@ -48,10 +49,6 @@ __all__ = ["FORMAT_VERSION", "OGPoE"]
 FORMAT_VERSION = 1
 _STANDARDIZE = (True, False, "inputs", "outputs")
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
-
-
-def _bucket_size(n: int) -> int:
-    return max(8, 1 << (n - 1).bit_length())
 
 
 class OGPoE:
@@ -347,7 +344,7 @@ class OGPoE:
         pairs_e = idx.reshape(-1)
         pairs_x = np.repeat(np.arange(X.shape[0]), k)
         means, var = [], []
-        size = min(chunk, _bucket_size(pairs_e.size))
+        size = min(chunk, _bucket(pairs_e.size))
         for start in range(0, pairs_e.size, size):
             e = pairs_e[start : start + size]
             x = pairs_x[start : start + size]

@@ -230,10 +230,6 @@ class CableRobotPlant:
     def _derivative(self, state, pull):
         return self._terms(state, pull)[0]
 
-    @cached_property
-    def _step_jit(self):
-        return jax.jit(self.step)
-
     def step(self, state, pull):
         """One control period (1/150 s) under a held pull; traceable (use inside jit/scan).
 
@@ -259,6 +255,13 @@ class CableRobotPlant:
         """Quantised encoder reading of motor positions q (cable-length units), traceable."""
         r = self.encoder_resolution
         return jnp.round(q / r) * r
+
+    def _tracker(self, tips, first: int, rng):
+        """EM tracker readings of 150 Hz tips: every 5th sample from ``first``, with noise."""
+        rng = np.random.default_rng(rng)
+        idx = np.arange(first, tips.shape[0], round(CONTROL_RATE / TRACKER_RATE))
+        noise = rng.normal(0.0, self.tracker_noise / np.sqrt(3), (idx.size, 3))
+        return idx, tips[idx] + noise
 
     def rest_state(self, pretension: float = 0.0) -> np.ndarray:
         """The straight rest state with every cable at the same tension [N] (>= 0).
@@ -312,9 +315,7 @@ class CableRobotPlant:
         q_meas = np.asarray(self.encoder(q))
         qd_meas = np.vstack([np.zeros((1, self.n_cables)), np.diff(q_meas, axis=0) / self.dt])
         t = self.dt * np.arange(q.shape[0])
-        every = round(CONTROL_RATE / TRACKER_RATE)
-        idx = np.arange(0, q.shape[0], every)
-        tracker = tips[idx] + rng.normal(0.0, self.tracker_noise / np.sqrt(3), (idx.size, 3))
+        idx, tracker = self._tracker(tips, 0, rng)
         return PlantRecord(
             time=t,
             tip_position=tips,
@@ -388,10 +389,8 @@ def closed_loop(
     if not np.all(np.isfinite(tips)):
         raise FloatingPointError("the closed-loop simulation diverged (non-finite state)")
     t = dt * np.arange(1, x_targets.shape[0] + 1)
-    rng = np.random.default_rng(seed)
-    every = round(CONTROL_RATE / TRACKER_RATE)
-    idx = np.arange(every - 1, t.size, every)
-    tracker = tips[idx] + rng.normal(0.0, plant.tracker_noise / np.sqrt(3), (idx.size, 3))
+    # samples are taken after each period's step: the tracker's first reading is the 5th
+    idx, tracker = plant._tracker(tips, round(CONTROL_RATE / TRACKER_RATE) - 1, seed)
     return ClosedLoopRecord(
         time=t,
         tip_position=tips,
@@ -410,6 +409,7 @@ def closed_loop(
 def _closed_loop_scan(plant, controller, observer, carry0, x_targets):
     # compiled once per (plant, controller, observer) objects; targets are data
     n, dt, N = plant.n_cables, plant.dt, plant.n_links
+    Jp = np.linalg.pinv(plant.params.cable_jacobian)
 
     def body(carry, xt):
         s, z, c, q_prev, pull_prev = carry
@@ -429,5 +429,4 @@ def _closed_loop_scan(plant, controller, observer, carry0, x_targets):
         out = (plant.tip_position_of(s), x_hat, x_ref, pull, x_cables)
         return (s, z, c, q, pull), out
 
-    Jp = np.linalg.pinv(plant.params.cable_jacobian)
     return jax.lax.scan(body, carry0, x_targets)[1]
