@@ -16,6 +16,7 @@ from continuumkit import (  # noqa: E402
     kinematics,
     learning,
     localization,
+    vision,
 )
 
 __version__ = "0.1.0"
@@ -29,4 +30,5 @@ __all__ = [
     "kinematics",
     "learning",
     "localization",
+    "vision",
 ]

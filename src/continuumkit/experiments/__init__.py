@@ -12,6 +12,7 @@ from continuumkit.experiments import (  # noqa: F401  (registers them)
     ogpoe_ctr,
     ogpoe_sarcos,
     ogpoe_sinc,
+    segmentation,
 )
 from continuumkit.experiments.registry import Experiment, Progress, describe, names, run, select
 from continuumkit.experiments.result import DEFAULT_TOLERANCE, ComparisonRow, Result, figure_png

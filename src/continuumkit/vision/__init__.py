@@ -1,0 +1,44 @@
+"""Vision: segment a continuum robot in an image from its kinematic prior (chapter 5).
+
+Camera (:class:`PinholeCamera`, OpenCV convention), shape prior and curvature correction
+(:class:`ShapePrior`), silhouettes (:func:`hard_mask`, :func:`soft_mask`), background
+subtraction (:class:`ColorRangeBackground`, :class:`GaussianMixtureBackground`), the segmentation
+itself (:func:`segment_robot`, :func:`segment_sequence`) and its scores (:func:`iou`,
+:func:`dice`, :func:`centerline_distance`).
+"""
+
+from continuumkit.vision.background import (
+    ColorRangeBackground,
+    GaussianMixtureBackground,
+    apply_background,
+    rgb_to_hsv,
+)
+from continuumkit.vision.camera import PinholeCamera
+from continuumkit.vision.metrics import centerline_distance, dice, iou
+from continuumkit.vision.prior import ShapePrior
+from continuumkit.vision.segmentation import (
+    SegmentationResult,
+    SegmentationWeights,
+    segment_robot,
+    segment_sequence,
+)
+from continuumkit.vision.silhouette import hard_mask, signed_distance, soft_mask
+
+__all__ = [
+    "ColorRangeBackground",
+    "GaussianMixtureBackground",
+    "PinholeCamera",
+    "SegmentationResult",
+    "SegmentationWeights",
+    "ShapePrior",
+    "apply_background",
+    "centerline_distance",
+    "dice",
+    "hard_mask",
+    "iou",
+    "rgb_to_hsv",
+    "segment_robot",
+    "segment_sequence",
+    "signed_distance",
+    "soft_mask",
+]

@@ -1,0 +1,447 @@
+"""Segment a continuum robot in an image from its kinematic prior (dissertation chapter 5).
+
+The recorded joint values give a shape prior (:class:`~continuumkit.vision.prior.ShapePrior`);
+its curvature is corrected by du(s) (piecewise linear on a few knots per bending component) so
+that the projected silhouette R explains the image best. With I' = I o M the background-removed
+image and B the background set, the energy (Eqs. 5.5-5.6) is
+
+    E(du) = g1 sum_{R - B} |I' - mu_in|^2 + g2 sum_{R^c - B} |I' - mu_out|^2
+            + g3 L int_0^L |du|^2 ds + g4 |R cap B|,
+
+mu_in, mu_out the mean colours inside and outside R (they move with R: the sums are written as
+n_in, sum I, sum |I|^2 over the soft region, so E_in = sum |I|^2 - |sum I|^2 / n_in exactly).
+Normalisation, so that the default weights g = 1 put every term on the same order on a typical
+image (the published advice) whatever its size: the two data terms are divided by A sigma^2 and
+the background term by A, where A is the area in pixels of the prior's silhouette and sigma^2 the
+colour variance of the non-background pixels; the smoothness term is the dimensionless mean
+squared extra bend (du L)^2.
+
+Numerics: R is the soft silhouette H = clip(1/2 - d / width, 0, 1) of the signed pixel distance d
+(:mod:`~continuumkit.vision.silhouette`), the area a pixel's footprint shares with the tube (what a
+camera integrates; a sigmoid's long tails biased thin tubes by a pixel or more), evaluated only
+in a band of pixels around the current contour (inside the band the soft mask
+changes; outside it is 0 or 1 and enters through fixed sums), as region-based trackers do, so
+the cost grows with the contour length, not the image area. The band is rebuilt when the
+contour leaves it. L-BFGS (SciPy) on the JAX value and gradient; coarse to fine over an image
+pyramid (block means, the camera scaled with the image); the band is padded to a few static
+sizes so a new frame does not recompile. Each round of L-BFGS-B runs in a box (trust region) in
+which no centerline point moves by more than half the band, to first order, so the band
+approximation stays valid; rounds repeat from a rebuilt band while the optimum lies on the box.
+Warm start a sequence from the previous frame's du (:func:`segment_sequence`).
+
+Defaults, and what they are for (chosen on the synthetic scenes of :mod:`continuumkit.sim.scenes`):
+g1 = 0.5 because a shaded tube (Lambert term, highlight) has a large colour spread of its own,
+which with g1 = 1 pushes R off the tube; levels (1, 0) because at quarter resolution a tube of
+3 px radius is under one pixel wide and the block means bias the optimum. Known limit: a shaded
+tube is not piecewise constant, so even with no model error the optimum sits about a pixel off
+the truth (IoU ~0.85-0.9 on the test scene; > 0.99 for a uniformly coloured tube).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.optimize import minimize
+
+from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.vision._image import as_image, as_mask
+from continuumkit.vision.camera import PinholeCamera
+from continuumkit.vision.prior import ShapePrior, prior_frames
+from continuumkit.vision.silhouette import distance_image, local_capsule_distance, project_tube
+
+__all__ = ["SegmentationResult", "SegmentationWeights", "segment_robot", "segment_sequence"]
+
+_BUCKET = 1024  # band sizes are padded to multiples of this (static shapes, few compilations)
+
+
+@dataclass(frozen=True)
+class SegmentationWeights:
+    """The weights g1..g4 of Eq. (5.5), applied to the normalised terms (see the module)."""
+
+    inside: float = 0.5  # g1, colour spread inside R (the shaded tube's own spread is large)
+    outside: float = 1.0  # g2, colour spread outside R
+    smoothness: float = 1.0  # g3, int |du|^2
+    background: float = 1.0  # g4, silhouette on surely-background pixels
+
+    def __post_init__(self):
+        for name in ("inside", "outside", "smoothness", "background"):
+            object.__setattr__(self, name, as_scalar(getattr(self, name), name, nonnegative=True))
+
+    def array(self) -> np.ndarray:
+        return np.array([self.inside, self.outside, self.smoothness, self.background])
+
+
+@dataclass
+class SegmentationResult:
+    """What :func:`segment_robot` found.
+
+    Attributes:
+        mask: (h, w) boolean silhouette of the whole robot (occluded parts included).
+        curvature_correction: (n_knots, 2) knot values of du [1/m] (body x, y).
+        centerline: (n + 1, 3) corrected centerline [m].
+        initial_mask: (h, w) silhouette of the prior before the correction.
+        energy: energy after every L-BFGS iteration, all levels in order (levels differ in
+            resolution, so compare values within a level, ``energy_levels``).
+        energy_levels: pyramid level of each energy entry (0 = full resolution).
+        iterations: L-BFGS iterations over all levels and rounds.
+        converged: whether the last L-BFGS run met its tolerance.
+        time_s: wall time of the call [s].
+    """
+
+    mask: np.ndarray
+    curvature_correction: np.ndarray
+    centerline: np.ndarray
+    initial_mask: np.ndarray
+    energy: np.ndarray
+    energy_levels: np.ndarray
+    iterations: int
+    converged: bool
+    time_s: float
+    message: str = ""
+    band_pixels: list[int] = field(default_factory=list)
+
+
+def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, width) -> jax.Array:
+    """Eq. (5.5) for the knot values c (2 n_knots,), over the band plus fixed sums."""
+    base, twists, ds = prior_arrays
+    px, seg, w_data, area = band["px"], band["seg"], band["w"], band["a"]
+    colour, colour2, is_bg = band["I"], band["I2"], band["B"]
+    n_knots = basis.shape[1]
+    C = c.reshape(n_knots, 2)
+    frames = prior_frames(base, twists, ds, basis @ C)
+    centres, radii, _ = project_tube(cam, frames[:, :3, 3], radius)
+    d = local_capsule_distance(px, seg, centres, radii)
+    H = jnp.clip(0.5 - d / width, 0.0, 1.0)  # area coverage of each pixel (anti-aliasing)
+    fixed, total = band["fixed"], band["total"]
+    hw = area * H * w_data
+    n_in = fixed[0] + jnp.sum(hw)
+    s1_in = fixed[1:4] + hw @ colour
+    s2_in = fixed[4] + hw @ colour2
+    n_out = total[0] - n_in
+    s1_out = total[1:4] - s1_in
+    s2_out = total[4] - s2_in
+    e_in = s2_in - jnp.sum(s1_in**2) / jnp.maximum(n_in, 1e-9)
+    e_out = s2_out - jnp.sum(s1_out**2) / jnp.maximum(n_out, 1e-9)
+    e_bg = fixed[5] + jnp.sum(area * H * is_bg)
+    e_smooth = jnp.sum(C * (gram_L @ C))
+    data_norm, bg_norm = norms[0], norms[1]
+    return (
+        weights[0] * e_in * data_norm
+        + weights[1] * e_out * data_norm
+        + weights[2] * e_smooth
+        + weights[3] * e_bg * bg_norm
+    )
+
+
+_energy_and_grad = jax.jit(jax.value_and_grad(_energy))
+
+
+@jax.jit
+def _centre_jacobian(prior_arrays, basis, C, radius, cam):
+    """d centres / d C, (n + 1, 2, 2 n_knots): pixels per unit of every knot value."""
+
+    def centres(x):
+        return _project_prior(prior_arrays, basis, x.reshape(C.shape), radius, cam)[1]
+
+    return jax.jacfwd(centres)(C.ravel())
+
+
+@jax.jit
+def _project_prior(prior_arrays, basis, C, radius, cam):
+    frames = prior_frames(*prior_arrays, basis @ C)
+    centres, radii, depth = project_tube(cam, frames[:, :3, 3], radius)
+    return frames, centres, radii, depth
+
+
+def _bucket(n: int) -> int:
+    """Padded band size: 1024, 1536, 2048, 3072, 4096, ... (few sizes, so few compilations)."""
+    size = _BUCKET
+    while size < n:
+        size = size * 3 // 2 if (size & (size - 1)) == 0 else size * 4 // 3
+    return size
+
+
+def _pyramid(image: np.ndarray, background: np.ndarray, level: int):
+    """Block means over 2^level x 2^level pixels (the image cropped to whole blocks)."""
+    f = 2**level
+    h, w = (image.shape[0] // f) * f, (image.shape[1] // f) * f
+    im = image[:h, :w].reshape(h // f, f, w // f, f, 3).mean(axis=(1, 3))
+    bg = background[:h, :w].reshape(h // f, f, w // f, f).mean(axis=(1, 3)) > 0.5
+    return im, bg
+
+
+class _Level:
+    """One pyramid level: image, background, camera and the fixed sums of Eq. (5.5)."""
+
+    def __init__(self, image, background, camera: PinholeCamera, level: int):
+        self.image, self.background = _pyramid(image, background, level)
+        self.area = 4.0**level  # full-resolution pixels per pixel of this level
+        h, w = self.image.shape[:2]
+        self.camera = camera.scaled(2.0**-level).replace(image_size=(w, h))
+        self.cam = tuple(jnp.asarray(a) for a in self.camera.params())
+        keep = ~self.background
+        I = self.image
+        self.I2 = np.sum(I * I, axis=2)
+        self.total = self.area * np.array([keep.sum(), *(I[keep].sum(axis=0)), self.I2[keep].sum()])
+
+    def band(self, d: np.ndarray, segment: np.ndarray, half_width: float) -> dict:
+        """Band arrays for the signed distance image d (level pixels) and the nearest segment of
+        every pixel, padded to a bucket size."""
+        in_band = np.abs(d) <= half_width
+        inside = (d < -half_width) & np.isfinite(d)
+        keep = ~self.background
+        I, I2, bg = self.image, self.I2, self.background
+        fixed_in = inside & keep
+        fixed = self.area * np.array(
+            [
+                fixed_in.sum(),
+                *(I[fixed_in].sum(axis=0)),
+                I2[fixed_in].sum(),
+                (inside & bg).sum(),
+            ]
+        )
+        v, u = np.nonzero(in_band)
+        n = u.size
+        size = _bucket(n)
+        pad = np.zeros(size)
+        px = np.zeros((2, size))
+        px[0, :n], px[1, :n] = u, v
+        seg = np.zeros(size, dtype=np.int64)
+        seg[:n] = segment[v, u]
+        valid = pad.copy()
+        valid[:n] = 1.0
+        w_data = pad.copy()
+        w_data[:n] = keep[v, u]
+        col = np.zeros((size, 3))
+        col[:n] = I[v, u]
+        col2 = pad.copy()
+        col2[:n] = I2[v, u]
+        is_bg = pad.copy()
+        is_bg[:n] = bg[v, u]
+        arrays = {
+            "px": px,
+            "seg": seg,
+            "w": w_data,
+            "I": col,
+            "I2": col2,
+            "B": is_bg,
+            "a": self.area * valid,
+            "fixed": fixed,
+            "total": self.total,
+        }
+        return {k: jnp.asarray(a) for k, a in arrays.items()}, n
+
+
+def _check_background(background, image: np.ndarray) -> np.ndarray:
+    shape = image.shape[:2]
+    if background is None:
+        return np.zeros(shape, bool)
+    if hasattr(background, "mask") and not isinstance(background, np.ndarray):
+        return as_mask(background.mask(image), "background.mask(image)", shape)
+    return as_mask(background, "background", shape)
+
+
+def segment_robot(
+    image,
+    shape_prior: ShapePrior,
+    camera: PinholeCamera,
+    background=None,
+    weights: SegmentationWeights | None = None,
+    knots: int = 4,
+    levels: Sequence[int] = (1, 0),
+    band: float = 8.0,
+    softness: float = 1.0,
+    max_iterations: int = 8,
+    max_rounds: int = 6,
+    initial_correction=None,
+) -> SegmentationResult:
+    """Segment the robot: minimise Eq. (5.5) over the curvature correction du(s).
+
+    Args:
+        image: (h, w, 3) RGB image (uint8, uint16 or float in [0, 1]).
+        shape_prior: the kinematic prior (from the recorded joint values), world frame.
+        camera: the calibrated camera; its ``image_size`` must be the image's (w, h).
+        background: the background set B: an (h, w) boolean mask, an object with
+            ``mask(image)`` (:class:`~continuumkit.vision.ColorRangeBackground`, ...), or None.
+        weights: g1..g4 (:class:`SegmentationWeights`), default all 1 on normalised terms.
+        knots: knots of du per bending component (>= 2; 2 is a linear correction).
+        levels: pyramid levels, coarse to fine (0 = full resolution, 1 = half, ...).
+        band: half width of the evaluation band around the contour, in pixels of each level.
+        softness: width of the soft silhouette's coverage ramp, in pixels of each level.
+        max_iterations: L-BFGS iterations per round (one band and trust region).
+        max_rounds: band rebuilds per level while the optimum lies on the trust-region box.
+        initial_correction: (knots, 2) du to start from (warm start), zero by default.
+
+    Returns:
+        :class:`SegmentationResult` (mask of the whole robot at full resolution).
+    """
+    t0 = time.perf_counter()
+    rgb = as_image(image)
+    if not isinstance(shape_prior, ShapePrior):
+        raise TypeError(f"shape_prior must be a ShapePrior, got {type(shape_prior).__name__}")
+    if not isinstance(camera, PinholeCamera):
+        raise TypeError(f"camera must be a PinholeCamera, got {type(camera).__name__}")
+    if tuple(camera.image_size) != (rgb.shape[1], rgb.shape[0]):
+        raise ValueError(
+            f"camera.image_size {camera.image_size} does not match the image (w, h) = "
+            f"{(rgb.shape[1], rgb.shape[0])}"
+        )
+    weights = SegmentationWeights() if weights is None else weights
+    if not isinstance(weights, SegmentationWeights):
+        raise TypeError(f"weights must be SegmentationWeights, got {type(weights).__name__}")
+    knots = as_int(knots, "knots", minimum=2)
+    levels = [as_int(lv, "levels[i]", minimum=0) for lv in levels]
+    if not levels or any(b >= a for a, b in itertools.pairwise(levels)):
+        raise ValueError(f"levels must be a non-empty, strictly decreasing sequence, got {levels}")
+    band = as_scalar(band, "band", positive=True)
+    softness = as_scalar(softness, "softness", positive=True)
+    max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
+    max_rounds = as_int(max_rounds, "max_rounds", minimum=1)
+    c = np.zeros((knots, 2))
+    if initial_correction is not None:
+        c = as_float_array(initial_correction, "initial_correction")
+        if c.shape != (knots, 2):
+            raise ValueError(f"initial_correction must have shape ({knots}, 2), got {c.shape}")
+        c = c.copy()
+    B = _check_background(background, rgb)
+    rgb = rgb * (~B)[..., None]  # I' = I o M
+
+    basis = jnp.asarray(shape_prior.basis(knots))
+    gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)  # mean of (du L)^2
+    radius = jnp.asarray(shape_prior.radius)
+    arrays = shape_prior._arrays()
+    w_arr = jnp.asarray(weights.array())
+
+    def silhouette(level_cam, camera_obj, coeffs, margin):
+        frames, centres, radii, depth = (
+            np.asarray(a)
+            for a in _project_prior(arrays, basis, jnp.asarray(coeffs), radius, level_cam)
+        )
+        if np.any(depth <= 0):
+            raise ValueError("the shape prior lies (partly) behind the camera")
+        d, seg = distance_image(camera_obj, centres, radii, margin, segments=True)
+        return d, seg, frames
+
+    full_cam = tuple(jnp.asarray(a) for a in camera.params())
+    d0, _, _ = silhouette(full_cam, camera, c, 1.0)
+    initial_mask = d0 <= 0.0
+    keep = ~B
+    area_ref = max(float(initial_mask.sum()), 1.0)
+    var = float(np.sum(np.var(rgb[keep], axis=0))) if keep.any() else 1.0
+    norms = jnp.asarray([1.0 / (area_ref * max(var, 1e-12)), 1.0 / area_ref])
+
+    energies, energy_levels, band_sizes = [], [], []
+    iterations, converged, message = 0, True, ""
+    for lv in levels:
+        level = _Level(rgb, B, camera, lv)
+        margin = band + 2.0
+        d, seg, _ = silhouette(level.cam, level.camera, c, margin)
+        for _ in range(max_rounds):
+            band_arrays, n_band = level.band(d, seg, band)
+            band_sizes.append(n_band)
+            if n_band == 0:
+                message = f"the prior's silhouette is outside the image at level {lv}"
+                converged = False
+                break
+
+            last = {}
+
+            def fun(x, band_arrays=band_arrays, last=last, level=level):
+                val, grad = _energy_and_grad(
+                    jnp.asarray(x),
+                    arrays,
+                    radius,
+                    level.cam,
+                    basis,
+                    gram_L,
+                    w_arr,
+                    norms,
+                    band_arrays,
+                    softness,
+                )
+                last["x"], last["f"] = np.array(x), float(val)
+                return float(val), np.asarray(grad, dtype=float)
+
+            def record(xk, lv=lv, last=last, fun=fun):
+                # the line search's last evaluation is (almost always) the accepted point
+                same = "x" in last and np.array_equal(last["x"], xk)
+                energies.append(last["f"] if same else fun(xk)[0])
+                energy_levels.append(lv)
+
+            # trust region: a box on du in which no centerline point moves by more than half
+            # the band (first order), so the band approximation stays valid; the round is
+            # repeated from a new band while the optimum lies on the box
+            J = np.asarray(_centre_jacobian(arrays, basis, jnp.asarray(c), radius, level.cam))
+            px_per_unit = np.max(np.linalg.norm(J, axis=1), axis=0) + 1e-12  # (2 knots,)
+            step = 0.5 * band / px_per_unit
+            x0 = c.ravel()
+            record(x0)
+            res = minimize(
+                fun,
+                x0,
+                jac=True,
+                method="L-BFGS-B",
+                bounds=list(zip(x0 - step, x0 + step, strict=True)),
+                callback=record,
+                options={"maxiter": max_iterations},
+            )
+            if not np.all(np.isfinite(res.x)):
+                raise FloatingPointError("segmentation produced a non-finite curvature correction")
+            c = res.x.reshape(knots, 2)
+            iterations += int(res.nit)
+            converged, message = bool(res.success), str(res.message)
+            on_box = np.any(np.abs(res.x - x0) > 0.999 * step)
+            if not on_box:
+                break
+            d, seg, _ = silhouette(level.cam, level.camera, c, margin)
+
+    d_final, _, frames = silhouette(full_cam, camera, c, 1.0)
+    return SegmentationResult(
+        mask=d_final <= 0.0,
+        curvature_correction=c,
+        centerline=frames[:, :3, 3],
+        initial_mask=initial_mask,
+        energy=np.asarray(energies),
+        energy_levels=np.asarray(energy_levels, dtype=int),
+        iterations=iterations,
+        converged=converged,
+        time_s=time.perf_counter() - t0,
+        message=message,
+        band_pixels=band_sizes,
+    )
+
+
+def segment_sequence(
+    images, shape_priors, camera: PinholeCamera, warm_start: bool = True, **kwargs
+):
+    """Segment a sequence, each frame warm-started from the previous frame's correction.
+
+    Args:
+        images: sequence of (h, w, 3) images.
+        shape_priors: one :class:`ShapePrior` per image (from that frame's joint values).
+        camera: the camera (fixed over the sequence).
+        warm_start: start each frame from the previous du (else from zero).
+        **kwargs: passed to :func:`segment_robot` (``initial_correction`` is set here).
+
+    Returns:
+        list of :class:`SegmentationResult`.
+    """
+    images, shape_priors = list(images), list(shape_priors)
+    if len(images) != len(shape_priors):
+        raise ValueError(
+            f"need one shape prior per image, got {len(shape_priors)} for {len(images)}"
+        )
+    if "initial_correction" in kwargs:
+        raise TypeError("segment_sequence sets initial_correction itself; pass warm_start instead")
+    out, previous = [], None
+    for im, prior in zip(images, shape_priors, strict=True):
+        res = segment_robot(im, prior, camera, initial_correction=previous, **kwargs)
+        out.append(res)
+        previous = res.curvature_correction if warm_start else None
+    return out

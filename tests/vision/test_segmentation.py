@@ -1,0 +1,129 @@
+"""segment_robot: recovery without model error, correction of a curvature error, inputs."""
+
+import numpy as np
+import pytest
+
+import continuumkit as ck
+from continuumkit.sim.scenes import render_tube, tissue_texture
+from continuumkit.vision import (
+    ColorRangeBackground,
+    PinholeCamera,
+    SegmentationWeights,
+    ShapePrior,
+    iou,
+    segment_robot,
+    segment_sequence,
+)
+
+CAM = PinholeCamera.look_at([0.17, -0.03, 0.075], [0.0, -0.03, 0.075], up=[0, -1, 0])
+ROBOT = ck.kinematics.ConcentricTubeRobot.reference()
+BETA = np.array([-0.12, -0.10, -0.08])
+
+
+def _scene(prior: ShapePrior, seed=0, shaded=True):
+    """The tube of ``prior`` rendered over tissue: (uint8 image, true mask)."""
+    cover, shade, depth = render_tube(CAM, prior.centerline(), prior.radius)
+    img = tissue_texture(CAM.image_size, seed)
+    metal = np.clip(np.array([0.72, 0.62, 0.62]) * (shade[..., None] if shaded else 0.8), 0, 1)
+    img = (1 - cover[..., None]) * img + cover[..., None] * metal
+    return np.round(img * 255).astype(np.uint8), np.isfinite(depth) & (cover >= 0.5)
+
+
+@pytest.fixture(scope="module")
+def prior():
+    return ShapePrior.from_ctr(ROBOT, ROBOT.solve(BETA, [0.2, 1.0, -0.5]), BETA)
+
+
+def test_zero_model_error_is_recovered(prior):
+    # a uniformly coloured tube: the piecewise-constant model of Eq. (5.5) is exact, so the
+    # prior is a fixed point
+    image, truth = _scene(prior, shaded=False)
+    res = segment_robot(image, prior, CAM, background=ColorRangeBackground())
+    assert iou(res.initial_mask, truth) > 0.95
+    assert iou(res.mask, truth) > 0.95
+    assert np.max(np.abs(res.curvature_correction)) < 0.5  # stays near du = 0 [1/m]
+
+
+def test_shading_biases_the_fixed_point_by_about_a_pixel(prior):
+    # a shaded (Lambert + highlight) tube is not piecewise constant: the optimum drifts by about
+    # a pixel from the truth (documented in segment_robot), it does not run away
+    image, truth = _scene(prior, shaded=True)
+    res = segment_robot(image, prior, CAM, background=ColorRangeBackground())
+    assert 0.75 < iou(res.mask, truth) < 1.0
+
+
+def test_a_curvature_error_is_corrected_and_the_energy_falls(prior):
+    # the true robot bends more than the model says: +2 1/m about body x over the whole length
+    true = ShapePrior(
+        prior.arclength,
+        prior.twists + np.array([0, 0, 0, 2.0, 0.0, 0]),
+        prior.radius,
+        prior.base_pose,
+    )
+    image, truth = _scene(true, seed=1)
+    res = segment_robot(image, prior, CAM, background=ColorRangeBackground())
+    before, after = iou(res.initial_mask, truth), iou(res.mask, truth)
+    assert before < 0.5
+    assert after > 0.75
+    assert after > before + 0.3
+    for lv in np.unique(res.energy_levels):
+        e = res.energy[res.energy_levels == lv]
+        assert e[-1] < e[0]
+    assert res.iterations > 0 and res.time_s > 0
+    # the recovered correction is close to the true +2 1/m about x on average
+    assert np.mean(res.curvature_correction[:, 0]) == pytest.approx(2.0, abs=0.8)
+
+
+def test_weights_matter_and_a_huge_smoothness_weight_keeps_the_prior(prior):
+    true = ShapePrior(
+        prior.arclength,
+        prior.twists + np.array([0, 0, 0, 2.0, 0.0, 0]),
+        prior.radius,
+        prior.base_pose,
+    )
+    image, _ = _scene(true, seed=1)
+    stiff = segment_robot(image, prior, CAM, weights=SegmentationWeights(smoothness=1e6))
+    assert np.max(np.abs(stiff.curvature_correction)) < 0.05
+    assert iou(stiff.mask, stiff.initial_mask) > 0.9
+
+
+def test_sequence_warm_start_hands_on_the_correction(prior):
+    true = ShapePrior(
+        prior.arclength,
+        prior.twists + np.array([0, 0, 0, 2.0, 0.0, 0]),
+        prior.radius,
+        prior.base_pose,
+    )
+    image, _ = _scene(true, seed=1)
+    out = segment_sequence([image, image], [prior, prior], CAM, max_rounds=2)
+    assert len(out) == 2
+    again = segment_robot(
+        image, prior, CAM, initial_correction=out[0].curvature_correction, max_rounds=2
+    )
+    np.testing.assert_allclose(out[1].curvature_correction, again.curvature_correction)
+    with pytest.raises(ValueError, match="one shape prior per image"):
+        segment_sequence([image], [prior, prior], CAM)
+
+
+def test_bad_inputs_raise_clear_errors(prior):
+    image, _ = _scene(prior)
+    with pytest.raises(ValueError, match="image_size"):
+        segment_robot(image[:240], prior, CAM)
+    with pytest.raises(TypeError, match="shape_prior"):
+        segment_robot(image, "prior", CAM)
+    with pytest.raises(TypeError, match="camera"):
+        segment_robot(image, prior, None)
+    with pytest.raises(ValueError, match="levels"):
+        segment_robot(image, prior, CAM, levels=(1, 2))
+    with pytest.raises(ValueError, match="initial_correction"):
+        segment_robot(image, prior, CAM, initial_correction=np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="background"):
+        segment_robot(image, prior, CAM, background=np.zeros((10, 10), bool))
+    with pytest.raises(TypeError, match="dtype"):
+        segment_robot(image.astype(np.int16), prior, CAM)
+    bad = image.astype(float) / 255
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        segment_robot(bad, prior, CAM)
+    with pytest.raises(ValueError, match="smoothness"):
+        SegmentationWeights(smoothness=-1.0)
