@@ -18,6 +18,9 @@ MODULES = [
     "continuumkit.control.jacobian",
     "continuumkit.control.trajectory",
     "continuumkit.dynamics.cable_driven",
+    "continuumkit.vision.camera",
+    "continuumkit.vision.silhouette",
+    "continuumkit.vision.metrics",
 ]
 
 

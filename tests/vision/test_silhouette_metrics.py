@@ -59,6 +59,8 @@ def test_fast_distance_image_equals_the_brute_force_distance():
         v, u = np.nonzero(np.isfinite(d))
         brute = np.asarray(sil._capsule_distance_jit(np.stack([u, v], 1).astype(float), c, r))
         np.testing.assert_allclose(d[v, u], brute, atol=1e-4)  # px
+        assert np.all((seg[v, u] >= 0) & (seg[v, u] < len(c) - 1))
+        assert np.all(seg[~np.isfinite(d)] == -1)
         # every pixel within the margin was evaluated
         w, h = camera.image_size
         uu, vv = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
@@ -79,7 +81,14 @@ def test_prior_reproduces_the_ctr_shape_and_constant_curvature_arcs():
     beta = [-0.15, -0.11, -0.07]
     shape = robot.solve(beta, [0.5, -1.0, 2.0])
     prior = ShapePrior.from_ctr(robot, shape, beta)
-    np.testing.assert_allclose(prior.centerline(), shape.positions, atol=1e-12)
+    line = prior.centerline()
+    n = shape.positions.shape[0]
+    np.testing.assert_allclose(line[:n], shape.positions, atol=1e-12)
+    # padded to the robot's static step count with zero-length steps at the tip
+    assert prior.twists.shape == (robot.n_steps, 6)
+    np.testing.assert_allclose(
+        line[n:], np.broadcast_to(shape.tip_position, line[n:].shape), atol=1e-15
+    )
     # radius: outermost tube present
     assert prior.radius[0] == pytest.approx(0.7e-3)
     assert prior.radius[-1] == pytest.approx(0.46e-3)
@@ -129,7 +138,7 @@ def test_iou_dice_and_the_empty_mask_policy():
 def test_centerline_distance():
     line = np.stack([np.arange(10.0), np.zeros(10)], axis=1)
     assert centerline_distance(line, line) == 0.0
-    assert centerline_distance(line, line + [0.0, 3.0]) == pytest.approx(3.0)
+    assert centerline_distance(line, line + np.array([0.0, 3.0])) == pytest.approx(3.0)
     with pytest.raises(ValueError, match="two points"):
         centerline_distance(line[:1], line)
 

@@ -99,4 +99,5 @@ def _load() -> None:
         jacobian_control,
         localization,
         ogpoe,
+        segmentation,
     )

@@ -100,7 +100,7 @@ def _figures(examples, energy_example):
     "segment a concentric tube robot from its kinematic prior (Table 5.2, synthetic images)",
 )
 def run(quick: bool, seed: int, progress: Progress) -> Result:
-    n_images = 3 if quick else 20
+    n_images = 2 if quick else 20
     background = ColorRangeBackground()
     total = 2 * n_images * len(scenes.DATASETS)
     done = 0
@@ -211,12 +211,14 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "mismatched robot: precurvatures scaled by "
             f"{np.round(mismatch['precurvature_scale'], 3).tolist()}, joint offsets alpha "
             f"{np.round(mismatch['alpha_offset_rad'], 3).tolist()} rad and beta "
-            f"{1e3 * mismatch['beta_offset_m'][0]:.2f} mm, camera off by 0.4 deg and 1 mm "
-            "(own random directions per view). The mismatch sizes were chosen once so the "
+            f"{1e3 * mismatch['beta_offset_m'][0]:.2f} mm, camera off by "
+            f"{mismatch['camera_rotation_error_deg']} deg and "
+            f"{1e3 * np.linalg.norm(mismatch['camera_translation_error_m']):.1f} mm across the "
+            "robot's image (own random draw per view). The mismatch sizes were chosen once so the "
             "unoptimised IoU is "
             "near the published ~0.28. Background subtraction: default ColorRangeBackground "
             "(saturated red is background). Optimised: segment_robot defaults (4 knots, levels "
-            "2 and 1, band 8 px, g = (0.5, 1, 1, 1)), every frame from du = 0; 'warm' starts "
+            "1 and 0, band 8 px, g = (0.5, 1, 1, 1)), every frame from du = 0; 'warm' starts "
             "each frame from the previous du. Times: median per frame on this machine, the "
             "first (compiling) frame excluded; the background mask is timed apart."
         ),

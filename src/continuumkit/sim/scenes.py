@@ -7,7 +7,8 @@ from what the algorithm is told in three ways, fixed per dataset (``seed``):
 
 - parameter error: the true tubes' precurvatures differ by a few per cent from the nominal ones;
 - joint offsets: the true alpha and beta differ from the recorded joint values;
-- calibration error: the true camera is rotated and shifted slightly from the nominal one.
+- calibration error: the true camera is rotated by 0.4 deg (random axis) and shifted by 0.5 mm
+  across the robot's image (random sign) from the nominal one, a draw of its own per view.
 
 The background is a procedural tissue texture (smooth noise between deep red and pink, pale fat
 patches, specular speckles, vignetting, sensor noise) whose pale regions are close in colour to the
@@ -55,6 +56,9 @@ DATASETS = {
     "endoscopic-occluded": ("endoscopic", True),
 }
 
+# calibration error of the nominal camera (magnitudes; directions drawn per view)
+_CAMERA_ROTATION_DEG = 0.4
+_CAMERA_SHIFT_M = 0.5e-3
 _METAL = np.array([0.72, 0.62, 0.62])  # nitinol reflecting the tissue around it
 _STEEL = np.array([0.30, 0.30, 0.33])  # instrument shaft
 
@@ -168,6 +172,13 @@ def _trajectory(n: int) -> tuple[np.ndarray, np.ndarray]:
     return beta, alpha
 
 
+def _home_chord(robot) -> np.ndarray:
+    """Base and tip of the robot in the middle of the trajectory, (2, 3)."""
+    beta, alpha = _trajectory(3)
+    shape = robot.solve(beta[1], alpha[1])
+    return np.stack([shape.positions[0], shape.tip_position])
+
+
 def _views(view: str, size):
     if view == "orthogonal":
         # normal to the insertion axis z, the distal 13 cm across the image (+z to the right)
@@ -212,9 +223,13 @@ def make_dataset(
     # the robot is the same in every dataset of a seed; each view has its own calibration error
     view_rng = np.random.default_rng([seed, 1 + list(DATASETS).index(name)])
     axis = view_rng.standard_normal(3)
-    rot_err = geometry.so3_exp(np.deg2rad(0.4) * axis / np.linalg.norm(axis))
-    shift = view_rng.standard_normal(3)
-    t_err = 1.0e-3 * shift / np.linalg.norm(shift)  # 1 mm in a random direction
+    rot_err = geometry.so3_exp(np.deg2rad(_CAMERA_ROTATION_DEG) * axis / np.linalg.norm(axis))
+    # the shift is across the robot's image (along it, a shift hardly shows): in the image plane,
+    # perpendicular to the home shape's base-to-tip chord, with a random sign
+    ends = camera.project(_home_chord(robot))
+    chord = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
+    across = np.array([-chord[1], chord[0], 0.0]) * view_rng.choice([-1.0, 1.0])
+    t_err = _CAMERA_SHIFT_M * across  # camera frame
     true_camera = camera.replace(R=rot_err @ camera.R, t=rot_err @ camera.t + t_err)
     texture = tissue_texture(image_size, view_rng)
     vignette = _vignette(image_size)
@@ -229,7 +244,7 @@ def make_dataset(
             "precurvature_scale": kappa_scale,
             "alpha_offset_rad": d_alpha,
             "beta_offset_m": d_beta,
-            "camera_rotation_error_deg": 0.4,
+            "camera_rotation_error_deg": _CAMERA_ROTATION_DEG,
             "camera_translation_error_m": t_err,
         },
     )

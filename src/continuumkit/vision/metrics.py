@@ -44,7 +44,7 @@ def iou(mask_a, mask_b, ignore=None, empty: float = 1.0) -> float:
     union = np.count_nonzero(a | b)
     if union == 0:
         return float(empty)
-    return np.count_nonzero(a & b) / union
+    return float(np.count_nonzero(a & b) / union)
 
 
 def dice(mask_a, mask_b, ignore=None, empty: float = 1.0) -> float:
@@ -53,7 +53,7 @@ def dice(mask_a, mask_b, ignore=None, empty: float = 1.0) -> float:
     total = np.count_nonzero(a) + np.count_nonzero(b)
     if total == 0:
         return float(empty)
-    return 2.0 * np.count_nonzero(a & b) / total
+    return float(2.0 * np.count_nonzero(a & b) / total)
 
 
 def _point_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:

@@ -96,9 +96,16 @@ class ShapePrior:
     @classmethod
     def from_ctr(cls, robot, shape, beta, base_pose=None) -> ShapePrior:
         """From a solved concentric tube robot shape: twists from consecutive frames, radius of the
-        outermost tube present (tube i covers s < beta_i + length_i)."""
+        outermost tube present (tube i covers s < beta_i + length_i); always ``robot.n_steps``
+        intervals (zero-length ones pad the tip)."""
         s = np.asarray(shape.arclength, dtype=float)
         p, R = shape.positions, shape.rotations
+        # pad to the robot's static step count with zero-length steps at the tip, so every
+        # prior of one robot has the same size (the segmentation then compiles once)
+        pad = max(robot.n_steps + 1 - s.size, 0)
+        s = np.concatenate([s, np.full(pad, s[-1])])
+        p = np.concatenate([p, np.repeat(p[-1:], pad, axis=0)])
+        R = np.concatenate([R, np.repeat(R[-1:], pad, axis=0)])
         g = np.zeros((s.size, 4, 4))
         g[:, :3, :3], g[:, :3, 3], g[:, 3, 3] = R, p, 1.0
         rel = np.einsum("kji,kjl->kil", g[:-1, :3, :3], g[1:, :3, :3])
@@ -107,8 +114,7 @@ class ShapePrior:
         rel_pose[:, :3, 3] = np.einsum("kji,kj->ki", g[:-1, :3, :3], p[1:] - p[:-1])
         rel_pose[:, 3, 3] = 1.0
         ds = np.diff(s)
-        # the grid repeats nodes at coinciding transition points: zero-length intervals keep a
-        # zero twist, so every prior of one robot has the same size (no recompilation)
+        # zero-length intervals (coinciding transition points, padding) keep a zero twist
         empty = ds <= 1e-12
         rel_pose[empty] = np.eye(4)
         twists = geometry.se3_log(rel_pose) / np.where(empty, 1.0, ds)[:, None]

@@ -126,7 +126,9 @@ def _candidates(size, centres, radii, margin: float):
     where ``segment`` is the segment of a centerline sample near the pixel."""
     w, h = size
     seg_len = np.linalg.norm(np.diff(centres, axis=0), axis=1)
-    n_sub = np.maximum(np.ceil(seg_len / 2.0), 1).astype(int)  # samples <= 2 px apart
+    # samples <= 2 px apart; none on zero-length segments (padding at the tip), whose window
+    # would not reach the real segments around them
+    n_sub = np.where(seg_len > 1e-9, np.maximum(np.ceil(seg_len / 2.0), 1), 0).astype(int)
     ids = np.repeat(np.arange(len(seg_len)), n_sub)
     first = np.concatenate([[0], np.cumsum(n_sub)[:-1]])
     s = (np.arange(ids.size) - first[ids] + 1) / n_sub[ids]  # (0, 1] along each segment
@@ -192,8 +194,8 @@ def hard_mask(camera: PinholeCamera, positions, radius) -> np.ndarray:
         >>> cam = ck.vision.PinholeCamera.look_at([0.2, 0.0, 0.05], [0.0, 0.0, 0.05])
         >>> line = np.stack([np.zeros(11), np.zeros(11), np.linspace(0, 0.1, 11)], axis=1)
         >>> mask = ck.vision.hard_mask(cam, line, radius=0.001)  # 1 mm at 0.2 m: 4 px radius
-        >>> int(mask.sum(axis=1).max())  # widest image column band, 2 rho + 1 pixels
-        9
+        >>> int(mask.sum(axis=1).max())  # pixel centres within 4 px of u = 319.5: 316 .. 323
+        8
     """
     p, r = _check(camera, positions, radius)
     centres, radii, _ = (np.asarray(a) for a in project_tube(camera.params(), p, r))

@@ -1,0 +1,103 @@
+"""Segmentation: time per 640 x 480 frame, cold (du = 0) and warm-started; the band's speed-up."""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from continuumkit.bench import BenchResult, median_time, register
+from continuumkit.sim import scenes
+from continuumkit.vision import ColorRangeBackground, segment_robot
+from continuumkit.vision import segmentation as seg
+
+
+def _energy_eval_time(frame, camera, background, band, repeats):
+    """Median time of one energy + gradient evaluation at full resolution with a given band."""
+    prior = frame.prior
+    rgb = frame.image.astype(float) / 255.0 * (~background)[..., None]
+    level = seg._Level(rgb, background, camera, 0)
+    basis = jnp.asarray(prior.basis(4))
+    gram = jnp.asarray(prior.gram(4) * prior.length)
+    radius = jnp.asarray(prior.radius)
+    arrays = prior._arrays()
+    C = jnp.zeros((4, 2))
+    _, centres, radii, _ = (
+        np.asarray(a) for a in seg._project_prior(arrays, basis, C, radius, level.cam)
+    )
+    d, nearest = seg.distance_image(camera, centres, radii, band + 2.0, segments=True)
+    band_arrays, n = level.band(d, nearest, band)
+    args = (
+        jnp.zeros(8),
+        arrays,
+        radius,
+        level.cam,
+        basis,
+        gram,
+        jnp.asarray([0.5, 1, 1, 1.0]),
+        jnp.asarray([1e-3, 1e-3]),
+        band_arrays,
+        1.0,
+    )
+    seg._energy_and_grad(*args)[0].block_until_ready()
+    return median_time(lambda: seg._energy_and_grad(*args)[0].block_until_ready(), repeats, 20), n
+
+
+@register("segmentation")
+def bench(quick: bool) -> list[BenchResult]:
+    n = 4 if quick else 8
+    ds = scenes.make_dataset("orthogonal", n_images=n, seed=0)
+    bg = ColorRangeBackground()
+    masks = [bg.mask(f.image) for f in ds.frames]
+    t0 = time.perf_counter()
+    first = segment_robot(ds.frames[0].image, ds.frames[0].prior, ds.camera, background=masks[0])
+    compile_s = time.perf_counter() - t0  # first call: compilation and one run
+    cold, warm = [], []
+    previous = first.curvature_correction
+    for f, B in zip(ds.frames[1:], masks[1:], strict=True):
+        cold.append(segment_robot(f.image, f.prior, ds.camera, background=B).time_s)
+        w = segment_robot(f.image, f.prior, ds.camera, background=B, initial_correction=previous)
+        warm.append(w.time_s)
+        previous = w.curvature_correction
+    f, B = ds.frames[n // 2], masks[n // 2]
+    repeats = 3 if quick else 7
+    t_bg = median_time(lambda: bg.mask(f.image), repeats)
+    t_band, n_band = _energy_eval_time(f, ds.camera, B, 8.0, repeats)
+    t_wide, n_wide = _energy_eval_time(f, ds.camera, B, 60.0, repeats)
+    return [
+        BenchResult(
+            "segment_robot, 640 x 480, cold (du = 0)",
+            1e3 * statistics.median(cold),
+            "ms/frame",
+            target=200.0,
+            higher_is_better=False,
+            compile_s=compile_s,
+            repeats=len(cold),
+            notes="median over the frames of one sequence; background mask given",
+        ),
+        BenchResult(
+            "segment_robot, warm-started from the previous frame",
+            1e3 * statistics.median(warm),
+            "ms/frame",
+            higher_is_better=False,
+            repeats=len(warm),
+        ),
+        BenchResult(
+            "colour-range background mask, 640 x 480",
+            1e3 * t_bg,
+            "ms/frame",
+            higher_is_better=False,
+            repeats=repeats,
+        ),
+        BenchResult(
+            f"energy + gradient, 8 px band ({n_band} px)",
+            1e6 * t_band,
+            "us",
+            higher_is_better=False,
+            baseline=f"60 px band ({n_wide} px, ~ the whole neighbourhood)",
+            baseline_value=1e6 * t_wide,
+            repeats=repeats,
+        ),
+    ]
