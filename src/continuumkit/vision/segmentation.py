@@ -116,7 +116,9 @@ def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, w
     C = c.reshape(n_knots, 2)
     frames = prior_frames(base, twists, ds, basis @ C)
     centres, radii, _ = project_tube(cam, frames[:, :3, 3], radius)
-    d = local_capsule_distance(px, seg, centres, radii)
+    f32 = jnp.float32  # pixel geometry in single precision: sub-pixel error ~1e-4 px
+    d = local_capsule_distance(px.astype(f32), seg, centres.astype(f32), radii.astype(f32))
+    d = d.astype(centres.dtype)
     H = jnp.clip(0.5 - d / width, 0.0, 1.0)  # area coverage of each pixel (anti-aliasing)
     fixed, total = band["fixed"], band["total"]
     hw = area * H * w_data
@@ -188,7 +190,10 @@ class _Level:
         keep = ~self.background
         I = self.image
         self.I2 = np.sum(I * I, axis=2)
-        self.total = self.area * np.array([keep.sum(), *(I[keep].sum(axis=0)), self.I2[keep].sum()])
+        w = keep.astype(float)  # masked sums without fancy-index copies
+        self.total = self.area * np.array(
+            [w.sum(), *np.einsum("hw,hwc->c", w, I), float(np.sum(w * self.I2))]
+        )
 
     def band(self, d: np.ndarray, segment: np.ndarray, half_width: float) -> dict:
         """Band arrays for the signed distance image d (level pixels) and the nearest segment of
@@ -210,7 +215,7 @@ class _Level:
         n = u.size
         size = _bucket(n)
         pad = np.zeros(size)
-        px = np.zeros((2, size))
+        px = np.zeros((2, size), dtype=np.float32)  # pixel centres: exact in float32
         px[0, :n], px[1, :n] = u, v
         seg = np.zeros(size, dtype=np.int64)
         seg[:n] = segment[v, u]
@@ -333,7 +338,12 @@ def segment_robot(
     initial_mask = d0 <= 0.0
     keep = ~B
     area_ref = max(float(initial_mask.sum()), 1.0)
-    var = float(np.sum(np.var(rgb[keep], axis=0))) if keep.any() else 1.0
+    n_keep = np.count_nonzero(keep)
+    if n_keep:  # colour variance of the non-background pixels (I' is zero on B)
+        mean = rgb.sum(axis=(0, 1)) / n_keep
+        var = float(np.sum(rgb * rgb) / n_keep - mean @ mean)
+    else:
+        var = 1.0
     norms = jnp.asarray([1.0 / (area_ref * max(var, 1e-12)), 1.0 / area_ref])
 
     energies, energy_levels, band_sizes = [], [], []
