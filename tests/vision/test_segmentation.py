@@ -29,6 +29,12 @@ def _scene(prior: ShapePrior, seed=0, shaded=True):
     return np.round(img * 255).astype(np.uint8), np.isfinite(depth) & (cover >= 0.5)
 
 
+def _bent(prior: ShapePrior) -> ShapePrior:
+    """The true robot bends more than the model says: +2 1/m about body x over the whole length."""
+    extra = np.array([0, 0, 0, 2.0, 0.0, 0])
+    return ShapePrior(prior.arclength, prior.twists + extra, prior.radius, prior.base_pose)
+
+
 @pytest.fixture(scope="module")
 def prior():
     return ShapePrior.from_ctr(ROBOT, ROBOT.solve(BETA, [0.2, 1.0, -0.5]), BETA)
@@ -53,13 +59,7 @@ def test_shading_biases_the_fixed_point_by_about_a_pixel(prior):
 
 
 def test_a_curvature_error_is_corrected_and_the_energy_falls(prior):
-    # the true robot bends more than the model says: +2 1/m about body x over the whole length
-    true = ShapePrior(
-        prior.arclength,
-        prior.twists + np.array([0, 0, 0, 2.0, 0.0, 0]),
-        prior.radius,
-        prior.base_pose,
-    )
+    true = _bent(prior)
     image, truth = _scene(true, seed=1)
     res = segment_robot(image, prior, CAM, background=ColorRangeBackground())
     before, after = iou(res.initial_mask, truth), iou(res.mask, truth)
@@ -75,12 +75,7 @@ def test_a_curvature_error_is_corrected_and_the_energy_falls(prior):
 
 
 def test_weights_matter_and_a_huge_smoothness_weight_keeps_the_prior(prior):
-    true = ShapePrior(
-        prior.arclength,
-        prior.twists + np.array([0, 0, 0, 2.0, 0.0, 0]),
-        prior.radius,
-        prior.base_pose,
-    )
+    true = _bent(prior)
     image, _ = _scene(true, seed=1)
     stiff = segment_robot(image, prior, CAM, weights=SegmentationWeights(smoothness=1e6))
     assert np.max(np.abs(stiff.curvature_correction)) < 0.05
@@ -88,12 +83,7 @@ def test_weights_matter_and_a_huge_smoothness_weight_keeps_the_prior(prior):
 
 
 def test_sequence_warm_start_hands_on_the_correction(prior):
-    true = ShapePrior(
-        prior.arclength,
-        prior.twists + np.array([0, 0, 0, 2.0, 0.0, 0]),
-        prior.radius,
-        prior.base_pose,
-    )
+    true = _bent(prior)
     image, _ = _scene(true, seed=1)
     out = segment_sequence([image, image], [prior, prior], CAM, max_rounds=2)
     assert len(out) == 2

@@ -155,11 +155,9 @@ def render_tube(camera: PinholeCamera, positions, radius, light=0.5):
     spec = np.clip(nz * np.cos(light / 2) + best_q * np.sin(light / 2), 0, 1) ** 30
     sl = (slice(v0, v1), slice(u0, u1))
     cover[sl] = np.clip(0.5 - best_d, 0, 1).reshape(v1 - v0, u1 - u0)
-    shade[sl] = (0.25 + 0.75 * lam + 0.0 * spec).reshape(v1 - v0, u1 - u0)
+    shade[sl] = (0.25 + 0.75 * lam + 0.55 * spec).reshape(v1 - v0, u1 - u0)
     depth[sl] = np.where(best_d <= 0.5, best_z, np.inf).reshape(v1 - v0, u1 - u0)
-    highlight = np.zeros((h, w))
-    highlight[sl] = (0.55 * spec).reshape(v1 - v0, u1 - u0)
-    return cover, shade + highlight, depth
+    return cover, shade, depth
 
 
 def _trajectory(n: int) -> tuple[np.ndarray, np.ndarray]:

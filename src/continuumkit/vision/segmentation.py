@@ -187,10 +187,10 @@ class _Level:
         h, w = self.image.shape[:2]
         self.camera = camera.scaled(2.0**-level).replace(image_size=(w, h))
         self.cam = tuple(jnp.asarray(a) for a in self.camera.params())
-        keep = ~self.background
+        self.keep = ~self.background
         I = self.image
         self.I2 = np.sum(I * I, axis=2)
-        w = keep.astype(float)  # masked sums without fancy-index copies
+        w = self.keep.astype(float)  # masked sums without fancy-index copies
         self.total = self.area * np.array(
             [w.sum(), *np.einsum("hw,hwc->c", w, I), float(np.sum(w * self.I2))]
         )
@@ -200,8 +200,7 @@ class _Level:
         every pixel, padded to a bucket size."""
         in_band = np.abs(d) <= half_width
         inside = (d < -half_width) & np.isfinite(d)
-        keep = ~self.background
-        I, I2, bg = self.image, self.I2, self.background
+        keep, I, I2, bg = self.keep, self.image, self.I2, self.background
         fixed_in = inside & keep
         fixed = self.area * np.array(
             [
