@@ -191,3 +191,14 @@ def test_bad_input():
         finite_difference_jacobian(None, [0.0], 1e-3)
     with pytest.raises(ValueError, match="dx_desired"):
         resolved_rate(J0, [1.0, 2.0])
+
+
+def test_broyden_skips_steps_at_the_noise_floor():
+    est = BroydenJacobian(J0, noise_floor=1e-4)
+    rng = np.random.default_rng(3)
+    # a near-zero actuator step with a noisy measured motion must not put noise / |dq| into J
+    J = est.update(np.full(4, 1e-9), rng.normal(scale=3e-4, size=3))
+    np.testing.assert_array_equal(J, J0)
+    assert est.n_skipped_ == 1 and est.n_updates_ == 0
+    J = est.update(np.array([0.0, 0.0, 0.0, 1e-2]), J0 @ np.array([0.0, 0.0, 0.0, 1e-2]))
+    assert est.n_updates_ == 1 and np.all(np.isfinite(J))

@@ -233,7 +233,10 @@ class BroydenJacobian:
                 f"dq and dx must have shapes ({self.J0.shape[1]},) and ({self.J0.shape[0]},)"
             )
         q2 = float(dq @ dq)
-        if np.sqrt(q2) <= 0 or np.linalg.norm(dx) <= self.noise_floor:
+        # the same skip rule as OnlineJacobian: measured or predicted motion at the noise floor
+        # (a tiny dq with a noisy dx would otherwise put noise / |dq| into J)
+        predicted = float(np.linalg.norm(self.jacobian_ @ dq))
+        if q2 <= 0 or np.linalg.norm(dx) <= self.noise_floor or predicted <= self.noise_floor:
             self.n_skipped_ += 1
             return self.jacobian_
         self.jacobian_ = self.jacobian_ + self.gain * np.outer(dx - self.jacobian_ @ dq, dq) / q2

@@ -7,8 +7,14 @@ path with the uncorrected initial Jacobian and with Broyden's update. Errors (Fi
 controller = target - estimated, localization = estimated - actual (zero with true feedback),
 total = target - actual.
 
-The reaching experiments (free space with the magnet localizer, and the branching channel) are
-not implemented yet.
+``growing-reach-free`` and ``growing-reach-channel``: the tip is driven along straight lines
+between targets (free space: five targets; the branching channel: three targets along each
+branch) with feedback from the permanent-magnet localizer (:mod:`continuumkit.localization`):
+the readings of the 4 x 2 magnetometer array carry 30 nT noise, an Earth field that the
+localizer estimates, and per-run sensor placement (0.5 mm) and gain (1 %) errors it does not
+know; the actuators add pressure (50 Pa) and length (0.2 mm) noise. Each target is held for a
+dwell and the three errors are taken at its end. The seed of a run draws its sensor errors and
+noise; the three estimators see the same draws.
 """
 
 from __future__ import annotations
@@ -23,7 +29,13 @@ from continuumkit.control import (
 )
 from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
-from continuumkit.sim import GrowingWorld
+from continuumkit.localization import (
+    MagnetLocalizer,
+    ring_magnet_moment,
+    sensor_array,
+    simulate_readings,
+)
+from continuumkit.sim import Actuators, Box, GrowingWorld, branching_channel
 
 # actuator step limits per control sample: pressures [Pa] and length [m]
 _STEP_LIMITS = np.array([1500.0, 1500.0, 1500.0, 0.004])
@@ -163,4 +175,356 @@ def spiral(quick: bool, seed: int, progress: Progress) -> Result:
             "Broyden's per-column update has no such constraint here (noise-free)."
         ),
         params={"n": n},
+    )
+
+
+# -- reaching with magnet feedback ----------------------------------------------------------
+
+_EARTH_FIELD = np.array([20e-6, -40e-6, 15e-6])  # [T], a mid-latitude field in the world frame
+_FD_STEPS = [500.0, 500.0, 500.0, 2e-3]  # actuator increments of the initial Jacobian
+_NOISE_FLOOR = 0.5e-3  # [m], ~5 sd of the localizer's step-to-step noise: below it, skip
+_ESTIMATORS = ("corrected", "uncorrected", "broyden")
+
+
+class _MagnetFeedback:
+    """The tip estimate from the magnet localizer, with sensor errors it does not know.
+
+    The magnet's centre is the tip and its axis the tip tangent (the ring sits in the tip cap).
+    """
+
+    def __init__(self, rng, sensor_error=0.5e-3, gain_error=0.01, noise=30e-9):
+        self.nominal = sensor_array()
+        self.true_sensors = self.nominal + rng.normal(scale=sensor_error, size=self.nominal.shape)
+        self.gains = 1.0 + rng.normal(scale=gain_error, size=self.nominal.shape)
+        self.noise = noise
+        self.moment = ring_magnet_moment()
+        self.localizer = MagnetLocalizer(self.nominal, self.moment, estimate_background=True)
+        self.rng = rng
+        self.pose = None
+
+    def __call__(self, T):
+        B = simulate_readings(
+            T[:3, 3],
+            T[:3, 2],
+            self.moment,
+            self.true_sensors,
+            noise=self.noise,
+            background=_EARTH_FIELD,
+            rng=self.rng,
+        )
+        self.pose = self.localizer.solve(self.gains * B, self.pose)
+        return self.pose.position, self.pose.direction
+
+
+def _reach_run(world, kind, waypoints, is_target, q0, seed, speed, dwell):
+    """One run through the waypoints; errors at the end of each target's dwell.
+
+    Returns per-target rows (controller, localization, total error [m], length [m], in
+    contact), the actual and estimated tip paths and the final body points.
+    """
+    robot = world.robot
+    rng = np.random.default_rng(seed)
+    feedback = _MagnetFeedback(rng)
+    actuators = Actuators(robot, pressure_noise=50.0, length_noise=0.2e-3)
+    world.reset()
+    actuators.reset(q0)
+
+    def move(command):
+        q = actuators(command, rng)
+        T = world.tip_pose(q[:3], q[3])
+        x, t = feedback(T)
+        return T, x, t
+
+    q = q0.copy()
+    J0 = finite_difference_jacobian(lambda u: move(u)[1], q, _FD_STEPS)
+    T, x, t = move(q)
+    if kind == "corrected":
+        est = OnlineJacobian(J0, orientation="tangent", noise_floor=_NOISE_FLOOR)
+    elif kind == "broyden":
+        est = BroydenJacobian(J0, noise_floor=_NOISE_FLOOR)
+    else:
+        est = None
+    rows, actual, estimated = [], [T[:3, 3].copy()], [x.copy()]
+    start = x.copy()
+    for waypoint, target in zip(waypoints, is_target, strict=True):
+        n = max(1, int(np.ceil(np.linalg.norm(waypoint - start) / speed)))
+        refs = [start + (waypoint - start) * (i + 1) / n for i in range(n)]
+        refs += [waypoint] * (dwell if target else 0)
+        for ref in refs:
+            J = J0 if est is None else est.jacobian_
+            dq = _limit(resolved_rate(J, ref - x))
+            q_new = q + dq
+            q_new[:3] = robot.clip_pressures(q_new[:3])
+            q_new[3] = np.clip(q_new[3], 0.05, robot.max_length)
+            T_new, x_new, t_new = move(q_new)
+            if est is not None:
+                est.update(q_new - q, x_new - x, t, t_new)
+            q, T, x, t = q_new, T_new, x_new, t_new
+            actual.append(T[:3, 3].copy())
+            estimated.append(x.copy())
+        if target:
+            contact = world.max_penetration(*_split(actuators.achieved_)) > 0
+            rows.append(
+                (
+                    np.linalg.norm(waypoint - x),
+                    np.linalg.norm(x - T[:3, 3]),
+                    np.linalg.norm(waypoint - T[:3, 3]),
+                    actuators.achieved_[3],
+                    contact,
+                )
+            )
+        start = waypoint
+    _, body = world.shape(*_split(actuators.achieved_))
+    return np.array(rows, dtype=float), np.array(actual), np.array(estimated), body
+
+
+def _split(q):
+    return q[:3], q[3]
+
+
+def _error_stats(rows):
+    """mean and sd [mm] of the controller, localization and total errors over target rows."""
+    r = 1e3 * rows[:, :3]
+    return r.mean(axis=0), r.std(axis=0)
+
+
+def _reach_experiment(name, quick, seed, progress, scenarios, q0, speed, dwell, n_runs):
+    """Run every estimator on every scenario (label, waypoints, is_target) and run seed."""
+    world = GrowingWorld(walls=scenarios[0][3])
+    results = {k: {} for k in _ESTIMATORS}
+    total = len(_ESTIMATORS) * len(scenarios) * n_runs
+    done = 0
+    for label, waypoints, is_target, _ in scenarios:
+        for kind in _ESTIMATORS:
+            runs = []
+            for r in range(n_runs):
+                progress(done, total, f"{label} {kind} run {r + 1}")
+                runs.append(
+                    _reach_run(world, kind, waypoints, is_target, q0, seed * 1000 + r, speed, dwell)
+                )
+                done += 1
+            results[kind][label] = runs
+    progress(total, total, "done")
+    return world, results
+
+
+def _reach_tables(results, labels, targets_per_label):
+    """Per-target rows of the corrected estimator (Table 2.1/2.2 style) and a summary."""
+    per_target, summary, metrics = [], [], {}
+    for label in labels:
+        runs = results["corrected"][label]
+        rows = np.stack([run[0] for run in runs])  # (runs, targets, 5)
+        for j in range(targets_per_label[label]):
+            mean, sd = _error_stats(rows[:, j])
+            per_target.append(
+                {
+                    "scenario": label,
+                    "target": j + 1,
+                    "controller [mm]": f"{mean[0]:.2f} +- {sd[0]:.2f}",
+                    "localization [mm]": f"{mean[1]:.2f} +- {sd[1]:.2f}",
+                    "total [mm]": f"{mean[2]:.2f} +- {sd[2]:.2f}",
+                    "length [mm]": float(1e3 * rows[:, j, 3].mean()),
+                    "in contact": f"{int(rows[:, j, 4].sum())}/{len(runs)}",
+                }
+            )
+    for kind in _ESTIMATORS:
+        rows = np.concatenate([run[0] for label in labels for run in results[kind][label]])
+        mean, sd = _error_stats(rows)
+        summary.append(
+            {
+                "estimator": kind,
+                "controller [mm]": f"{mean[0]:.2f} +- {sd[0]:.2f}",
+                "localization [mm]": f"{mean[1]:.2f} +- {sd[1]:.2f}",
+                "total [mm]": f"{mean[2]:.2f} +- {sd[2]:.2f}",
+                "max total [mm]": float(1e3 * rows[:, 2].max()),
+                "targets in contact": f"{int(rows[:, 4].sum())}/{len(rows)}",
+            }
+        )
+        metrics[f"{kind}_total_error_mean_mm"] = float(mean[2])
+        metrics[f"{kind}_total_error_sd_mm"] = float(sd[2])
+        if kind == "corrected":
+            metrics["total_error_mean_mm"] = float(mean[2])
+            metrics["total_error_sd_mm"] = float(sd[2])
+            metrics["controller_error_mean_mm"] = float(mean[0])
+            metrics["localization_error_mean_mm"] = float(mean[1])
+            metrics["final_length_mm"] = float(
+                1e3 * np.mean([run[0][-1, 3] for label in labels for run in results[kind][label]])
+            )
+    return per_target, summary, metrics
+
+
+def _draw_walls(ax, walls, color="0.6"):
+    """Wall sections in the plane y = 0 of a 3-D axis (x, y, z in mm)."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    polys = []
+    for wall in walls:
+        if isinstance(wall, Box) and wall.center[1] != 0.0:
+            continue  # floor and lid: left out so the body stays visible
+        xz = 1e3 * wall.outline()
+        polys.append(np.stack([xz[:, 0], np.zeros(len(xz)), xz[:, 1]], axis=1))
+    ax.add_collection3d(Poly3DCollection(polys, facecolor=color, alpha=0.35, edgecolor="0.4"))
+
+
+def _reach_figure(title, scenarios, results, walls=()):
+    """One 3-D panel per estimator: actual tip paths of every run, targets, final body."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"upper": "tab:red", "middle": "tab:blue", "lower": "tab:green", "free": "tab:blue"}
+    # common limits from the corrected runs, so a diverging baseline does not rescale them
+    ref = np.concatenate([run[1] for runs in results["corrected"].values() for run in runs])
+    lo, hi = 1e3 * ref.min(axis=0) - 20.0, 1e3 * ref.max(axis=0) + 20.0
+    fig = plt.figure(figsize=(15, 5.5))
+    for k, kind in enumerate(_ESTIMATORS):
+        ax = fig.add_subplot(1, 3, k + 1, projection="3d")
+        if walls:
+            _draw_walls(ax, walls)
+        for label, waypoints, is_target, _ in scenarios:
+            tg = 1e3 * np.array([w for w, t in zip(waypoints, is_target, strict=True) if t])
+            ax.scatter(*tg.T, color="k", marker="x", s=30)
+            for r, run in enumerate(results[kind][label]):
+                path = np.clip(1e3 * run[1], lo, hi)  # a diverged run is drawn at the box edge
+                ax.plot(*path.T, color=colors[label], lw=0.8 if r == 0 else 0.5, alpha=0.8)
+            body = np.clip(1e3 * results[kind][label][0][3], lo, hi)
+            ax.plot(*body.T, color=colors[label], lw=5, alpha=0.25)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_zlabel("z [mm]")
+        ax.set_title(f"{kind} (x: targets, thick: final body)", fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+_FREE_TARGETS = np.array(
+    [
+        [0.04, 0.00, 0.29],
+        [0.00, 0.05, 0.28],
+        [-0.04, 0.02, 0.30],
+        [-0.02, -0.04, 0.29],
+        [0.03, -0.03, 0.30],
+    ]
+)
+
+
+@register("growing-reach-free", "growing robot reaches five targets, magnet localizer feedback")
+def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
+    n_runs = 2 if quick else 5
+    q0 = np.array([_BIAS_PRESSURE] * 3 + [0.15])
+    scenarios = [("free", list(_FREE_TARGETS), [True] * len(_FREE_TARGETS), [])]
+    _, results = _reach_experiment(
+        "growing-reach-free",
+        quick,
+        seed,
+        progress,
+        scenarios,
+        q0,
+        speed=2e-3,
+        dwell=15,
+        n_runs=n_runs,
+    )
+    per_target, summary, metrics = _reach_tables(results, ["free"], {"free": 5})
+    fig = _reach_figure("Reaching five targets in free space (magnet feedback)", scenarios, results)
+    return Result(
+        name="growing-reach-free",
+        description="growing robot reaches five targets, magnet localizer feedback",
+        metrics=metrics,
+        published={
+            "total_error_mean_mm": 3.22,
+            "total_error_sd_mm": 1.31,
+            "final_length_mm": 308.0,
+        },
+        sources={
+            "total_error_mean_mm": "dissertation ch. 2, Table 2.1 (hardware, 5 runs)",
+            "total_error_sd_mm": "dissertation ch. 2, Table 2.1 (hardware, 5 runs)",
+            "final_length_mm": "dissertation ch. 2, deployed length ~308 mm",
+        },
+        figures={"paths": fig},
+        tables={"targets (corrected)": per_target, "estimators": summary},
+        notes=(
+            f"{n_runs} runs (seeds {seed * 1000}..{seed * 1000 + n_runs - 1}), five targets joined "
+            "by straight lines at 2 mm per sample, 15 samples of dwell per target, errors at the "
+            "end of the dwell; start 150 mm straight at 6 kPa bias; initial Jacobian from one "
+            "actuator increment at a time (500 Pa, 2 mm) measured by the localizer. Feedback: "
+            "magnet localizer (LM, Earth field estimated) on readings with 30 nT noise, sensor "
+            "placement errors 0.5 mm sd and gain errors 1 % sd that it does not know; actuator "
+            "noise 50 Pa and 0.2 mm. The published numbers are hardware; the localization error "
+            "here comes only from the modelled error sources."
+        ),
+        params={"n_runs": n_runs},
+    )
+
+
+def _branch_waypoints(branch, trunk_length=0.15, angle=0.61, stations=(0.09, 0.16, 0.23)):
+    """The trunk exit, then three targets along a branch's centreline [m]."""
+    a = {"upper": angle, "middle": 0.0, "lower": -angle}[branch]
+    d = np.array([np.sin(a), 0.0, np.cos(a)])
+    split = np.array([0.0, 0.0, trunk_length])
+    return [split] + [split + d * s for s in stations], [False] + [True] * len(stations)
+
+
+@register("growing-reach-channel", "growing robot reaches targets in a branching channel")
+def reach_channel(quick: bool, seed: int, progress: Progress) -> Result:
+    n_runs = 1 if quick else 5
+    walls = branching_channel()
+    q0 = np.array([_BIAS_PRESSURE] * 3 + [0.10])
+    scenarios = []
+    for branch in ("upper", "middle", "lower"):
+        waypoints, is_target = _branch_waypoints(branch)
+        scenarios.append((branch, waypoints, is_target, walls))
+    _, results = _reach_experiment(
+        "growing-reach-channel",
+        quick,
+        seed,
+        progress,
+        scenarios,
+        q0,
+        speed=2e-3,
+        dwell=15,
+        n_runs=n_runs,
+    )
+    labels = ["upper", "middle", "lower"]
+    per_target, summary, metrics = _reach_tables(results, labels, {b: 3 for b in labels})
+    for branch in labels:
+        rows = np.concatenate([run[0] for run in results["corrected"][branch]])
+        metrics[f"{branch}_total_error_mean_mm"] = float(1e3 * rows[:, 2].mean())
+    fig = _reach_figure(
+        "Branching channel (35 mm wide, 20 mm body): paths to three targets per branch",
+        scenarios,
+        results,
+        walls,
+    )
+    return Result(
+        name="growing-reach-channel",
+        description="growing robot reaches targets in a branching channel",
+        metrics=metrics,
+        published={
+            "total_error_mean_mm": 4.56,
+            "total_error_sd_mm": 1.56,
+            "final_length_mm": 424.0,
+        },
+        sources={
+            "total_error_mean_mm": "dissertation ch. 2, Table 2.2 (hardware, 5 runs per branch)",
+            "total_error_sd_mm": "dissertation ch. 2, Table 2.2 (hardware, 5 runs per branch)",
+            "final_length_mm": "dissertation ch. 2, deployed length ~424 mm",
+        },
+        figures={"channel": fig},
+        tables={"targets (corrected)": per_target, "estimators": summary},
+        notes=(
+            f"{n_runs} run(s) per branch (seeds {seed * 1000}..{seed * 1000 + n_runs - 1}); "
+            "channel: 150 mm trunk, three 250 mm branches at -35, 0, +35 deg, 35 mm square "
+            "section (floor and lid), 20 mm body, so the tip has 7.5 mm of play each side; "
+            "targets on each branch's centreline 90, 160 and 230 mm past the split, reached along "
+            "the trunk axis and the branch centreline at 2 mm per sample with 15 samples of "
+            "dwell; start 100 mm straight at 6 kPa bias. Feedback and noise as in "
+            "growing-reach-free. A target reached with the tip held against a wall scores up to "
+            "7.5 mm: the controller cannot push through a wall, and in contact the pressure "
+            "columns of the Jacobian nearly vanish, which one scalar sigma cannot represent."
+        ),
+        params={"n_runs": n_runs},
     )

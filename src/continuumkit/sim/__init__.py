@@ -1,13 +1,15 @@
 """Ground-truth worlds with deliberate model mismatch. Algorithms never import this package."""
 
 from continuumkit.sim.ctr import CTRWorld, PlaneObstacle, TipSample, mismatched_robot
-from continuumkit.sim.growing import Box, GrowingWorld, branching_channel
+from continuumkit.sim.growing import Actuators, Box, GrowingWorld, Prism, branching_channel
 
 __all__ = [
+    "Actuators",
     "Box",
     "CTRWorld",
     "GrowingWorld",
     "PlaneObstacle",
+    "Prism",
     "TipSample",
     "branching_channel",
     "mismatched_robot",
