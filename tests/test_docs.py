@@ -17,6 +17,7 @@ MODULES = [
     "continuumkit.kinematics.vine",
     "continuumkit.control.jacobian",
     "continuumkit.control.trajectory",
+    "continuumkit.sim.growing",
     "continuumkit.dynamics.cable_driven",
     "continuumkit.vision.camera",
     "continuumkit.vision.silhouette",

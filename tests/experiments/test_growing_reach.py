@@ -61,7 +61,9 @@ def test_quick_free_reach_experiment():
     assert m["total_error_mean_mm"] < 15.0
     assert 250.0 < m["final_length_mm"] < 350.0
     assert len(result.tables["targets (corrected)"]) == 5
-    assert {row["estimator"] for row in result.tables["estimators"]} == set(gc._ESTIMATORS)
+    assert set(gc._ESTIMATORS) <= {row["estimator"] for row in result.tables["estimators"]}
+    # actuator noise is what limits the corrected controller here
+    assert m["exact_actuators_total_error_mean_mm"] < m["total_error_mean_mm"]
     assert "paths" in result.figures
 
 

@@ -216,7 +216,7 @@ class _MagnetFeedback:
         return self.pose.position, self.pose.direction
 
 
-def _reach_run(world, kind, waypoints, is_target, q0, seed, speed, dwell):
+def _reach_run(world, kind, waypoints, is_target, q0, seed, speed, dwell, actuator_noise=True):
     """One run through the waypoints; errors at the end of each target's dwell.
 
     Returns per-target rows (controller, localization, total error [m], length [m], in
@@ -225,7 +225,8 @@ def _reach_run(world, kind, waypoints, is_target, q0, seed, speed, dwell):
     robot = world.robot
     rng = np.random.default_rng(seed)
     feedback = _MagnetFeedback(rng)
-    actuators = Actuators(robot, pressure_noise=50.0, length_noise=0.2e-3)
+    noise = (50.0, 0.2e-3) if actuator_noise else (0.0, 0.0)
+    actuators = Actuators(robot, pressure_noise=noise[0], length_noise=noise[1])
     world.reset()
     actuators.reset(q0)
 
@@ -288,7 +289,7 @@ def _error_stats(rows):
     return r.mean(axis=0), r.std(axis=0)
 
 
-def _reach_experiment(name, quick, seed, progress, scenarios, q0, speed, dwell, n_runs):
+def _reach_experiment(seed, progress, scenarios, q0, speed, dwell, n_runs):
     """Run every estimator on every scenario (label, waypoints, is_target) and run seed."""
     world = GrowingWorld(walls=scenarios[0][3])
     results = {k: {} for k in _ESTIMATORS}
@@ -306,6 +307,18 @@ def _reach_experiment(name, quick, seed, progress, scenarios, q0, speed, dwell, 
             results[kind][label] = runs
     progress(total, total, "done")
     return world, results
+
+
+def _summary_row(name, rows):
+    mean, sd = _error_stats(rows)
+    return {
+        "estimator": name,
+        "controller [mm]": f"{mean[0]:.2f} +- {sd[0]:.2f}",
+        "localization [mm]": f"{mean[1]:.2f} +- {sd[1]:.2f}",
+        "total [mm]": f"{mean[2]:.2f} +- {sd[2]:.2f}",
+        "max total [mm]": float(1e3 * rows[:, 2].max()),
+        "targets in contact": f"{int(rows[:, 4].sum())}/{len(rows)}",
+    }
 
 
 def _reach_tables(results, labels, targets_per_label):
@@ -330,16 +343,7 @@ def _reach_tables(results, labels, targets_per_label):
     for kind in _ESTIMATORS:
         rows = np.concatenate([run[0] for label in labels for run in results[kind][label]])
         mean, sd = _error_stats(rows)
-        summary.append(
-            {
-                "estimator": kind,
-                "controller [mm]": f"{mean[0]:.2f} +- {sd[0]:.2f}",
-                "localization [mm]": f"{mean[1]:.2f} +- {sd[1]:.2f}",
-                "total [mm]": f"{mean[2]:.2f} +- {sd[2]:.2f}",
-                "max total [mm]": float(1e3 * rows[:, 2].max()),
-                "targets in contact": f"{int(rows[:, 4].sum())}/{len(rows)}",
-            }
-        )
+        summary.append(_summary_row(kind, rows))
         metrics[f"{kind}_total_error_mean_mm"] = float(mean[2])
         metrics[f"{kind}_total_error_sd_mm"] = float(sd[2])
         if kind == "corrected":
@@ -393,6 +397,7 @@ def _reach_figure(title, scenarios, results, walls=()):
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(np.maximum(hi - lo, 0.15 * np.max(hi - lo)))  # to scale, y kept legible
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_zlabel("z [mm]")
@@ -418,8 +423,6 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     q0 = np.array([_BIAS_PRESSURE] * 3 + [0.15])
     scenarios = [("free", list(_FREE_TARGETS), [True] * len(_FREE_TARGETS), [])]
     _, results = _reach_experiment(
-        "growing-reach-free",
-        quick,
         seed,
         progress,
         scenarios,
@@ -429,6 +432,18 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
         n_runs=n_runs,
     )
     per_target, summary, metrics = _reach_tables(results, ["free"], {"free": 5})
+    # ablation: the corrected estimator with exact actuators, on the same seeds
+    world = GrowingWorld()
+    rows = np.concatenate(
+        [
+            _reach_run(
+                world, "corrected", *scenarios[0][1:3], q0, seed * 1000 + r, 2e-3, 15, False
+            )[0]
+            for r in range(n_runs)
+        ]
+    )
+    summary.append(_summary_row("corrected, exact actuators", rows))
+    metrics["exact_actuators_total_error_mean_mm"] = float(1e3 * rows[:, 2].mean())
     fig = _reach_figure("Reaching five targets in free space (magnet feedback)", scenarios, results)
     return Result(
         name="growing-reach-free",
@@ -453,8 +468,11 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
             "actuator increment at a time (500 Pa, 2 mm) measured by the localizer. Feedback: "
             "magnet localizer (LM, Earth field estimated) on readings with 30 nT noise, sensor "
             "placement errors 0.5 mm sd and gain errors 1 % sd that it does not know; actuator "
-            "noise 50 Pa and 0.2 mm. The published numbers are hardware; the localization error "
-            "here comes only from the modelled error sources."
+            "noise 50 Pa and 0.2 mm (white, per sample: ~2 mm of tip jitter at 300 mm, which the "
+            "full-gain resolved-rate law passes on as the difference of two draws, so it sets "
+            "the controller error; the row 'exact actuators' is the same runs without it). The "
+            "published numbers are hardware; the localization error here comes only from the "
+            "modelled error sources."
         ),
         params={"n_runs": n_runs},
     )
@@ -478,8 +496,6 @@ def reach_channel(quick: bool, seed: int, progress: Progress) -> Result:
         waypoints, is_target = _branch_waypoints(branch)
         scenarios.append((branch, waypoints, is_target, walls))
     _, results = _reach_experiment(
-        "growing-reach-channel",
-        quick,
         seed,
         progress,
         scenarios,

@@ -344,7 +344,7 @@ class Actuators:
         >>> import numpy as np, continuumkit as ck
         >>> act = ck.sim.Actuators(time_constant=0.1, sample_time=0.1)
         >>> act.reset([0.0, 0.0, 0.0, 0.2])
-        >>> act([1000.0, 0.0, 0.0, 0.2], rng=0)[0].round(1)   # 1 - exp(-1) of the step
+        >>> float(act([1000.0, 0.0, 0.0, 0.2], rng=0)[0].round(1))   # 1 - exp(-1) of the step
         632.1
     """
 
