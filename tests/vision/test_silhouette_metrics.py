@@ -189,3 +189,39 @@ def test_gaussian_mixture_background_learns_the_background_colours():
 def test_bad_images_raise_clear_errors(image, error, match):
     with pytest.raises(error, match=match):
         rgb_to_hsv(image)
+
+
+def test_band_distance_gradient_equals_autodiff_of_the_reference():
+    import jax
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(4)
+    s = np.linspace(0.0, 1.0, 12)
+    centres = np.stack([100 + 200 * s, 80 + 60 * np.sin(3 * s)], axis=1)
+    radii = 3.0 + 2.0 * s  # tapered: the radius term moves the projection parameter too
+    px = rng.uniform([90, 60], [310, 150], (3000, 2))
+    # each pixel's band segment: the nearest (exact), then perturbed by one as in a moved band
+    d_all = np.stack(
+        [
+            np.asarray(sil._capsule_distance_jit(px, centres[k : k + 2], radii[k : k + 2]))
+            for k in range(len(centres) - 1)
+        ]
+    )
+    seg = np.clip(np.argmin(d_all, axis=0) + rng.integers(-1, 2, len(px)), 0, len(centres) - 2)
+    weights = jnp.asarray(rng.normal(size=len(px)))
+    args = (jnp.asarray(px.T), jnp.asarray(seg))
+
+    def energy(fn):
+        return lambda c, r: jnp.sum(weights * jnp.tanh(fn(*args, c, r) / 4.0))
+
+    c, r = jnp.asarray(centres), jnp.asarray(radii)
+    v_ref, g_ref = jax.value_and_grad(energy(sil.local_capsule_distance), argnums=(0, 1))(c, r)
+    v, g = jax.value_and_grad(energy(sil.capsule_distance_band), argnums=(0, 1))(c, r)
+    assert float(v) == pytest.approx(float(v_ref), rel=1e-12)
+    np.testing.assert_allclose(g[0], g_ref[0], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(g[1], g_ref[1], rtol=1e-7, atol=1e-9)
+    # and against central differences of the reference on one centre coordinate
+    f = energy(sil.local_capsule_distance)
+    h = 1e-5
+    fd = (f(c.at[5, 1].add(h), r) - f(c.at[5, 1].add(-h), r)) / (2 * h)
+    assert float(g[0][5, 1]) == pytest.approx(float(fd), rel=1e-5)

@@ -53,7 +53,7 @@ from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.vision._image import as_image, as_mask
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.prior import ShapePrior, prior_frames
-from continuumkit.vision.silhouette import distance_image, local_capsule_distance, project_tube
+from continuumkit.vision.silhouette import capsule_distance_band, distance_image, project_tube
 
 __all__ = ["SegmentationResult", "SegmentationWeights", "segment_robot", "segment_sequence"]
 
@@ -117,7 +117,7 @@ def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, w
     frames = prior_frames(base, twists, ds, basis @ C)
     centres, radii, _ = project_tube(cam, frames[:, :3, 3], radius)
     f32 = jnp.float32  # pixel geometry in single precision: sub-pixel error ~1e-4 px
-    d = local_capsule_distance(px.astype(f32), seg, centres.astype(f32), radii.astype(f32))
+    d = capsule_distance_band(px.astype(f32), seg, centres.astype(f32), radii.astype(f32))
     d = d.astype(centres.dtype)
     H = jnp.clip(0.5 - d / width, 0.0, 1.0)  # area coverage of each pixel (anti-aliasing)
     fixed, total = band["fixed"], band["total"]
@@ -172,10 +172,17 @@ def _bucket(n: int) -> int:
 def _pyramid(image: np.ndarray, background: np.ndarray, level: int):
     """Block means over 2^level x 2^level pixels (the image cropped to whole blocks)."""
     f = 2**level
+    if f == 1:
+        return image, background
     h, w = (image.shape[0] // f) * f, (image.shape[1] // f) * f
-    im = image[:h, :w].reshape(h // f, f, w // f, f, 3).mean(axis=(1, 3))
-    bg = background[:h, :w].reshape(h // f, f, w // f, f).mean(axis=(1, 3)) > 0.5
-    return im, bg
+    # a sum of f^2 strided views: several times faster than a mean over a 5-D reshape
+    im = np.zeros((h // f, w // f, 3))
+    bg = np.zeros((h // f, w // f))
+    for i in range(f):
+        for j in range(f):
+            im += image[i:h:f, j:w:f]
+            bg += background[i:h:f, j:w:f]
+    return im / f**2, bg / f**2 > 0.5
 
 
 class _Level:
@@ -189,11 +196,10 @@ class _Level:
         self.cam = tuple(jnp.asarray(a) for a in self.camera.params())
         self.keep = ~self.background
         I = self.image
-        self.I2 = np.sum(I * I, axis=2)
-        w = self.keep.astype(float)  # masked sums without fancy-index copies
-        self.total = self.area * np.array(
-            [w.sum(), *np.einsum("hw,hwc->c", w, I), float(np.sum(w * self.I2))]
-        )
+        flat = I.reshape(-1, 3)
+        self.I2 = np.einsum("pc,pc->p", flat, flat).reshape(I.shape[:2])
+        w = self.keep.ravel().astype(float)  # masked sums as BLAS products, no copies
+        self.total = self.area * np.array([w.sum(), *(w @ flat), float(w @ self.I2.ravel())])
 
     def band(self, d: np.ndarray, segment: np.ndarray, half_width: float) -> dict:
         """Band arrays for the signed distance image d (level pixels) and the nearest segment of

@@ -16,19 +16,14 @@ cross-section is neglected (a cylinder seen at an angle is drawn with its perpen
 
 from __future__ import annotations
 
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.spatial import cKDTree
 
 from continuumkit._validation import as_float_array, as_scalar
 from continuumkit.vision.camera import PinholeCamera, project_world_points
 
 __all__ = ["hard_mask", "project_tube", "signed_distance", "soft_mask"]
-
-_CHUNK = 8192  # pixels per distance evaluation (bounds the (pixels, segments) temporaries)
 
 
 def project_tube(params, positions: jax.Array, radius: jax.Array):
@@ -79,96 +74,162 @@ def _segment_distance(pu, pv, au, av, bu, bv, ra, rb):
     return jnp.sqrt(du * du + dv * dv + 1e-12) - (ra + t * (rb - ra))
 
 
-def local_capsule_distance(pixels_t, segment, centres, radii, reach: int = 1):
-    """Traceable: signed distance (P,) to the capsules ``segment - reach .. segment + reach`` only.
+def local_capsule_distance(pixels_t, segment, centres, radii):
+    """Traceable: signed distance (P,) to the capsules ``segment - 1 .. segment + 1`` only.
 
-    The fast form: every pixel carries a nearby segment (the nearest when the band was built, or
-    the one whose neighbourhood it was found in), and the window covers the change of nearest
-    segment as the contour moves. ``pixels_t`` is (2, P) (structure of arrays: the pixel loop
-    vectorises), ``segment`` (P,) integer. Returns the distance, and the nearest segment when
-    ``reach`` > 1 (a static int).
+    The band form: every pixel carries a nearby segment (the nearest when the band was built),
+    and the window covers the change of nearest segment as the contour moves. ``pixels_t`` is
+    (2, P) (structure of arrays: the pixel loop vectorises), ``segment`` (P,) integer. Written
+    for reverse-mode autodiff; :func:`capsule_distance_band` is the same function with a
+    hand-written gradient, checked against this one in the tests.
     """
     A = jnp.concatenate([centres, radii[:, None]], axis=1)
     n = A.shape[0]
     rows = jnp.arange(n - 1)
-    offsets = range(-reach, reach + 2)
-    table = jnp.concatenate([A[jnp.clip(rows + o, 0, n - 1)] for o in offsets], axis=1)
-    E = jnp.take(table.T, segment, axis=1)  # (3 (2 reach + 2), P): the window's endpoints
+    table = jnp.concatenate([A[jnp.clip(rows + o, 0, n - 1)] for o in range(-1, 3)], axis=1)
+    E = jnp.take(table.T, segment, axis=1)  # (12, P): the window's end points and radii
     pu, pv = pixels_t[0], pixels_t[1]
-    d = jnp.stack(
-        [
-            _segment_distance(
-                pu,
-                pv,
-                E[3 * i],
-                E[3 * i + 1],
-                E[3 * i + 3],
-                E[3 * i + 4],
-                E[3 * i + 2],
-                E[3 * i + 5],
-            )
-            for i in range(2 * reach + 1)
-        ]
+    d = [
+        _segment_distance(
+            pu, pv, E[3 * i], E[3 * i + 1], E[3 * i + 3], E[3 * i + 4], E[3 * i + 2], E[3 * i + 5]
+        )
+        for i in range(3)
+    ]
+    return jnp.minimum(jnp.minimum(d[0], d[1]), d[2])
+
+
+def _segment_partials(pu, pv, au, av, bu, bv, ra, rb):
+    """d and its partials (d/da_u, d/da_v, d/db_u, d/db_v, d/dr_a, d/dr_b) for one segment.
+
+    With e = b - a, t = clip((p - a).e / |e|^2, 0, 1), q = a + t e, n = (p - q) / |p - q| and
+    d = |p - q| - (r_a + t (r_b - r_a)): d|p - q|/dt = 0 for an interior t (q is the
+    projection), so d/da = -(1 - t) n - (r_b - r_a) dt/da and d/db = -t n - (r_b - r_a) dt/db
+    with dt/da = ((2t - 1) e - (p - a)) / |e|^2, dt/db = ((p - a) - 2t e) / |e|^2 (zero where
+    t is clipped); d/dr_a = -(1 - t), d/dr_b = -t.
+    """
+    eu, ev = bu - au, bv - av
+    apu, apv = pu - au, pv - av
+    L2 = jnp.maximum(eu * eu + ev * ev, 1e-12)
+    t_raw = (apu * eu + apv * ev) / L2
+    t = jnp.clip(t_raw, 0.0, 1.0)
+    du, dv = apu - t * eu, apv - t * ev
+    dist = jnp.sqrt(du * du + dv * dv + 1e-12)
+    d = dist - (ra + t * (rb - ra))
+    nu, nv = du / dist, dv / dist
+    interior = ((t_raw > 0.0) & (t_raw < 1.0)).astype(d.dtype)
+    k = -(rb - ra) * interior / L2
+    grads = (
+        -(1 - t) * nu + k * ((2 * t - 1) * eu - apu),
+        -(1 - t) * nv + k * ((2 * t - 1) * ev - apv),
+        -t * nu + k * (apu - 2 * t * eu),
+        -t * nv + k * (apv - 2 * t * ev),
+        -(1 - t),
+        -t,
     )
-    if reach == 1:
-        return jnp.minimum(jnp.minimum(d[0], d[1]), d[2])
-    nearest = jnp.clip(segment + jnp.argmin(d, axis=0) - reach, 0, n - 2)
-    return jnp.min(d, axis=0), nearest
+    return d, grads
 
 
-@functools.partial(jax.jit, static_argnames="reach")
-def _local_distance_jit(pixels_t, segment, centres, radii, reach):
-    return local_capsule_distance(pixels_t, segment, centres, radii, reach)
+@jax.custom_vjp
+def capsule_distance_band(pixels_t, segment, centres, radii):
+    """Traceable: :func:`local_capsule_distance` (reach 1) with a hand-written gradient.
+
+    Same values; the gradient with respect to ``centres`` and ``radii`` comes from the analytic
+    partials of the nearest window segment (:func:`_segment_partials`) scattered onto its two
+    end points, instead of reverse-mode through every window segment (which on the CPU is ~20x
+    the forward pass). ``pixels_t`` and ``segment`` get no gradient.
+    """
+    return _band_forward(pixels_t, segment, centres, radii)[0]
 
 
-def _candidates(size, centres, radii, margin: float):
-    """Pixels within (radius + margin) of the projected centerline (a superset): (v, u, segment)
-    where ``segment`` is the segment of a centerline sample near the pixel."""
+def _band_forward(pixels_t, segment, centres, radii):
+    n = centres.shape[0]
+    pu, pv = pixels_t[0], pixels_t[1]
+    best_d, best_g, best_o = None, None, None
+    for o in (-1, 0, 1):
+        ia = jnp.clip(segment + o, 0, n - 1)
+        ib = jnp.clip(segment + o + 1, 0, n - 1)
+        ca, cb = centres[ia], centres[ib]
+        d, g = _segment_partials(
+            pu, pv, ca[:, 0], ca[:, 1], cb[:, 0], cb[:, 1], radii[ia], radii[ib]
+        )
+        if best_d is None:
+            best_d, best_g, best_o = d, g, jnp.full(d.shape, o, dtype=segment.dtype)
+        else:
+            closer = d < best_d
+            best_d = jnp.where(closer, d, best_d)
+            best_g = tuple(jnp.where(closer, gi, bi) for gi, bi in zip(g, best_g, strict=True))
+            best_o = jnp.where(closer, o, best_o)
+    return best_d, (best_g, best_o)
+
+
+def _band_fwd(pixels_t, segment, centres, radii):
+    d, (g, o) = _band_forward(pixels_t, segment, centres, radii)
+    return d, (pixels_t, segment, g, o, radii)  # radii: the shape and dtype of the outputs
+
+
+def _band_bwd(res, cot):
+    pixels_t, segment, g, o, radii = res
+    n, dtype = radii.shape[0], radii.dtype
+    ia = jnp.clip(segment + o, 0, n - 1)
+    ib = jnp.clip(segment + o + 1, 0, n - 1)
+    d_centres = jnp.zeros((n, 2), dtype)
+    d_centres = d_centres.at[ia].add(jnp.stack([cot * g[0], cot * g[1]], axis=1))
+    d_centres = d_centres.at[ib].add(jnp.stack([cot * g[2], cot * g[3]], axis=1))
+    d_radii = jnp.zeros(n, dtype).at[ia].add(cot * g[4]).at[ib].add(cot * g[5])
+    return (jnp.zeros_like(pixels_t), None, d_centres, d_radii)
+
+
+capsule_distance_band.defvjp(_band_fwd, _band_bwd)
+
+
+def _box_entries(size, centres, radii, margin: float):
+    """(pixel, segment) pairs: every pixel of each segment's bounding box grown by its radius +
+    margin + 1, clipped to the image. A pixel within (radius + margin) of a capsule lies in
+    that capsule's box, so the minimum over a pixel's entries is its exact distance."""
     w, h = size
-    seg_len = np.linalg.norm(np.diff(centres, axis=0), axis=1)
-    # samples <= 2 px apart; none on zero-length segments (padding at the tip), whose window
-    # would not reach the real segments around them
-    n_sub = np.where(seg_len > 1e-9, np.maximum(np.ceil(seg_len / 2.0), 1), 0).astype(int)
-    ids = np.repeat(np.arange(len(seg_len)), n_sub)
-    first = np.concatenate([[0], np.cumsum(n_sub)[:-1]])
-    s = (np.arange(ids.size) - first[ids] + 1) / n_sub[ids]  # (0, 1] along each segment
-    pts = centres[ids] + s[:, None] * (centres[ids + 1] - centres[ids])
-    pts, ids = np.concatenate([centres[:1], pts]), np.concatenate([[0], ids])
-    mask = np.zeros((h, w), bool)
-    # union of the segments' bounding boxes grown by radius + margin (a superset, one slice each)
+    a, b = centres[:-1], centres[1:]
     grow = np.maximum(radii[:-1], radii[1:]) + margin + 1.0
-    lo = np.floor(np.minimum(centres[:-1], centres[1:]) - grow[:, None]).astype(int)
-    hi = np.ceil(np.maximum(centres[:-1], centres[1:]) + grow[:, None]).astype(int)
-    for (u0, v0), (u1, v1) in zip(np.maximum(lo, 0), hi, strict=True):
-        if u0 < w and v0 < h and u1 >= 0 and v1 >= 0:
-            mask[v0 : v1 + 1, u0 : u1 + 1] = True
-    v, u = np.nonzero(mask)
-    # the segment of the nearest sample: the nearest segment is at most one away from it
-    _, nearest = cKDTree(pts).query(np.stack([u, v], axis=1))
-    return v, u, ids[nearest]
+    lo = np.maximum(np.floor(np.minimum(a, b) - grow[:, None]).astype(int), 0)
+    hi = np.minimum(np.ceil(np.maximum(a, b) + grow[:, None]).astype(int), [w - 1, h - 1])
+    bw = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
+    bh = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
+    count = bw * bh  # 0 for boxes outside the image
+    segment = np.repeat(np.arange(count.size), count)
+    k = np.arange(segment.size) - np.repeat(np.cumsum(count) - count, count)
+    u = lo[segment, 0] + k % bw[segment]
+    v = lo[segment, 1] + k // bw[segment]
+    return u, v, segment
 
 
 def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, segments=False):
-    """(h, w) signed pixel distance to the capsules, evaluated within radius + ``margin`` of the
-    centerline (+inf beyond); with ``segments=True`` also the nearest segment (-1 beyond).
+    """(h, w) signed pixel distance to the capsules where it is <= ``margin`` (+inf beyond);
+    with ``segments=True`` also the nearest segment of every such pixel (-1 beyond).
 
-    Each candidate pixel is compared with the five segments around its nearest centerline
-    sample (samples are at most 2 px apart)."""
+    Every box pixel is compared with its box's segment only (vectorised NumPy over all
+    (pixel, segment) pairs, a few times the tube's area), and each pixel keeps its minimum.
+    """
     w, h = camera.image_size
-    out, seg_img = np.full((h, w), np.inf), np.full((h, w), -1, dtype=np.int64)
-    v, u, k0 = _candidates((w, h), centres, radii, margin)
-    c, r = jnp.asarray(centres), jnp.asarray(radii)
-    d, k = np.empty(u.size), np.empty(u.size, dtype=np.int64)
-    for i in range(0, u.size, _CHUNK):
-        n = min(_CHUNK, u.size - i)
-        pad = np.zeros((2, _CHUNK))  # fixed chunk size: one compilation per segment count
-        pad[0, :n], pad[1, :n] = u[i : i + n], v[i : i + n]
-        seg = np.zeros(_CHUNK, dtype=np.int64)
-        seg[:n] = k0[i : i + n]
-        di, ki = _local_distance_jit(jnp.asarray(pad), jnp.asarray(seg), c, r, 2)
-        d[i : i + n], k[i : i + n] = np.asarray(di)[:n], np.asarray(ki)[:n]
-    out[v, u], seg_img[v, u] = d, k
-    return (out, seg_img) if segments else out
+    centres, radii = np.asarray(centres, dtype=float), np.asarray(radii, dtype=float)
+    u, v, segment = _box_entries((w, h), centres, radii, margin)
+    a, b = centres[:-1][segment], centres[1:][segment]
+    eu, ev = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    pu, pv = u - a[:, 0], v - a[:, 1]
+    t = np.clip((pu * eu + pv * ev) / np.maximum(eu * eu + ev * ev, 1e-12), 0.0, 1.0)
+    du, dv = pu - t * eu, pv - t * ev
+    ra, rb = radii[:-1][segment], radii[1:][segment]
+    d = np.sqrt(du * du + dv * dv + 1e-12) - (ra + t * (rb - ra))
+    pixel = v * w + u
+    out = np.full(h * w, np.inf)
+    np.minimum.at(out, pixel, d)
+    # beyond the margin a box pixel has seen only its own boxes' segments: not exact, so +inf
+    out[out > margin] = np.inf
+    if not segments:
+        return out.reshape(h, w)
+    nearest = np.full(h * w, -1, dtype=np.int64)
+    best = d == out[pixel]
+    best &= np.isfinite(d)
+    nearest[pixel[best]] = segment[best]
+    return out.reshape(h, w), nearest.reshape(h, w)
 
 
 def signed_distance(camera: PinholeCamera, positions, radius, pixels) -> np.ndarray:
