@@ -131,7 +131,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             if k > 0 or name != next(iter(scenes.DATASETS)):
                 cold_times.append(cold.time_s)
                 warm_times.append(warm.time_s)
-            truth, hidden = frame.robot_mask, frame.occlusion_mask
+            # raw IoU against what an annotator sees (the visible robot); adjusted: the
+            # occluder's footprint left out of both masks
+            truth, hidden = frame.visible_mask, frame.occluder_mask
             for key, mask in (
                 ("background", ~B),
                 ("unoptimised", cold.initial_mask),
@@ -213,10 +215,13 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             f"{np.round(mismatch['alpha_offset_rad'], 3).tolist()} rad and beta "
             f"{1e3 * mismatch['beta_offset_m'][0]:.2f} mm, camera off by "
             f"{mismatch['camera_rotation_error_deg']} deg and "
-            f"{1e3 * np.linalg.norm(mismatch['camera_translation_error_m']):.1f} mm across the "
-            "robot's image (own random draw per view). The mismatch sizes were chosen once so the "
-            "unoptimised IoU is "
-            "near the published ~0.28. Background subtraction: default ColorRangeBackground "
+            f"{1e3 * np.linalg.norm(mismatch['camera_translation_error_m']):.2f} mm (last "
+            "dataset) across the robot's image: the shift is calibrated per view so that the "
+            "unoptimised projection's IoU with the whole robot is 0.28 on average (the issue's "
+            "scene-design target, so the unoptimised columns of the non-occluded datasets match "
+            "the published by construction). Raw IoU is taken against the visible robot, the "
+            "adjusted IoU leaves the 10 mm instrument's footprint out of both masks. "
+            "Background subtraction: default ColorRangeBackground "
             "(saturated red is background). Optimised: segment_robot defaults (4 knots, levels "
             "1 and 0, band 8 px, g = (0.5, 1, 1, 1)), every frame from du = 0; 'warm' starts "
             "each frame from the previous du. Times: median per frame on this machine, the "

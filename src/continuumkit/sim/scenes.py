@@ -7,21 +7,26 @@ from what the algorithm is told in three ways, fixed per dataset (``seed``):
 
 - parameter error: the true tubes' precurvatures differ by a few per cent from the nominal ones;
 - joint offsets: the true alpha and beta differ from the recorded joint values;
-- calibration error: the true camera is rotated by 0.4 deg (random axis) and shifted by 0.5 mm
-  across the robot's image (random sign) from the nominal one, a draw of its own per view.
+- calibration error: the true camera is rotated by 0.4 deg (random axis) and shifted across the
+  robot's image from the nominal one, a draw of its own per view. By default the shift is
+  *calibrated*: its size is chosen (bisection) so that the unoptimised projection's IoU with
+  the whole robot, averaged over the dataset's frames, is ``prior_iou`` (0.28: the issue asks
+  that the scenes put the prior near the published ~0.28, so that number is an input of the
+  scene design here, not a result); ``prior_iou=None`` uses a fixed 0.5 mm shift of random sign.
 
 The background is a procedural tissue texture (smooth noise between deep red and pink, pale fat
 patches, specular speckles, vignetting, sensor noise) whose pale regions are close in colour to the
 pinkish-grey metal of the tubes: a colour mask removes only the saturated red. Views:
 "orthogonal" (camera normal to the insertion axis, the robot's distal 13 cm across the image) and
 "endoscopic" (camera beside the base, looking nearly along the insertion axis: the proximal part is
-close and large, the tip far). The occluder is a laparoscopic instrument (dark steel shaft) crossing
-the robot between it and the camera. Left out (stated): shadows, self-occlusion order within the
-robot (the nearest segment shades a pixel), the actuation unit (the robot enters the view from the
-image border).
+close and large, the tip far). The occluder is a 10 mm laparoscopic instrument (dark steel
+shaft) crossing the robot between it and the camera. Left out (stated): shadows, self-occlusion
+order within the robot (the nearest segment shades a pixel), the actuation unit (the robot
+enters the view from the image border).
 
 Each frame carries the ground truth: full-robot mask (occluded parts included), visible mask,
-occlusion mask, the recorded joint values, the prior built from them with the nominal model.
+occluder mask (the instrument's footprint) and occlusion mask (robot pixels it hides), the
+recorded joint values, the prior built from them with the nominal model.
 """
 
 from __future__ import annotations
@@ -36,8 +41,9 @@ from continuumkit import geometry
 from continuumkit._validation import as_int
 from continuumkit.kinematics import ConcentricTubeRobot, Tube
 from continuumkit.vision.camera import PinholeCamera
+from continuumkit.vision.metrics import iou
 from continuumkit.vision.prior import ShapePrior
-from continuumkit.vision.silhouette import project_tube
+from continuumkit.vision.silhouette import distance_image, project_tube
 
 __all__ = [
     "DATASETS",
@@ -58,7 +64,10 @@ DATASETS = {
 
 # calibration error of the nominal camera (magnitudes; directions drawn per view)
 _CAMERA_ROTATION_DEG = 0.4
-_CAMERA_SHIFT_M = 0.5e-3
+_CAMERA_SHIFT_M = 0.5e-3  # the fixed shift when the prior's IoU is not calibrated
+_MAX_SHIFT_M = 4e-3  # the calibrated shift is searched within +-4 mm
+_CALIBRATION_FRAMES = 5  # frames (evenly spaced) whose mean IoU is calibrated
+_INSTRUMENT_RADIUS_M = 5e-3  # a 10 mm laparoscopic instrument
 _METAL = np.array([0.72, 0.62, 0.62])  # nitinol reflecting the tissue around it
 _STEEL = np.array([0.30, 0.30, 0.33])  # instrument shaft
 
@@ -69,6 +78,7 @@ class SceneFrame:
     robot_mask: np.ndarray  # (h, w) bool, whole robot (occluded parts included)
     visible_mask: np.ndarray  # (h, w) bool
     occlusion_mask: np.ndarray  # (h, w) bool, robot pixels hidden by the occluder
+    occluder_mask: np.ndarray  # (h, w) bool, the occluder's footprint (empty without one)
     beta: np.ndarray  # recorded joint values (what the algorithm is told)
     alpha: np.ndarray
     prior: ShapePrior  # nominal model at the recorded joints, world frame
@@ -191,8 +201,61 @@ def _views(view: str, size):
     raise ValueError(f"view must be 'orthogonal' or 'endoscopic', got {view!r}")
 
 
+def _mask(camera, points, radius) -> np.ndarray:
+    centres, radii, _ = (np.asarray(a) for a in project_tube(camera.params(), points, radius))
+    return distance_image(camera, centres, radii, margin=1.0) <= 0.0
+
+
+def _calibrated_shift(camera, rot_err, across, sign, priors, truths, target):
+    """Signed shift [m] along ``across`` (camera frame) whose mean prior IoU is ``target``.
+
+    The IoU is unimodal in the shift (largest where the shift cancels the robot's own error):
+    the root nearest to zero is taken, on the drawn ``sign``'s side when both are as near.
+    """
+    R, t0 = rot_err @ camera.R, rot_err @ camera.t
+    prior_masks = [_mask(camera, p.centerline(), p.radius) for p in priors]
+    lines = [(tr.centerline(), tr.radius) for tr in truths]
+
+    def mean_iou(shift):
+        true_camera = camera.replace(R=R, t=t0 + shift * across)
+        return float(
+            np.mean(
+                [iou(m, _mask(true_camera, *ln)) for m, ln in zip(prior_masks, lines, strict=True)]
+            )
+        )
+
+    grid = np.linspace(0.0, _MAX_SHIFT_M, 17)
+    best = None
+    for direction in (sign, -sign):
+        values = [mean_iou(direction * g) for g in grid]
+        for i in range(len(grid) - 1):
+            if (values[i] - target) * (values[i + 1] - target) <= 0:
+                lo, hi = grid[i], grid[i + 1]
+                f_lo = values[i] - target
+                for _ in range(10):
+                    mid = 0.5 * (lo + hi)
+                    f_mid = mean_iou(direction * mid) - target
+                    if f_mid * f_lo <= 0:
+                        hi = mid
+                    else:
+                        lo, f_lo = mid, f_mid
+                root = 0.5 * (lo + hi)
+                if best is None or root < abs(best):
+                    best = direction * root
+                break
+    if best is None:
+        raise RuntimeError(
+            f"no camera shift within {_MAX_SHIFT_M * 1e3:.0f} mm gives the prior an IoU of {target}"
+        )
+    return best
+
+
 def make_dataset(
-    name: str = "orthogonal", n_images: int = 20, seed: int = 0, image_size=(640, 480)
+    name: str = "orthogonal",
+    n_images: int = 20,
+    seed: int = 0,
+    image_size=(640, 480),
+    prior_iou: float | None = 0.28,
 ) -> SceneDataset:
     """One dataset of Table 5.2: ``n_images`` frames along the trajectory (see the module).
 
@@ -201,6 +264,9 @@ def make_dataset(
         n_images: frames along the trajectory (>= 1).
         seed: the mismatch, texture and noise of the dataset.
         image_size: (width, height).
+        prior_iou: mean IoU of the unoptimised projection with the whole robot that the
+            calibration error is sized for (over up to 5 evenly spaced frames); None for a
+            fixed 0.5 mm shift.
     """
     if name not in DATASETS:
         raise ValueError(f"name must be one of {sorted(DATASETS)}, got {name!r}")
@@ -226,8 +292,35 @@ def make_dataset(
     # perpendicular to the home shape's base-to-tip chord, with a random sign
     ends = camera.project(_home_chord(robot))
     chord = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
-    across = np.array([-chord[1], chord[0], 0.0]) * view_rng.choice([-1.0, 1.0])
-    t_err = _CAMERA_SHIFT_M * across  # camera frame
+    across = np.array([-chord[1], chord[0], 0.0])
+    sign = view_rng.choice([-1.0, 1.0])
+    betas, alphas = _trajectory(n_images)
+    priors, truths = [], []
+    for k in range(n_images):
+        beta, alpha = betas[k], alphas[k]
+        nominal = robot.solve(beta, alpha)
+        true = true_robot.solve(beta + d_beta, alpha + d_alpha)
+        if not (nominal.converged and true.converged):
+            raise RuntimeError(f"CTR solve failed at frame {k} of dataset {name!r}")
+        priors.append(ShapePrior.from_ctr(robot, nominal, beta))
+        truths.append(ShapePrior.from_ctr(true_robot, true, beta + d_beta))
+    if prior_iou is None:
+        shift = sign * _CAMERA_SHIFT_M
+    else:
+        if not 0.0 < prior_iou < 1.0:
+            raise ValueError(f"prior_iou must be in (0, 1) or None, got {prior_iou}")
+        pick = np.unique(np.linspace(0, n_images - 1, min(n_images, _CALIBRATION_FRAMES)).round())
+        pick = pick.astype(int)
+        shift = _calibrated_shift(
+            camera,
+            rot_err,
+            across,
+            sign,
+            [priors[i] for i in pick],
+            [truths[i] for i in pick],
+            prior_iou,
+        )
+    t_err = shift * across  # camera frame
     true_camera = camera.replace(R=rot_err @ camera.R, t=rot_err @ camera.t + t_err)
     texture = tissue_texture(image_size, view_rng)
     vignette = _vignette(image_size)
@@ -246,16 +339,10 @@ def make_dataset(
             "camera_translation_error_m": t_err,
         },
     )
-    betas, alphas = _trajectory(n_images)
     w, h = image_size
     for k in range(n_images):
         beta, alpha = betas[k], alphas[k]
-        nominal = robot.solve(beta, alpha)
-        true = true_robot.solve(beta + d_beta, alpha + d_alpha)
-        if not (nominal.converged and true.converged):
-            raise RuntimeError(f"CTR solve failed at frame {k} of dataset {name!r}")
-        prior = ShapePrior.from_ctr(robot, nominal, beta)
-        truth = ShapePrior.from_ctr(true_robot, true, beta + d_beta)
+        prior, truth = priors[k], truths[k]
         pts = truth.centerline()
         cover, shade, depth = render_tube(true_camera, pts, truth.radius)
         robot_mask = np.isfinite(depth) & (cover >= 0.5)
@@ -263,12 +350,14 @@ def make_dataset(
         robot_rgb = np.clip(_METAL[None, None] * shade[..., None], 0, 1)
         img = (1 - cover[..., None]) * img + cover[..., None] * robot_rgb
         occl = np.zeros((h, w), bool)
+        footprint = np.zeros((h, w), bool)
         if occluder:
             occl_cover, occl_shade, _ = _instrument(true_camera, pts, k, n_images, rng)
             img = (1 - occl_cover[..., None]) * img + occl_cover[..., None] * np.clip(
                 _STEEL[None, None] * occl_shade[..., None], 0, 1
             )
-            occl = robot_mask & (occl_cover >= 0.5)
+            footprint = occl_cover >= 0.5
+            occl = robot_mask & footprint
         img = img * vignette[..., None] + rng.normal(0.0, 0.012, img.shape)
         image = np.round(np.clip(img, 0, 1) * 255).astype(np.uint8)
         ds.frames.append(
@@ -277,6 +366,7 @@ def make_dataset(
                 robot_mask=robot_mask,
                 visible_mask=robot_mask & ~occl,
                 occlusion_mask=occl,
+                occluder_mask=footprint,
                 beta=beta,
                 alpha=alpha,
                 prior=prior,
@@ -301,4 +391,4 @@ def _instrument(camera, robot_points, k, n, rng):
     direction /= np.linalg.norm(direction)
     line = centre + np.linspace(-0.2, 0.2, 41)[:, None] * direction
     line = line[camera.to_camera(line)[:, 2] > 0.01]
-    return render_tube(camera, line, 2.5e-3, light=-0.4)
+    return render_tube(camera, line, _INSTRUMENT_RADIUS_M, light=-0.4)
