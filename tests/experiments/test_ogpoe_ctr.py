@@ -38,3 +38,29 @@ def test_quick_obstacle_run():
     assert all(np.isfinite(v) for v in m.values())
     assert {"tip_paths", "error_and_experts"} <= set(r.figures)
     assert r.published["hybrid_error_max_mm"] == 5.0
+    # the deterministic twin ran on the same samples
+    assert np.isfinite(m["sync_hybrid_error_mean_mm"]) and np.isfinite(
+        m["sync_learned_error_mean_mm"]
+    )
+    assert m["sync_hybrid_error_mean_mm"] < m["analytic_error_mean_mm"]
+
+
+def test_synchronous_twin_is_deterministic_and_learns():
+    from continuumkit.experiments import ogpoe_ctr as oc
+
+    betas, alphas = oc.trajectory(30)
+    X = oc._features(betas, alphas)
+    rng = np.random.default_rng(0)
+    # a smooth stand-in for the tip with tracker-like noise
+    tips = np.stack([np.sin(X[:, 3]), np.cos(X[:, 4]), 0.01 * X[:, 0]], axis=1) * 0.05
+    meas = np.concatenate([tips, tips]) + rng.normal(scale=3e-4, size=(60, 3))
+    X_init, y_init = X[:8], tips[:8]
+
+    def twin():
+        learned, _ = oc._initial_models(0, None, X_init, y_init)
+        return oc._synchronous({"learned": learned}, X, meas, 30, every=6)["learned"]
+
+    a, b = twin(), twin()
+    np.testing.assert_array_equal(a, b)  # no threads, no clock: the same numbers every time
+    err = np.linalg.norm(a - meas, axis=1)
+    assert err[30:].mean() < 0.5 * err[:30].mean()  # the second pass has been learned

@@ -16,7 +16,9 @@ background :class:`~continuumkit.learning.OnlineLearner` of each model, which tr
 loop goes on at a 20 Hz tracker rate (predictions come from the last complete model, as on the
 real system), so the batch sizes and the exact numbers depend on the machine's speed. Errors
 are against the tracker reading (what the published experiment could measure) and, in a second
-table, against the true tip.
+table, against the true tip. A third table is the deterministic twin: the same samples replayed
+with each model updated in the loop every 6 samples (the published 0.3 s update at 20 Hz), no
+threads and no clock, so its numbers depend only on the seed.
 
 With the obstacle, a rigid plane meets the tip during the first pass (the tip is deflected onto
 it by the contact force, solved with the tip-force model) and is removed for the second pass.
@@ -41,6 +43,8 @@ _BETA_OFFSET = np.array([0.0, 0.0, 0.002])
 _LAMBDA, _M = 3.75, 25
 _MAX_BATCH = 64  # at most this many queued samples per background update
 _SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
+# the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz
+_SYNC_EVERY = 6
 _SRC = "dissertation ch. 3, CTR online learning (Figs. 3.6-3.7)"
 _PUBLISHED = {
     "free": {
@@ -164,6 +168,36 @@ def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
     return fig1, fig2
 
 
+def _initial_models(seed, model_fn, X_init, init_meas):
+    """The learned and hybrid OGPoE models after the initialisation samples."""
+    options = dict(num_inducing=_M, cluster_size=_LAMBDA, standardize="outputs", seed=seed)
+    learned = OGPoE(**options)
+    hybrid = OGPoE(**options, mean_function=model_fn)
+    learned.partial_fit(X_init, init_meas)
+    hybrid.partial_fit(X_init, init_meas)
+    return learned, hybrid
+
+
+def _synchronous(models, X_traj, meas, n_traj, every=_SYNC_EVERY):
+    """The deterministic twin of the real-time loop: the same inputs and measured tips, each
+    model predicting before it learns, updated in the loop with every ``every`` samples (no
+    threads, no clock: the same numbers on any machine)."""
+    steps = len(meas)
+    preds = {k: np.empty((steps, 3)) for k in models}
+    batch = []
+    for k in range(steps):
+        x = X_traj[k % n_traj : k % n_traj + 1]
+        for key, model in models.items():
+            preds[key][k] = model.predict(x)[0]
+        batch.append(k)
+        if len(batch) == every or k == steps - 1:
+            rows = np.asarray(batch)
+            for model in models.values():
+                model.partial_fit(X_traj[rows % n_traj], meas[rows])
+            batch = []
+    return preds
+
+
 def _run(name, obstacle, quick, seed, progress):
     rng = np.random.default_rng(seed)
     nominal = ConcentricTubeRobot.reference()
@@ -190,11 +224,7 @@ def _run(name, obstacle, quick, seed, progress):
 
     progress(1, 4, "initialisation")
     init_meas = np.array([world.sample(b, a).measured for b, a in zip(ib, ia, strict=True)])
-    options = dict(num_inducing=_M, cluster_size=_LAMBDA, standardize="outputs", seed=seed)
-    learned = OGPoE(**options)
-    hybrid = OGPoE(**options, mean_function=model_fn)
-    learned.partial_fit(X_init, init_meas)
-    hybrid.partial_fit(X_init, init_meas)
+    learned, hybrid = _initial_models(seed, model_fn, X_init, init_meas)
     # compile the update for every padded batch size once, before the clock runs (a real
     # system does this at start-up); both models share the compiled code
     warm = learned.snapshot()
@@ -241,7 +271,10 @@ def _run(name, obstacle, quick, seed, progress):
     updates = np.asarray(L_learned.update_times + L_hybrid.update_times)
     batch_sizes = np.asarray(L_learned.batch_sizes + L_hybrid.batch_sizes)
 
-    progress(3, 4, "tables and figures")
+    progress(3, 4, "deterministic twin")
+    twin_learned, twin_hybrid = _initial_models(seed, model_fn, X_init, init_meas)
+    twin = _synchronous({"learned": twin_learned, "hybrid": twin_hybrid}, X_traj, meas, n_traj)
+    progress(3.5, 4, "tables and figures")
     err_meas = {k: 1e3 * np.linalg.norm(p - meas, axis=1) for k, p in preds.items()}
     err_true = {k: 1e3 * np.linalg.norm(p - true_tips, axis=1) for k, p in preds.items()}
     metrics, rows, rows_true = {}, [], []
@@ -271,6 +304,19 @@ def _run(name, obstacle, quick, seed, progress):
                 "max [mm]": round(float(et.max()), 2),
             }
         )
+    rows_sync = []
+    for k, p in twin.items():
+        e = 1e3 * np.linalg.norm(p - meas, axis=1)
+        metrics[f"sync_{k}_error_mean_mm"] = float(e.mean())
+        metrics[f"sync_{k}_error_max_mm"] = float(e.max())
+        rows_sync.append(
+            {
+                "model": k,
+                "mean +- sd [mm]": f"{e.mean():.2f} +- {e.std():.2f}",
+                "max [mm]": round(float(e.max()), 2),
+                "pass 1 / pass 2 mean [mm]": f"{e[:n_traj].mean():.2f} / {e[n_traj:].mean():.2f}",
+            }
+        )
     metrics["update_median_s"] = float(np.median(updates)) if updates.size else float("nan")
     metrics["update_batch_median"] = float(np.median(batch_sizes)) if batch_sizes.size else 0.0
     metrics["prediction_rate_hz"] = 1.0 / float(np.median(predict_s))
@@ -293,7 +339,13 @@ def _run(name, obstacle, quick, seed, progress):
         sources=sources,
         higher_is_better=frozenset({"prediction_rate_hz"}),
         figures={"tip_paths": fig1, "error_and_experts": fig2},
-        tables={"errors vs tracker": rows, "errors vs true tip": rows_true},
+        tables={
+            "errors vs tracker": rows,
+            "errors vs true tip": rows_true,
+            f"deterministic twin (update every {_SYNC_EVERY} samples), errors vs tracker": (
+                rows_sync
+            ),
+        },
         notes=(
             f"{n_traj}-point trajectory traversed twice after 50 initialisation samples; "
             f"M = {_M}, lambda = {_LAMBDA}; truth: precurvatures x {_CURVATURE_SCALE}, alpha "
@@ -302,7 +354,9 @@ def _run(name, obstacle, quick, seed, progress):
             "0.48 mm, is a floor for any model scored against the tracker). Training runs in "
             "background threads while the loop predicts at 20 Hz, so the batch sizes (median "
             f"{metrics['update_batch_median']:.0f} samples) and the numbers depend on the "
-            "machine. "
+            "machine. The deterministic twin replays the same measured samples with an update "
+            f"in the loop every {_SYNC_EVERY} samples (0.3 s at 20 Hz, the published update "
+            "time): the same numbers on any machine, for a given seed. "
             + (
                 f"A wall normal to x meets the tip on {100 * contact[:n_traj].mean():.0f}% of "
                 "the first pass and is removed for the second."
