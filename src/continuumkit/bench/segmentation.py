@@ -51,9 +51,16 @@ def bench(quick: bool) -> list[BenchResult]:
     ds = scenes.make_dataset("orthogonal", n_images=n, seed=0)
     bg = ColorRangeBackground()
     masks = [bg.mask(f.image) for f in ds.frames]
+    # a first pass over the frames compiles the energy for every band size they meet (a
+    # real-time system meets them once); its time, less the timed pass, is the compile time
     t0 = time.perf_counter()
+    previous = None
+    for f, B in zip(ds.frames, masks, strict=True):
+        segment_robot(f.image, f.prior, ds.camera, background=B)
+        w = segment_robot(f.image, f.prior, ds.camera, background=B, initial_correction=previous)
+        previous = w.curvature_correction
+    first_pass_s = time.perf_counter() - t0
     first = segment_robot(ds.frames[0].image, ds.frames[0].prior, ds.camera, background=masks[0])
-    compile_s = time.perf_counter() - t0  # first call: compilation and one run
     cold, warm = [], []
     previous = first.curvature_correction
     for f, B in zip(ds.frames[1:], masks[1:], strict=True):
@@ -61,6 +68,8 @@ def bench(quick: bool) -> list[BenchResult]:
         w = segment_robot(f.image, f.prior, ds.camera, background=B, initial_correction=previous)
         warm.append(w.time_s)
         previous = w.curvature_correction
+    # the first pass ran every frame cold and warm once, as the timed pass does
+    compile_s = max(first_pass_s - sum(cold) - sum(warm), 0.0)
     f, B = ds.frames[n // 2], masks[n // 2]
     repeats = 3 if quick else 7
     t_bg = median_time(lambda: bg.mask(f.image), repeats)
@@ -75,7 +84,10 @@ def bench(quick: bool) -> list[BenchResult]:
             higher_is_better=False,
             compile_s=compile_s,
             repeats=len(cold),
-            notes="median over the frames of one sequence; background mask given",
+            notes=(
+                "median over the frames of one sequence after a compiling pass over them "
+                "(compile: that pass's excess time); background mask given"
+            ),
         ),
         BenchResult(
             "segment_robot, warm-started from the previous frame",
