@@ -184,6 +184,7 @@ _EARTH_FIELD = np.array([20e-6, -40e-6, 15e-6])  # [T], a mid-latitude field in 
 _FD_STEPS = [500.0, 500.0, 500.0, 2e-3]  # actuator increments of the initial Jacobian
 _NOISE_FLOOR = 0.5e-3  # [m], ~5 sd of the localizer's step-to-step noise: below it, skip
 _ESTIMATORS = ("corrected", "uncorrected", "broyden")
+_SPEED, _DWELL = 2e-3, 15  # reference speed [m per sample] and samples held at each target
 
 
 class _MagnetFeedback:
@@ -289,7 +290,7 @@ def _error_stats(rows):
     return r.mean(axis=0), r.std(axis=0)
 
 
-def _reach_experiment(seed, progress, scenarios, q0, speed, dwell, n_runs):
+def _reach_experiment(seed, progress, scenarios, q0, n_runs):
     """Run every estimator on every scenario (label, waypoints, is_target) and run seed."""
     world = GrowingWorld(walls=scenarios[0][3])
     results = {k: {} for k in _ESTIMATORS}
@@ -301,41 +302,44 @@ def _reach_experiment(seed, progress, scenarios, q0, speed, dwell, n_runs):
             for r in range(n_runs):
                 progress(done, total, f"{label} {kind} run {r + 1}")
                 runs.append(
-                    _reach_run(world, kind, waypoints, is_target, q0, seed * 1000 + r, speed, dwell)
+                    _reach_run(
+                        world, kind, waypoints, is_target, q0, seed * 1000 + r, _SPEED, _DWELL
+                    )
                 )
                 done += 1
             results[kind][label] = runs
     progress(total, total, "done")
-    return world, results
+    return results
+
+
+def _error_columns(rows):
+    """The three errors of Fig. 2.4 as "mean +- sd" table cells [mm]."""
+    mean, sd = _error_stats(rows)
+    names = ("controller [mm]", "localization [mm]", "total [mm]")
+    return {n: f"{m:.2f} +- {d:.2f}" for n, m, d in zip(names, mean, sd, strict=True)}
 
 
 def _summary_row(name, rows):
-    mean, sd = _error_stats(rows)
     return {
         "estimator": name,
-        "controller [mm]": f"{mean[0]:.2f} +- {sd[0]:.2f}",
-        "localization [mm]": f"{mean[1]:.2f} +- {sd[1]:.2f}",
-        "total [mm]": f"{mean[2]:.2f} +- {sd[2]:.2f}",
+        **_error_columns(rows),
         "max total [mm]": float(1e3 * rows[:, 2].max()),
         "targets in contact": f"{int(rows[:, 4].sum())}/{len(rows)}",
     }
 
 
-def _reach_tables(results, labels, targets_per_label):
+def _reach_tables(results, labels):
     """Per-target rows of the corrected estimator (Table 2.1/2.2 style) and a summary."""
     per_target, summary, metrics = [], [], {}
     for label in labels:
         runs = results["corrected"][label]
         rows = np.stack([run[0] for run in runs])  # (runs, targets, 5)
-        for j in range(targets_per_label[label]):
-            mean, sd = _error_stats(rows[:, j])
+        for j in range(rows.shape[1]):
             per_target.append(
                 {
                     "scenario": label,
                     "target": j + 1,
-                    "controller [mm]": f"{mean[0]:.2f} +- {sd[0]:.2f}",
-                    "localization [mm]": f"{mean[1]:.2f} +- {sd[1]:.2f}",
-                    "total [mm]": f"{mean[2]:.2f} +- {sd[2]:.2f}",
+                    **_error_columns(rows[:, j]),
                     "length [mm]": float(1e3 * rows[:, j, 3].mean()),
                     "in contact": f"{int(rows[:, j, 4].sum())}/{len(runs)}",
                 }
@@ -422,22 +426,14 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     n_runs = 2 if quick else 5
     q0 = np.array([_BIAS_PRESSURE] * 3 + [0.15])
     scenarios = [("free", list(_FREE_TARGETS), [True] * len(_FREE_TARGETS), [])]
-    _, results = _reach_experiment(
-        seed,
-        progress,
-        scenarios,
-        q0,
-        speed=2e-3,
-        dwell=15,
-        n_runs=n_runs,
-    )
-    per_target, summary, metrics = _reach_tables(results, ["free"], {"free": 5})
+    results = _reach_experiment(seed, progress, scenarios, q0, n_runs)
+    per_target, summary, metrics = _reach_tables(results, ["free"])
     # ablation: the corrected estimator with exact actuators, on the same seeds
     world = GrowingWorld()
     rows = np.concatenate(
         [
             _reach_run(
-                world, "corrected", *scenarios[0][1:3], q0, seed * 1000 + r, 2e-3, 15, False
+                world, "corrected", *scenarios[0][1:3], q0, seed * 1000 + r, _SPEED, _DWELL, False
             )[0]
             for r in range(n_runs)
         ]
@@ -495,17 +491,9 @@ def reach_channel(quick: bool, seed: int, progress: Progress) -> Result:
     for branch in ("upper", "middle", "lower"):
         waypoints, is_target = _branch_waypoints(branch)
         scenarios.append((branch, waypoints, is_target, walls))
-    _, results = _reach_experiment(
-        seed,
-        progress,
-        scenarios,
-        q0,
-        speed=2e-3,
-        dwell=15,
-        n_runs=n_runs,
-    )
+    results = _reach_experiment(seed, progress, scenarios, q0, n_runs)
     labels = ["upper", "middle", "lower"]
-    per_target, summary, metrics = _reach_tables(results, labels, {b: 3 for b in labels})
+    per_target, summary, metrics = _reach_tables(results, labels)
     for branch in labels:
         rows = np.concatenate([run[0] for run in results["corrected"][branch]])
         metrics[f"{branch}_total_error_mean_mm"] = float(1e3 * rows[:, 2].mean())

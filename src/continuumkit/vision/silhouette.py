@@ -227,7 +227,6 @@ def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, s
         return out.reshape(h, w)
     nearest = np.full(h * w, -1, dtype=np.int64)
     best = d == out[pixel]
-    best &= np.isfinite(d)
     nearest[pixel[best]] = segment[best]
     return out.reshape(h, w), nearest.reshape(h, w)
 
