@@ -110,8 +110,7 @@ class SegmentationResult:
 def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, width) -> jax.Array:
     """Eq. (5.5) for the knot values c (2 n_knots,), over the band plus fixed sums."""
     base, twists, ds = prior_arrays
-    px, seg, w_data, area = band["px"], band["seg"], band["w"], band["a"]
-    colour, colour2, is_bg = band["I"], band["I2"], band["B"]
+    px, seg, data, sums = band  # see _Level.band
     n_knots = basis.shape[1]
     C = c.reshape(n_knots, 2)
     frames = prior_frames(base, twists, ds, basis @ C)
@@ -120,17 +119,17 @@ def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, w
     d = capsule_distance_band(px.astype(f32), seg, centres.astype(f32), radii.astype(f32))
     d = d.astype(centres.dtype)
     H = jnp.clip(0.5 - d / width, 0.0, 1.0)  # area coverage of each pixel (anti-aliasing)
-    fixed, total = band["fixed"], band["total"]
-    hw = area * H * w_data
+    fixed, total = sums[:6], sums[6:]
+    hw = H * data[:, 0]  # area-weighted coverage of the data pixels
     n_in = fixed[0] + jnp.sum(hw)
-    s1_in = fixed[1:4] + hw @ colour
-    s2_in = fixed[4] + hw @ colour2
+    s_in = fixed[1:5] + hw @ data[:, 2:6]  # sum I (3), sum |I|^2
+    s1_in, s2_in = s_in[:3], s_in[3]
     n_out = total[0] - n_in
     s1_out = total[1:4] - s1_in
     s2_out = total[4] - s2_in
     e_in = s2_in - jnp.sum(s1_in**2) / jnp.maximum(n_in, 1e-9)
     e_out = s2_out - jnp.sum(s1_out**2) / jnp.maximum(n_out, 1e-9)
-    e_bg = fixed[5] + jnp.sum(area * H * is_bg)
+    e_bg = fixed[5] + H @ data[:, 1]
     e_smooth = jnp.sum(C * (gram_L @ C))
     data_norm, bg_norm = norms[0], norms[1]
     return (
@@ -162,11 +161,12 @@ def _project_prior(prior_arrays, basis, C, radius, cam):
 
 
 def _bucket(n: int) -> int:
-    """Padded band size: 1024, 1536, 2048, 3072, 4096, ... (few sizes, so few compilations)."""
-    size = _BUCKET
-    while size < n:
-        size = size * 3 // 2 if (size & (size - 1)) == 0 else size * 4 // 3
-    return size
+    """Padded band size: 1024 x 1, 1.25, 1.5, 1.75, 2, 2.5, 3, 3.5, 4, 5, ... (four sizes per
+    octave: at most 25 % padding, few compilations)."""
+    octave = _BUCKET
+    while 2 * octave < n:
+        octave *= 2
+    return next(octave * q // 4 for q in (4, 5, 6, 7, 8) if n <= octave * q // 4)
 
 
 def _pyramid(image: np.ndarray, background: np.ndarray, level: int):
@@ -197,13 +197,14 @@ class _Level:
         self.keep = ~self.background
         I = self.image
         flat = I.reshape(-1, 3)
-        self.I2 = np.einsum("pc,pc->p", flat, flat).reshape(I.shape[:2])
+        self.I2 = ((flat * flat) @ np.ones(3)).reshape(I.shape[:2])
         w = self.keep.ravel().astype(float)  # masked sums as BLAS products, no copies
         self.total = self.area * np.array([w.sum(), *(w @ flat), float(w @ self.I2.ravel())])
 
-    def band(self, d: np.ndarray, segment: np.ndarray, half_width: float) -> dict:
-        """Band arrays for the signed distance image d (level pixels) and the nearest segment of
-        every pixel, padded to a bucket size."""
+    def band(self, d: np.ndarray, segment: np.ndarray, half_width: float):
+        """Band arrays (pixels, nearest segment, per-pixel data, fixed and total sums) for the
+        signed distance image d (level pixels) and the nearest segment of every pixel, padded to
+        a bucket size; and the number of band pixels."""
         in_band = np.abs(d) <= half_width
         inside = (d < -half_width) & np.isfinite(d)
         keep, I, I2, bg = self.keep, self.image, self.I2, self.background
@@ -219,33 +220,20 @@ class _Level:
         v, u = np.nonzero(in_band)
         n = u.size
         size = _bucket(n)
-        pad = np.zeros(size)
         px = np.zeros((2, size), dtype=np.float32)  # pixel centres: exact in float32
         px[0, :n], px[1, :n] = u, v
         seg = np.zeros(size, dtype=np.int64)
         seg[:n] = segment[v, u]
-        valid = pad.copy()
-        valid[:n] = 1.0
-        w_data = pad.copy()
-        w_data[:n] = keep[v, u]
-        col = np.zeros((size, 3))
-        col[:n] = I[v, u]
-        col2 = pad.copy()
-        col2[:n] = I2[v, u]
-        is_bg = pad.copy()
-        is_bg[:n] = bg[v, u]
-        arrays = {
-            "px": px,
-            "seg": seg,
-            "w": w_data,
-            "I": col,
-            "I2": col2,
-            "B": is_bg,
-            "a": self.area * valid,
-            "fixed": fixed,
-            "total": self.total,
-        }
-        return {k: jnp.asarray(a) for k, a in arrays.items()}, n
+        # per band pixel: area x data weight, area x background, colour (3), |colour|^2; the
+        # padding is all zero, so it adds nothing to any sum
+        data = np.zeros((size, 6))
+        data[:n, 0] = self.area * keep[v, u]
+        data[:n, 1] = self.area * bg[v, u]
+        data[:n, 2:5] = I[v, u]
+        data[:n, 5] = I2[v, u]
+        sums = np.concatenate([fixed, self.total])
+        # four leaves: one transfer each, and a short argument list for the jitted energy
+        return (jnp.asarray(px), jnp.asarray(seg), jnp.asarray(data), jnp.asarray(sums)), n
 
 
 def _check_background(background, image: np.ndarray) -> np.ndarray:
@@ -320,7 +308,7 @@ def segment_robot(
             raise ValueError(f"initial_correction must have shape ({knots}, 2), got {c.shape}")
         c = c.copy()
     B = _check_background(background, rgb)
-    rgb = rgb * (~B)[..., None]  # I' = I o M
+    rgb[B] = 0.0  # I' = I o M (as_image returned a new array)
 
     basis = jnp.asarray(shape_prior.basis(knots))
     gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)  # mean of (du L)^2
@@ -345,8 +333,9 @@ def segment_robot(
     area_ref = max(float(initial_mask.sum()), 1.0)
     n_keep = np.count_nonzero(keep)
     if n_keep:  # colour variance of the non-background pixels (I' is zero on B)
-        mean = rgb.sum(axis=(0, 1)) / n_keep
-        var = float(np.sum(rgb * rgb) / n_keep - mean @ mean)
+        flat = rgb.reshape(-1, 3)
+        mean = np.ones(flat.shape[0]) @ flat / n_keep  # BLAS: faster than a strided sum
+        var = float(flat.ravel() @ flat.ravel() / n_keep - mean @ mean)
     else:
         var = 1.0
     norms = jnp.asarray([1.0 / (area_ref * max(var, 1e-12)), 1.0 / area_ref])
@@ -368,8 +357,11 @@ def segment_robot(
             last = {}
 
             def fun(x, band_arrays=band_arrays, last=last, level=level):
+                # L-BFGS-B starts by evaluating x0, which record() has just done: reuse it
+                if "x" in last and np.array_equal(last["x"], x):
+                    return last["f"], last["g"].copy()
                 val, grad = _energy_and_grad(
-                    jnp.asarray(x),
+                    np.asarray(x, dtype=float),  # numpy in: no eager jnp conversion per call
                     arrays,
                     radius,
                     level.cam,
@@ -381,12 +373,12 @@ def segment_robot(
                     softness,
                 )
                 last["x"], last["f"] = np.array(x), float(val)
-                return float(val), np.asarray(grad, dtype=float)
+                last["g"] = np.asarray(grad, dtype=float)
+                return last["f"], last["g"].copy()
 
             def record(xk, lv=lv, last=last, fun=fun):
                 # the line search's last evaluation is (almost always) the accepted point
-                same = "x" in last and np.array_equal(last["x"], xk)
-                energies.append(last["f"] if same else fun(xk)[0])
+                energies.append(fun(xk)[0])
                 energy_levels.append(lv)
 
             # trust region: a box on du in which no centerline point moves by more than half

@@ -185,20 +185,28 @@ capsule_distance_band.defvjp(_band_fwd, _band_bwd)
 def _box_entries(size, centres, radii, margin: float):
     """(pixel, segment) pairs: every pixel of each segment's bounding box grown by its radius +
     margin + 1, clipped to the image. A pixel within (radius + margin) of a capsule lies in
-    that capsule's box, so the minimum over a pixel's entries is its exact distance."""
+    that capsule's box, so the minimum over a pixel's entries is its exact distance.
+
+    Returns u, v (pixel coordinates), the entry count of every box (entries are grouped by
+    segment, in order, so per-segment values expand with ``np.repeat(values, count)``)."""
     w, h = size
     a, b = centres[:-1], centres[1:]
     grow = np.maximum(radii[:-1], radii[1:]) + margin + 1.0
-    lo = np.maximum(np.floor(np.minimum(a, b) - grow[:, None]).astype(int), 0)
-    hi = np.minimum(np.ceil(np.maximum(a, b) + grow[:, None]).astype(int), [w - 1, h - 1])
+    lo = np.maximum(np.floor(np.minimum(a, b) - grow[:, None]).astype(np.int64), 0)
+    hi = np.minimum(np.ceil(np.maximum(a, b) + grow[:, None]).astype(np.int64), [w - 1, h - 1])
     bw = np.maximum(hi[:, 0] - lo[:, 0] + 1, 0)
     bh = np.maximum(hi[:, 1] - lo[:, 1] + 1, 0)
     count = bw * bh  # 0 for boxes outside the image
-    segment = np.repeat(np.arange(count.size), count)
-    k = np.arange(segment.size) - np.repeat(np.cumsum(count) - count, count)
-    u = lo[segment, 0] + k % bw[segment]
-    v = lo[segment, 1] + k // bw[segment]
-    return u, v, segment
+    # k: index of an entry within its box; row k // bw, column k % bw, in float arithmetic
+    # (exact for these integers, and a multiply is cheaper than an integer division; the
+    # fractional part of (k + 1/2) / bw is >= 1/(2 bw) away from a whole number)
+    start = (np.cumsum(count) - count).astype(float)
+    k = np.arange(float(count.sum())) - np.repeat(start, count)
+    width = np.repeat(bw.astype(float), count)
+    row = np.floor((k + 0.5) * np.repeat(1.0 / np.maximum(bw, 1), count))
+    u = np.repeat(lo[:, 0].astype(float), count) + (k - row * width)
+    v = np.repeat(lo[:, 1].astype(float), count) + row
+    return u, v, count
 
 
 def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, segments=False):
@@ -210,24 +218,28 @@ def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, s
     """
     w, h = camera.image_size
     centres, radii = np.asarray(centres, dtype=float), np.asarray(radii, dtype=float)
-    u, v, segment = _box_entries((w, h), centres, radii, margin)
-    a, b = centres[:-1][segment], centres[1:][segment]
-    eu, ev = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    pu, pv = u - a[:, 0], v - a[:, 1]
-    t = np.clip((pu * eu + pv * ev) / np.maximum(eu * eu + ev * ev, 1e-12), 0.0, 1.0)
-    du, dv = pu - t * eu, pv - t * ev
-    ra, rb = radii[:-1][segment], radii[1:][segment]
-    d = np.sqrt(du * du + dv * dv + 1e-12) - (ra + t * (rb - ra))
-    pixel = v * w + u
+    u, v, count = _box_entries((w, h), centres, radii, margin)
+    # per-segment constants, expanded to the entries (a repeat is cheaper than a gather)
+    a, e = centres[:-1], centres[1:] - centres[:-1]
+    inv_len2 = 1.0 / np.maximum(np.einsum("ij,ij->i", e, e), 1e-12)
+    au, av, eu, ev = (np.repeat(x, count) for x in (a[:, 0], a[:, 1], e[:, 0], e[:, 1]))
+    ra = np.repeat(radii[:-1], count)
+    dr = np.repeat(radii[1:] - radii[:-1], count)
+    pu, pv = u - au, v - av
+    t = np.clip((pu * eu + pv * ev) * np.repeat(inv_len2, count), 0.0, 1.0)
+    pu -= t * eu
+    pv -= t * ev
+    d = np.sqrt(pu * pu + pv * pv + 1e-12) - (ra + t * dr)
+    pixel = (v * w + u).astype(np.int64)
     out = np.full(h * w, np.inf)
     np.minimum.at(out, pixel, d)
     # beyond the margin a box pixel has seen only its own boxes' segments: not exact, so +inf
-    out[out > margin] = np.inf
+    out[pixel[out[pixel] > margin]] = np.inf
     if not segments:
         return out.reshape(h, w)
     nearest = np.full(h * w, -1, dtype=np.int64)
     best = d == out[pixel]
-    nearest[pixel[best]] = segment[best]
+    nearest[pixel[best]] = np.repeat(np.arange(count.size), count)[best]
     return out.reshape(h, w), nearest.reshape(h, w)
 
 
