@@ -209,6 +209,42 @@ def test_broyden_warm_start_matches_a_cold_solve(robot):
     assert np.linalg.norm(far.tip_position - ref.tip_position) < 1e-9
 
 
+def test_secant_predictor_extrapolates_along_the_trajectory(robot):
+    beta, alpha = _random_configs(robot, 1, 23)[0]
+    step_b, step_a = np.array([-4e-4, -4e-4, -4e-4]), np.array([0.01, -0.02, 0.015])
+    first = robot.solve(beta, alpha)
+    assert first.previous is None and first.joints.shape == (2, 3)
+    second = robot.solve(beta + step_b, alpha + step_a, initial_guess=first)
+    np.testing.assert_array_equal(second.previous[2], first.shooting)
+    b3, a3 = beta + 2 * step_b, alpha + 2 * step_a
+    x_secant = robot._secant_predictor(second, np.stack([b3, a3]), second.wrench, second.shooting)
+    np.testing.assert_allclose(x_secant, 2 * second.shooting - first.shooting, rtol=1e-12)
+    exact = robot.solve(b3, a3).shooting
+    # on a straight joint path the secant guess is second-order accurate, the last solution
+    # only first-order
+    err_secant = np.max(np.abs(x_secant - exact))
+    err_last = np.max(np.abs(second.shooting - exact))
+    assert err_secant < 0.2 * err_last
+    third = robot.solve(b3, a3, initial_guess=second)
+    assert third.converged
+    np.testing.assert_allclose(third.tip_position, robot.solve(b3, a3).tip_position, atol=1e-9)
+    # no extrapolation for a step back against the last one (t is clipped to 0), when the tip
+    # wrench changes, or back at the same joints
+    back = np.stack([beta + step_b, alpha + step_a - np.array([0.03, 0.0, 0.0])])
+    np.testing.assert_array_equal(
+        robot._secant_predictor(second, back, second.wrench, second.shooting), second.shooting
+    )
+    other_wrench = np.array([[0.0, 0.1, 0.0], [0.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(
+        robot._secant_predictor(second, np.stack([b3, a3]), other_wrench, second.shooting),
+        second.shooting,
+    )
+    np.testing.assert_array_equal(
+        robot._secant_predictor(second, second.joints, second.wrench, second.shooting),
+        second.shooting,
+    )
+
+
 def test_batched_tip_positions_equal_single_solves(robot):
     betas, alphas = robot.sample_joints(70, 18)  # more than one chunk
     tips, (conv, resid, _shooting) = robot.tip_positions(betas, alphas, return_info=True)

@@ -149,6 +149,11 @@ class CTRShape:
         jacobian: (N + 2, N + 2) the shooting residual's Jacobian from the last iteration (or its
             Broyden update), or None; a shape passed as ``initial_guess`` hands it on, so the warm
             start runs Broyden iterations (one integration each) instead of Newton.
+        joints: (2, N) the beta (row 0) and alpha (row 1) this shape solves.
+        wrench: (2, 3) the tip force (row 0) and tip moment (row 1) it carries.
+        previous: (joints, wrench, shooting) of the shape this one was warm-started from, or
+            None; the next warm start extrapolates along the last two solutions (secant
+            predictor) before its Broyden iterations.
     """
 
     arclength: np.ndarray
@@ -164,6 +169,9 @@ class CTRShape:
     iterations: int
     shooting: np.ndarray
     jacobian: np.ndarray | None = None
+    joints: np.ndarray | None = None
+    wrench: np.ndarray | None = None
+    previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def tip_pose(self) -> np.ndarray:
@@ -363,15 +371,20 @@ class ConcentricTubeRobot:
         x0 = self._guess(initial_guess, (self.n_tubes + 2,))
         J0 = getattr(initial_guess, "jacobian", None)
         warm = J0 is not None
+        joints, wrench = np.stack([b, a]), np.stack([F, M])
+        previous = None
+        if isinstance(initial_guess, CTRShape) and initial_guess.joints is not None:
+            previous = (initial_guess.joints, initial_guess.wrench, initial_guess.shooting)
+            if warm:
+                x0 = self._secant_predictor(initial_guess, joints, wrench, x0)
         J0 = np.eye(self.n_tubes + 2) if J0 is None else J0
         out = self._solve_jit(b, a, F, M, x0, J0, warm)
-        x, conv, iters, rnorm, J, states, s_nodes, n_used = (np.asarray(o) for o in out)
+        # one np.asarray per output: several times cheaper than jax.device_get of the tuple
+        x, conv, iters, rnorm, J, states, s_nodes, n_used, rotations = map(np.asarray, out)
         n_used = int(n_used)
         states, s_nodes = states[: n_used + 1], s_nodes[: n_used + 1]
+        rotations = rotations[: n_used + 1]  # projected back to SO(3) in the solve
         n = self.n_tubes
-        # classical RK4 on the nine entries of R leaves them ~1e-9 off SO(3) at the default
-        # grid; the frames handed out are projected back (positions are unaffected)
-        rotations = geometry.project_to_so3(states[:, 3:12].reshape(-1, 3, 3))
         shape = CTRShape(
             arclength=s_nodes,
             positions=states[:, 0:3],
@@ -387,6 +400,9 @@ class ConcentricTubeRobot:
             shooting=x,
             # identity placeholder when no iteration ran (the guess was already a solution)
             jacobian=J if int(iters) > 0 or warm else None,
+            joints=joints,
+            wrench=wrench,
+            previous=previous,
         )
         if raise_on_failure and not shape.converged:
             raise ConvergenceError(
@@ -394,6 +410,25 @@ class ConcentricTubeRobot:
                 f"(residual {shape.residual:.3e} 1/m, tol {self.tol:.1e})"
             )
         return shape
+
+    def _secant_predictor(self, guess: CTRShape, joints, wrench, x0):
+        """Continuation along a trajectory: x_k + t (x_k - x_{k-1}), with t the projection of
+        the joint step onto the last one (betas scaled by the longest tube, so a tube length is
+        worth a radian), clipped to [0, 2]; x_k when there is no usable history (no previous
+        solution, a different or changing tip wrench, an unconverged guess)."""
+        if guess.previous is None or not guess.converged:
+            return x0
+        q_prev, w_prev, x_prev = guess.previous
+        if not (np.array_equal(w_prev, guess.wrench) and np.array_equal(wrench, guess.wrench)):
+            return x0
+        scale = np.array([[1.0 / float(np.max(self._lengths))], [1.0]])
+        d_old = ((guess.joints - q_prev) * scale).ravel()
+        d_new = ((joints - guess.joints) * scale).ravel()
+        den = float(d_old @ d_old)
+        if den == 0.0:
+            return x0
+        t = min(max(float(d_new @ d_old) / den, 0.0), 2.0)
+        return x0 + t * (x0 - x_prev)
 
     def tip_positions(
         self,
@@ -523,44 +558,32 @@ class _CosseratModel:
         return start, h, present, curved, cum[-1].astype(jnp.int32), L
 
     def _rhs(self, y, F, present, curved):
-        # Written with explicit 3x3 products: XLA fuses these into one elementwise loop, where
-        # tiny matmuls would each be a separate (batched) dot call.
+        # Written with a few small vector operations (slices, elementwise products, cross
+        # products): XLA fuses them into ~5 kernels per evaluation. Scalar-by-scalar code
+        # became ~25 one-element kernels, and on the CPU the per-kernel cost, not arithmetic,
+        # is the price of a step (2.4x slower).
         n = self.n_tubes
         k, c, kappa = self._k, self._c, self._kappa
-        r = [y[3 + i] for i in range(9)]  # R row-major: r[3 * row + col]
+        R = y[3:12].reshape(3, 3)
         psi = y[12 : 12 + n]
         uz = y[12 + n : 12 + 2 * n]
-        m0, m1, m2 = y[12 + 2 * n], y[13 + 2 * n], y[14 + 2 * n]
+        m = y[12 + 2 * n : 15 + 2 * n]
         theta = psi - psi[0]
         kp = jnp.where(present, k, 0.0)
         ustar = jnp.where(curved, kappa, 0.0)  # u*_i = [ustar_i, 0, 0]
         K = jnp.sum(kp)
         K_safe = jnp.where(K > 0, K, 1.0)
-        mb0 = r[0] * m0 + r[3] * m1 + r[6] * m2  # (R^T m)_x
-        mb1 = r[1] * m0 + r[4] * m1 + r[7] * m2  # (R^T m)_y
-        cos_t, sin_t = jnp.cos(theta), jnp.sin(theta)
-        ux = (mb0 + jnp.sum(kp * cos_t * ustar)) / K_safe
-        uy = (mb1 + jnp.sum(kp * sin_t * ustar)) / K_safe
-        uz1 = uz[0]
+        mb = jnp.sum(R * m[:, None], axis=0)  # R^T m
+        cs = jnp.stack([jnp.cos(theta), jnp.sin(theta)])  # (2, n)
+        uxy = (mb[:2] + jnp.sum(cs * (kp * ustar), axis=1)) / K_safe  # (u_1)_xy
         # each tube's own bending: (u_ix, u_iy) = Rz(theta_i)^T (u_1)_xy; with u*_iy = 0 the
         # torsion equation reduces to u_iz' = -(k_i / c_i) u_iy u*_ix
-        u_iy = -sin_t * ux + cos_t * uy
+        u_iy = -cs[1] * uxy[0] + cs[0] * uxy[1]
         duz = jnp.where(curved, -(k / c) * u_iy * ustar, 0.0)
-        dp = jnp.stack([r[2], r[5], r[8]])  # R e3
-        # R' = R [u]^: row (a, b, c) -> (b uz - c uy, c ux - a uz, a uy - b ux)
-        dR = []
-        for row in range(3):
-            a, b, cc = r[3 * row], r[3 * row + 1], r[3 * row + 2]
-            dR += [b * uz1 - cc * uy, cc * ux - a * uz1, a * uy - b * ux]
-        # m' = -p' x F
-        dm = jnp.stack(
-            [
-                -(dp[1] * F[2] - dp[2] * F[1]),
-                -(dp[2] * F[0] - dp[0] * F[2]),
-                -(dp[0] * F[1] - dp[1] * F[0]),
-            ]
-        )
-        return jnp.concatenate([dp, jnp.stack(dR), uz, duz, dm])
+        dp = R[:, 2]  # R e3
+        dR = jnp.cross(R, jnp.concatenate([uxy, uz[:1]])[None, :])  # rows of R [u]^ = r x u
+        dm = -jnp.cross(dp, F)  # m' = -p' x F
+        return jnp.concatenate([dp, dR.ravel(), uz, duz, dm])
 
     def _initial_state(self, x, beta, alpha):
         n = self.n_tubes
@@ -696,7 +719,9 @@ class _CosseratModel:
         """Warm start: Broyden's method from the previous solution's Jacobian.
 
         Near the previous configuration the old Jacobian is a good model, so each iteration
-        costs one integration instead of a forward-mode Jacobian (N + 3 integrations).
+        costs one integration instead of a forward-mode Jacobian (N + 3 integrations). (Keeping
+        every iterate's states to skip the final integration was tried: storing the states
+        doubles an integration's cost on the CPU, more than the one integration it saves.)
         """
         tol = self.tol
 
@@ -746,7 +771,13 @@ class _CosseratModel:
         x, conv, it, rnorm, J = jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), newton, None)
         _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
         states = jnp.concatenate([y0[None], ys], axis=0)
-        return x, conv, it, rnorm, J, states, s_nodes, n_used
+        # classical RK4 on the nine entries of R leaves them ~1e-9 off SO(3): two Newton
+        # (Bjorck) steps of the polar decomposition, X <- X (3 I - X^T X) / 2, give the
+        # closest rotation to rounding error at that distance, with static shapes
+        X = states[:, 3:12].reshape(-1, 3, 3)
+        for _ in range(2):
+            X = 0.5 * X @ (3.0 * jnp.eye(3) - jnp.swapaxes(X, 1, 2) @ X)
+        return x, conv, it, rnorm, J, states, s_nodes, n_used, X
 
     def _batch_one(self, beta, alpha, F, M, x0):
         """One member of a vmapped batch: the tip position and the solver's verdict."""
