@@ -29,19 +29,22 @@ def as_float_array(
         ndim: if given, the exact number of dimensions.
         finite: reject NaN and infinity.
     """
-    if isinstance(value, (str, bytes)):
-        raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}")
-    try:
-        arr = np.asarray(value)
-    except Exception as exc:  # ragged lists and other oddities
-        raise TypeError(f"{name} must be a numeric array: {exc}") from None
-    if arr.dtype == object or not (
-        np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.bool_)
-    ):
-        raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
-    if np.iscomplexobj(arr):
-        raise TypeError(f"{name} must be real, got complex values")
-    arr = arr.astype(np.float64, copy=False)
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        arr = value  # the common case in a control loop: skip the dtype checks
+    else:
+        if isinstance(value, (str, bytes)):
+            raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}")
+        try:
+            arr = np.asarray(value)
+        except Exception as exc:  # ragged lists and other oddities
+            raise TypeError(f"{name} must be a numeric array: {exc}") from None
+        if arr.dtype == object or not (
+            np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.bool_)
+        ):
+            raise TypeError(f"{name} must be a numeric array, got dtype {arr.dtype}")
+        if np.iscomplexobj(arr):
+            raise TypeError(f"{name} must be real, got complex values")
+        arr = arr.astype(np.float64, copy=False)
     trailing = tuple(trailing)
     if trailing:
         if arr.ndim < len(trailing) or arr.shape[arr.ndim - len(trailing) :] != trailing:
