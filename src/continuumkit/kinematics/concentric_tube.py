@@ -721,7 +721,7 @@ class _CosseratModel:
         Near the previous configuration the old Jacobian is a good model, so each iteration
         costs one integration instead of a forward-mode Jacobian (N + 3 integrations). (Keeping
         every iterate's states to skip the final integration was tried: storing the states
-        doubles an integration's cost on the CPU, more than the one integration it saves.)
+        adds about as much to the iterations as the one integration it saves.)
         """
         tol = self.tol
 

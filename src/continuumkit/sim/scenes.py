@@ -43,7 +43,7 @@ from continuumkit.kinematics import ConcentricTubeRobot, Tube
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.metrics import iou
 from continuumkit.vision.prior import ShapePrior
-from continuumkit.vision.silhouette import distance_image, project_tube
+from continuumkit.vision.silhouette import hard_mask, project_tube
 
 __all__ = [
     "DATASETS",
@@ -201,11 +201,6 @@ def _views(view: str, size):
     raise ValueError(f"view must be 'orthogonal' or 'endoscopic', got {view!r}")
 
 
-def _mask(camera, points, radius) -> np.ndarray:
-    centres, radii, _ = (np.asarray(a) for a in project_tube(camera.params(), points, radius))
-    return distance_image(camera, centres, radii, margin=1.0) <= 0.0
-
-
 def _calibrated_shift(camera, rot_err, across, sign, priors, truths, target):
     """Signed shift [m] along ``across`` (camera frame) whose mean prior IoU is ``target``.
 
@@ -213,14 +208,17 @@ def _calibrated_shift(camera, rot_err, across, sign, priors, truths, target):
     the root nearest to zero is taken, on the drawn ``sign``'s side when both are as near.
     """
     R, t0 = rot_err @ camera.R, rot_err @ camera.t
-    prior_masks = [_mask(camera, p.centerline(), p.radius) for p in priors]
+    prior_masks = [hard_mask(camera, p.centerline(), p.radius) for p in priors]
     lines = [(tr.centerline(), tr.radius) for tr in truths]
 
     def mean_iou(shift):
         true_camera = camera.replace(R=R, t=t0 + shift * across)
         return float(
             np.mean(
-                [iou(m, _mask(true_camera, *ln)) for m, ln in zip(prior_masks, lines, strict=True)]
+                [
+                    iou(m, hard_mask(true_camera, *ln))
+                    for m, ln in zip(prior_masks, lines, strict=True)
+                ]
             )
         )
 
