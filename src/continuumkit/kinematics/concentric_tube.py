@@ -54,6 +54,8 @@ _BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to
 _RESTART_BUDGET = 8  # Newton iterations per restart
 _BATCH_ITERATIONS, _BATCH_HALVINGS = 10, 3  # Newton budget of the vmapped batch solves
 _CHUNK = 64  # configurations per vmapped batch solve (fixed size: compiled once)
+_ROBUST_CHUNK = 2  # members per vmapped robust re-solve (few: the slowest member sets the pace)
+_REFINE_BUDGET = 4  # Broyden iterations on the full grid after the coarse-grid Newton
 
 
 @dataclass(frozen=True)
@@ -229,6 +231,9 @@ class ConcentricTubeRobot:
         self.tol = as_scalar(tol, "tol", positive=True)
         self.max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
         self.n_restarts = as_int(n_restarts, "n_restarts", minimum=0)
+        # cold solves iterate on a grid of a quarter of the steps (16 by default, 4x cheaper)
+        # and finish with Broyden on the full grid from the coarse Jacobian; see _CosseratModel
+        self._coarse_steps = min(self.n_steps, max(4 * len(tubes), self.n_steps // 4))
         self._k = np.array([t.bending_stiffness for t in tubes])
         self._c = np.array([t.torsional_stiffness for t in tubes])
         self._kappa = np.array([t.curvature for t in tubes])
@@ -378,10 +383,14 @@ class ConcentricTubeRobot:
             if warm:
                 x0 = self._secant_predictor(initial_guess, joints, wrench, x0)
         J0 = np.eye(self.n_tubes + 2) if J0 is None else J0
-        out = self._solve_jit(b, a, F, M, x0, J0, warm)
+        out = self._solve_jit(b, a, F, M, x0, J0, warm=warm)
+        extra = 0
+        if warm and not out[1]:  # the warm start failed: the cold path from its best point
+            extra = int(out[2])
+            out = self._solve_jit(b, a, F, M, np.asarray(out[0]), J0, warm=False)
         # one np.asarray per output: several times cheaper than jax.device_get of the tuple
         x, conv, iters, rnorm, J, states, s_nodes, n_used, rotations = map(np.asarray, out)
-        n_used = int(n_used)
+        n_used, iters = int(n_used), int(iters) + extra
         states, s_nodes = states[: n_used + 1], s_nodes[: n_used + 1]
         rotations = rotations[: n_used + 1]  # projected back to SO(3) in the solve
         n = self.n_tubes
@@ -396,10 +405,10 @@ class ConcentricTubeRobot:
             tip_rotation=rotations[-1].copy(),
             converged=bool(conv),
             residual=float(rnorm),
-            iterations=int(iters),
+            iterations=iters,
             shooting=x,
             # identity placeholder when no iteration ran (the guess was already a solution)
-            jacobian=J if int(iters) > 0 or warm else None,
+            jacobian=J if iters > 0 or warm else None,
             joints=joints,
             wrench=wrench,
             previous=previous,
@@ -459,13 +468,21 @@ class ConcentricTubeRobot:
         x0 = self._guess(initial_guess, (B, self.n_tubes + 2))
         tips, x = np.empty((B, 3)), np.empty((B, self.n_tubes + 2))
         conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
-        # vmapped full-step Newton in fixed-size chunks (compiled once) ...
-        for lo in range(0, B, _CHUNK):
-            sub = np.arange(lo, min(lo + _CHUNK, B))
-            pad = np.concatenate([sub, np.full(_CHUNK - sub.size, sub[-1])])
-            out = self._batch_jit(b[pad], a[pad], F[pad], M[pad], x0[pad])
-            tips[sub], x[sub], conv[sub], rnorm[sub] = (np.asarray(o)[: sub.size] for o in out)
-        # ... and the few members it leaves unconverged get the robust single solve
+        # vmapped full-step Newton in fixed-size chunks (compiled once), then the members it
+        # leaves unconverged (~11 % of random configurations) in small chunks with restarts ...
+        stages = ((np.arange(B), _CHUNK, self._batch_jit), (None, _ROBUST_CHUNK, self._robust_jit))
+        for idx, size, fn in stages:
+            idx = np.flatnonzero(~conv) if idx is None else idx
+            for lo in range(0, idx.size, size):
+                sub = idx[lo : lo + size]
+                pad = np.concatenate([sub, np.full(size - sub.size, sub[-1])])
+                out = [
+                    np.asarray(o)[: sub.size] for o in fn(b[pad], a[pad], F[pad], M[pad], x0[pad])
+                ]
+                better = out[2] | (out[3] < rnorm[sub])
+                sub = sub[better]
+                tips[sub], x[sub], conv[sub], rnorm[sub] = (o[better] for o in out)
+        # ... and any left after that get the single solve's last resort (Newton on the full grid)
         for i in np.flatnonzero(~conv):
             shape = self.solve(b[i], a[i], F[i], M[i], initial_guess=x0[i])
             if shape.converged or shape.residual < rnorm[i]:
@@ -487,6 +504,7 @@ class ConcentricTubeRobot:
         return _Settings(
             self.n_tubes,
             self.n_steps,
+            self._coarse_steps,
             self.tol,
             self.max_iterations,
             self.n_restarts,
@@ -499,11 +517,14 @@ class ConcentricTubeRobot:
         arrays = (self._k, self._c, self._kappa, self._ls, self._lengths, self._restarts)
         return {n: jnp.asarray(a) for n, a in zip(names, arrays, strict=True)}
 
-    def _solve_jit(self, *args):
-        return _compiled(self._static)[0](self._params, *args)
+    def _solve_jit(self, *args, warm: bool):
+        return _compiled(self._static)[1 if warm else 0](self._params, *args)
 
     def _batch_jit(self, *args):
-        return _compiled(self._static)[1](self._params, *args)
+        return _compiled(self._static)[2](self._params, *args)
+
+    def _robust_jit(self, *args):
+        return _compiled(self._static)[3](self._params, *args)
 
 
 class _Settings(NamedTuple):
@@ -511,6 +532,7 @@ class _Settings(NamedTuple):
 
     n_tubes: int
     n_steps: int
+    coarse_steps: int
     tol: float
     max_iterations: int
     n_restarts: int
@@ -526,15 +548,16 @@ class _CosseratModel:
 
     def __init__(self, static: _Settings, params):
         self.n_tubes, self.n_steps, self.tol = static.n_tubes, static.n_steps, static.tol
+        self.coarse_steps = static.coarse_steps
         self.max_iterations, self.n_restarts = static.max_iterations, static.n_restarts
         self._restart_budget = static.restart_budget
         self._k, self._c, self._kappa = params["k"], params["c"], params["kappa"]
         self._ls, self._lengths = params["ls"], params["lengths"]
         self._restarts = params["restarts"]
 
-    def _grid(self, beta):
+    def _grid(self, beta, n_steps=None):
         """Step starts s_j, lengths h_j and per-step tube masks on the aligned grid."""
-        N = self.n_steps
+        N = self.n_steps if n_steps is None else n_steps
         ends = beta + self._lengths
         curve_starts = beta + self._ls
         L = jnp.max(ends)
@@ -593,8 +616,8 @@ class _CosseratModel:
         m0 = jnp.concatenate([x[n:] * jnp.sum(self._k), jnp.sum(self._c * uz0)[None]])
         return jnp.concatenate([jnp.zeros(3), R0.ravel(), psi0, uz0, m0])
 
-    def _integrate(self, x, beta, alpha, F, keep_states: bool):
-        start, h, present, curved, n_used, _L = self._grid(beta)
+    def _integrate(self, x, beta, alpha, F, keep_states: bool, n_steps=None):
+        start, h, present, curved, n_used, _L = self._grid(beta, n_steps)
         y0 = self._initial_state(x, beta, alpha)
 
         def step(y, inp):
@@ -610,9 +633,9 @@ class _CosseratModel:
         s_nodes = jnp.concatenate([jnp.zeros(1), start + h])
         return yL, y0, ys, s_nodes, n_used
 
-    def _residual(self, x, beta, alpha, F, M):
+    def _residual(self, x, beta, alpha, F, M, n_steps=None):
         n = self.n_tubes
-        yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
+        yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False, n_steps=n_steps)
         R = yL[3:12].reshape(3, 3)
         uz = yL[12 + n : 12 + 2 * n]
         m = yL[12 + 2 * n : 15 + 2 * n]
@@ -624,8 +647,8 @@ class _CosseratModel:
         r_torsion = jnp.where(jnp.arange(n) == last, uz - tip_torsion, uz)
         return jnp.concatenate([r_torsion, mb[:2] / jnp.sum(self._k)])
 
-    def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8):
-        res = lambda x: self._residual(x, beta, alpha, F, M)  # noqa: E731
+    def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8, n_steps=None):
+        res = lambda x: self._residual(x, beta, alpha, F, M, n_steps)  # noqa: E731
         jac = jax.jacfwd(res)
         tol = self.tol
 
@@ -674,12 +697,13 @@ class _CosseratModel:
         # an initial guess whose integration is not finite falls back to the zero guess
         bad = ~jnp.all(jnp.isfinite(r0))
         x0 = jnp.where(bad, jnp.zeros_like(x0), x0)
-        r0 = jnp.where(bad, res(x0), r0)
+        # (a cond, so a single solve integrates again only when it must; under vmap it is a select)
+        r0 = jax.lax.cond(bad, res, lambda _: r0, x0)
         J0 = jnp.eye(x0.shape[0], dtype=x0.dtype)  # placeholder until the first iteration
         x, r, it, _, J = jax.lax.while_loop(cond, body, (x0, r0, 0, False, J0))
         return x, norm_inf(r) <= tol, it, norm_inf(r), J
 
-    def _newton_with_restarts(self, beta, alpha, F, M, x0):
+    def _newton_with_restarts(self, beta, alpha, F, M, x0, n_steps=None):
         restarts = jnp.asarray(self._restarts)
 
         def cond(st):
@@ -689,7 +713,7 @@ class _CosseratModel:
         def body(st):
             x, _conv, it, rnorm, J, k = st
             x2, conv2, it2, rnorm2, J2 = self._newton(
-                beta, alpha, F, M, restarts[k], self._restart_budget
+                beta, alpha, F, M, restarts[k], self._restart_budget, n_steps=n_steps
             )
             better = conv2 | (rnorm2 < rnorm)
             return (
@@ -701,14 +725,18 @@ class _CosseratModel:
                 k + 1,
             )
 
-        x, conv, it, rnorm, J = self._newton(beta, alpha, F, M, x0, self.max_iterations)
+        x, conv, it, rnorm, J = self._newton(
+            beta, alpha, F, M, x0, self.max_iterations, n_steps=n_steps
+        )
         if self.n_restarts == 0:
             return x, conv, it, rnorm, J
         x, conv, it, rnorm, J, _ = jax.lax.while_loop(cond, body, (x, conv, it, rnorm, J, 0))
 
         # a restart that ran out of budget close to a root gets the full budget to finish
         def polish(_):
-            x2, c2, it2, r2, J2 = self._newton(beta, alpha, F, M, x, self.max_iterations)
+            x2, c2, it2, r2, J2 = self._newton(
+                beta, alpha, F, M, x, self.max_iterations, n_steps=n_steps
+            )
             better = c2 | (r2 < rnorm)
             pick = lambda u, v: jnp.where(better, u, v)  # noqa: E731
             return pick(x2, x), c2, it + it2, pick(r2, rnorm), pick(J2, J)
@@ -750,25 +778,45 @@ class _CosseratModel:
         x, r, J, it, _ = jax.lax.while_loop(cond, body, (x0, res(x0), J0, 0, True))
         return x, norm_inf(r) <= tol, it, norm_inf(r), J
 
-    def _solve(self, beta, alpha, F, M, x0, J0, warm):
-        """One configuration: Broyden from (x0, J0) when warm, else Newton; then the shape."""
+    def _coarse_to_fine(self, beta, alpha, F, M, x0, restarts: bool, newton_refine: bool):
+        """Newton on the coarse grid (``coarse_steps``), then Broyden on the full grid.
 
-        def broyden(_):
+        A coarse-grid residual costs a quarter of a full one and its Jacobian is close to the
+        full grid's (the RK4 error of 16 transition-aligned steps moves the shooting vector by
+        ~1e-5 of its size), so the Newton iterations, the expensive part of a cold solve, run
+        there; Broyden from the coarse root and Jacobian then meets ``tol`` on the full grid in
+        1-2 residual evaluations (measured on 1000 random configurations of the reference robot:
+        the same 891 converge in the vmapped budget as with Newton on the full grid, tips equal to
+        2e-12 m, 3x faster). ``restarts`` adds those of :meth:`_newton_with_restarts`;
+        ``newton_refine`` finishes with Newton instead of Broyden (the single solve, below).
+        """
+        nc = self.coarse_steps
+        if restarts:
+            xc, _, itc, _, Jc = self._newton_with_restarts(beta, alpha, F, M, x0, n_steps=nc)
+        else:
+            xc, _, itc, _, Jc = self._newton(
+                beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc
+            )
+        if newton_refine:
+            # the single solve: Newton on the full grid, whose Jacobian (not the coarse one) is
+            # what the next warm start's Broyden iterations should begin from; it is also the
+            # last resort when the coarse grid found no root
+            x, conv, it, rnorm, J = self._newton(beta, alpha, F, M, xc, self.max_iterations)
+        else:
+            x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, xc, Jc, _REFINE_BUDGET)
+        return x, conv, itc + it, rnorm, J
+
+    def _solve(self, beta, alpha, F, M, x0, J0, warm: bool):
+        """One configuration, then its shape: Broyden from (x0, J0) when ``warm`` (a compiled
+        program of its own, so the warm start carries none of the cold path's machinery: ~40 us
+        per solve), else Newton on the coarse grid with restarts, then on the full grid."""
+        if warm:
             x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
-            return x, conv, jnp.asarray(it, jnp.int32), rnorm, J
-
-        def cold(_):
-            return x0, jnp.asarray(False), jnp.asarray(0, jnp.int32), jnp.asarray(jnp.inf), J0
-
-        x, conv, it, rnorm, J = jax.lax.cond(warm, broyden, cold, None)
-
-        # Newton (with restarts) only when the warm start did not finish the job; one copy of
-        # it in the program keeps the compile time down
-        def newton(_):
-            x2, c2, it2, r2, J2 = self._newton_with_restarts(beta, alpha, F, M, x)
-            return x2, c2, it + jnp.asarray(it2, jnp.int32), r2, J2
-
-        x, conv, it, rnorm, J = jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), newton, None)
+        else:
+            x, conv, it, rnorm, J = self._coarse_to_fine(
+                beta, alpha, F, M, x0, restarts=True, newton_refine=True
+            )
+        it = jnp.asarray(it, jnp.int32)
         _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
         states = jnp.concatenate([y0[None], ys], axis=0)
         # classical RK4 on the nine entries of R leaves them ~1e-9 off SO(3): two Newton
@@ -779,13 +827,13 @@ class _CosseratModel:
             X = 0.5 * X @ (3.0 * jnp.eye(3) - jnp.swapaxes(X, 1, 2) @ X)
         return x, conv, it, rnorm, J, states, s_nodes, n_used, X
 
-    def _batch_one(self, beta, alpha, F, M, x0):
+    def _batch_one(self, beta, alpha, F, M, x0, robust: bool):
         """One member of a vmapped batch: the tip position and the solver's verdict."""
-        # small budgets: converging solves need 3-6 iterations, and a configuration that needs
-        # more (or long line searches) is cheaper to re-solve alone than to hold up the whole
-        # vmapped chunk
-        x, conv, _, rnorm, _ = self._newton(
-            beta, alpha, F, M, x0, _BATCH_ITERATIONS, max_halvings=_BATCH_HALVINGS
+        # not robust: small budgets (converging solves need 3-6 iterations; a configuration that
+        # needs more, or long line searches, is cheaper to re-solve in a small robust chunk than
+        # to hold up the whole vmapped chunk)
+        x, conv, _, rnorm, _ = self._coarse_to_fine(
+            beta, alpha, F, M, x0, restarts=robust, newton_refine=False
         )
         yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
         return yL[:3], x, conv, rnorm
@@ -796,9 +844,21 @@ def _compiled(static):
     """jit-compiled single and batched solves for one static configuration."""
 
     def solve(params, *args):
-        return _CosseratModel(static, params)._solve(*args)
+        return _CosseratModel(static, params)._solve(*args, warm=False)
+
+    def solve_warm(params, *args):
+        return _CosseratModel(static, params)._solve(*args, warm=True)
 
     def batch_one(params, *args):
-        return _CosseratModel(static, params)._batch_one(*args)
+        return _CosseratModel(static, params)._batch_one(*args, robust=False)
 
-    return jax.jit(solve), jax.jit(jax.vmap(batch_one, in_axes=(None, 0, 0, 0, 0, 0)))
+    def batch_robust(params, *args):
+        return _CosseratModel(static, params)._batch_one(*args, robust=True)
+
+    axes = (None, 0, 0, 0, 0, 0)
+    return (
+        jax.jit(solve),
+        jax.jit(solve_warm),
+        jax.jit(jax.vmap(batch_one, in_axes=axes)),
+        jax.jit(jax.vmap(batch_robust, in_axes=axes)),
+    )
