@@ -281,7 +281,20 @@ def test_hard_configurations_converge_with_restarts(robot):
     assert shape.converged
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        robot.tip_positions(beta[None], alpha[None])
+        tips = robot.tip_positions(beta[None], alpha[None])  # the batch's robust second pass
+    np.testing.assert_allclose(tips[0], shape.tip_position, atol=1e-9)
+
+
+def test_coarse_grid_changes_the_path_not_the_solution(robot):
+    # cold solves iterate on a quarter of the grid and finish on the full one: what they return
+    # is a root of the full grid's residual (a warm re-solve from it has nothing left to do)
+    betas, alphas = robot.sample_joints(6, 5)
+    for b, a in zip(betas, alphas, strict=True):
+        cold = robot.solve(b, a)
+        assert cold.converged and cold.residual <= robot.tol
+        again = robot.solve(b, a, initial_guess=cold)
+        assert again.iterations == 0  # already a root of the full-grid residual
+        np.testing.assert_array_equal(again.tip_position, cold.tip_position)
 
 
 # -- input validation --------------------------------------------------------------------------

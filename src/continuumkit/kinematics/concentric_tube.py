@@ -52,9 +52,11 @@ __all__ = ["CTRShape", "ConcentricTubeRobot", "Tube"]
 
 _BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to Newton
 _RESTART_BUDGET = 8  # Newton iterations per restart
-_BATCH_ITERATIONS, _BATCH_HALVINGS = 10, 3  # Newton budget of the vmapped batch solves
-_CHUNK = 64  # configurations per vmapped batch solve (fixed size: compiled once)
-_ROBUST_CHUNK = 2  # members per vmapped robust re-solve (few: the slowest member sets the pace)
+# the vmapped batch's first pass on the coarse grid: a few Newton iterations (damped, few
+# halvings), then Broyden, whose iterations cost one residual instead of a Jacobian's N + 3
+_BATCH_ITERATIONS, _BATCH_HALVINGS, _BATCH_BROYDEN = 3, 3, 10
+_CHUNK = 16  # configurations per vmapped batch solve (fixed size: compiled once)
+_ROBUST_CHUNK = 1  # members per robust re-solve (vmapped, the slowest member would set the pace)
 _REFINE_BUDGET = 4  # Broyden iterations on the full grid after the coarse-grid Newton
 
 
@@ -188,6 +190,8 @@ class ConcentricTubeRobot:
     Args:
         tubes: the tubes, innermost first.
         n_steps: RK4 steps over [0, L] (static: the grid moves with the joints, never its size).
+            Cold solves iterate on a coarse grid of ``max(4 N, n_steps // 4)`` steps first and
+            finish on this one; every returned solution meets ``tol`` on this grid.
         tol: Newton tolerance on the infinity norm of the residual [1/m].
         max_iterations: Newton iterations before giving up (``converged=False``).
         n_restarts: fallback initial guesses tried in turn when Newton from the given guess
@@ -468,17 +472,16 @@ class ConcentricTubeRobot:
         x0 = self._guess(initial_guess, (B, self.n_tubes + 2))
         tips, x = np.empty((B, 3)), np.empty((B, self.n_tubes + 2))
         conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
-        # vmapped full-step Newton in fixed-size chunks (compiled once), then the members it
-        # leaves unconverged (~11 % of random configurations) in small chunks with restarts ...
+        # vmapped coarse-to-fine solves in fixed-size chunks (compiled once), then the members
+        # they leave unconverged (~11 % of random configurations) one by one with restarts ...
         stages = ((np.arange(B), _CHUNK, self._batch_jit), (None, _ROBUST_CHUNK, self._robust_jit))
         for idx, size, fn in stages:
             idx = np.flatnonzero(~conv) if idx is None else idx
             for lo in range(0, idx.size, size):
                 sub = idx[lo : lo + size]
                 pad = np.concatenate([sub, np.full(size - sub.size, sub[-1])])
-                out = [
-                    np.asarray(o)[: sub.size] for o in fn(b[pad], a[pad], F[pad], M[pad], x0[pad])
-                ]
+                out = fn(b[pad], a[pad], F[pad], M[pad], x0[pad])
+                out = [np.asarray(o)[: sub.size] for o in out]
                 better = out[2] | (out[3] < rnorm[sub])
                 sub = sub[better]
                 tips[sub], x[sub], conv[sub], rnorm[sub] = (o[better] for o in out)
@@ -743,7 +746,7 @@ class _CosseratModel:
 
         return jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), polish, None)
 
-    def _broyden(self, beta, alpha, F, M, x0, J0, max_it):
+    def _broyden(self, beta, alpha, F, M, x0, J0, max_it, n_steps=None):
         """Warm start: Broyden's method from the previous solution's Jacobian.
 
         Near the previous configuration the old Jacobian is a good model, so each iteration
@@ -754,7 +757,7 @@ class _CosseratModel:
         tol = self.tol
 
         def res(x):
-            r = self._residual(x, beta, alpha, F, M)
+            r = self._residual(x, beta, alpha, F, M, n_steps)
             return jnp.where(jnp.all(jnp.isfinite(r)), r, jnp.inf)
 
         def norm_inf(r):
@@ -779,16 +782,21 @@ class _CosseratModel:
         return x, norm_inf(r) <= tol, it, norm_inf(r), J
 
     def _coarse_to_fine(self, beta, alpha, F, M, x0, restarts: bool, newton_refine: bool):
-        """Newton on the coarse grid (``coarse_steps``), then Broyden on the full grid.
+        """Newton on the coarse grid (``coarse_steps``), then the full grid.
 
         A coarse-grid residual costs a quarter of a full one and its Jacobian is close to the
-        full grid's (the RK4 error of 16 transition-aligned steps moves the shooting vector by
-        ~1e-5 of its size), so the Newton iterations, the expensive part of a cold solve, run
-        there; Broyden from the coarse root and Jacobian then meets ``tol`` on the full grid in
-        1-2 residual evaluations (measured on 1000 random configurations of the reference robot:
-        the same 891 converge in the vmapped budget as with Newton on the full grid, tips equal to
-        2e-12 m, 3x faster). ``restarts`` adds those of :meth:`_newton_with_restarts`;
-        ``newton_refine`` finishes with Newton instead of Broyden (the single solve, below).
+        full grid's (16 transition-aligned RK4 steps move the root by ~1e-5 of its size), so the
+        Newton iterations, the expensive part of a cold solve, run there and the full grid only
+        finishes the job: Broyden from the coarse root and Jacobian (the batch) meets ``tol`` in
+        1-2 residual evaluations, Newton (``newton_refine``, the single solve) in one iteration.
+        Measured on 1000 random configurations of the reference robot, vmapped Newton on the
+        coarse grid then Broyden on the full one converged for the same 891 members as Newton on
+        the full grid alone, tips equal to 2e-12 m, in a third of the time.
+
+        ``restarts``: Newton with the restarts of :meth:`_newton_with_restarts` (robust, for the
+        single solve and the batch's second pass); without, the batch's first pass: a few damped
+        Newton iterations, then Broyden on the coarse grid (887 of the 891 still converge, in
+        0.40 s instead of 0.55 s for the 1000).
         """
         nc = self.coarse_steps
         if restarts:
@@ -797,6 +805,8 @@ class _CosseratModel:
             xc, _, itc, _, Jc = self._newton(
                 beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc
             )
+            xc, _, itb, _, Jc = self._broyden(beta, alpha, F, M, xc, Jc, _BATCH_BROYDEN, n_steps=nc)
+            itc = itc + itb
         if newton_refine:
             # the single solve: Newton on the full grid, whose Jacobian (not the coarse one) is
             # what the next warm start's Broyden iterations should begin from; it is also the
