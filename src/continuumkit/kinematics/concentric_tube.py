@@ -636,7 +636,7 @@ class _CosseratModel:
         s_nodes = jnp.concatenate([jnp.zeros(1), start + h])
         return yL, y0, ys, s_nodes, n_used
 
-    def _residual(self, x, beta, alpha, F, M, n_steps=None):
+    def _residual(self, x, beta, alpha, F, M, n_steps=None, with_tip: bool = False):
         n = self.n_tubes
         yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False, n_steps=n_steps)
         R = yL[3:12].reshape(3, 3)
@@ -648,7 +648,8 @@ class _CosseratModel:
         # torsion: free tube ends, and at s = L the tip moment's z part acts on the last tube
         tip_torsion = (R.T @ M)[2] / self._c
         r_torsion = jnp.where(jnp.arange(n) == last, uz - tip_torsion, uz)
-        return jnp.concatenate([r_torsion, mb[:2] / jnp.sum(self._k)])
+        r = jnp.concatenate([r_torsion, mb[:2] / jnp.sum(self._k)])
+        return (r, yL[:3]) if with_tip else r
 
     def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8, n_steps=None):
         res = lambda x: self._residual(x, beta, alpha, F, M, n_steps)  # noqa: E731
@@ -746,7 +747,7 @@ class _CosseratModel:
 
         return jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), polish, None)
 
-    def _broyden(self, beta, alpha, F, M, x0, J0, max_it, n_steps=None):
+    def _broyden(self, beta, alpha, F, M, x0, J0, max_it, n_steps=None, with_tip: bool = False):
         """Warm start: Broyden's method from the previous solution's Jacobian.
 
         Near the previous configuration the old Jacobian is a good model, so each iteration
@@ -757,29 +758,33 @@ class _CosseratModel:
         tol = self.tol
 
         def res(x):
-            r = self._residual(x, beta, alpha, F, M, n_steps)
-            return jnp.where(jnp.all(jnp.isfinite(r)), r, jnp.inf)
+            # (with_tip: the batch keeps the accepted iterate's tip instead of integrating again)
+            r, tip = self._residual(x, beta, alpha, F, M, n_steps, with_tip=True)
+            return jnp.where(jnp.all(jnp.isfinite(r)), r, jnp.inf), tip
 
         def norm_inf(r):
             return jnp.max(jnp.abs(r))
 
         def cond(st):
-            _x, r, _J, it, ok = st
+            _x, r, _J, it, ok, _tip = st
             return (norm_inf(r) > tol) & (it < max_it) & ok
 
         def body(st):
-            x, r, J, it, _ = st
+            x, r, J, it, _, tip = st
             dx = -jnp.linalg.solve(J, r)
             dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
             x1 = x + dx
-            r1 = res(x1)
+            r1, tip1 = res(x1)
             ok = jnp.sum(r1 * r1) < jnp.sum(r * r)
             # "good" Broyden update: J dx = dr after the step
             J1 = J + jnp.outer(r1 - r - J @ dx, dx) / jnp.maximum(dx @ dx, 1e-300)
-            return jnp.where(ok, x1, x), jnp.where(ok, r1, r), jnp.where(ok, J1, J), it + 1, ok
+            pick = lambda u, v: jnp.where(ok, u, v)  # noqa: E731
+            return pick(x1, x), pick(r1, r), pick(J1, J), it + 1, ok, pick(tip1, tip)
 
-        x, r, J, it, _ = jax.lax.while_loop(cond, body, (x0, res(x0), J0, 0, True))
-        return x, norm_inf(r) <= tol, it, norm_inf(r), J
+        r0, tip0 = res(x0)
+        x, r, J, it, _, tip = jax.lax.while_loop(cond, body, (x0, r0, J0, 0, True, tip0))
+        out = (x, norm_inf(r) <= tol, it, norm_inf(r), J)
+        return (*out, tip) if with_tip else out
 
     def _coarse_to_fine(self, beta, alpha, F, M, x0, restarts: bool, newton_refine: bool):
         """Newton on the coarse grid (``coarse_steps``), then the full grid.
@@ -812,9 +817,12 @@ class _CosseratModel:
             # what the next warm start's Broyden iterations should begin from; it is also the
             # last resort when the coarse grid found no root
             x, conv, it, rnorm, J = self._newton(beta, alpha, F, M, xc, self.max_iterations)
-        else:
-            x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, xc, Jc, _REFINE_BUDGET)
-        return x, conv, itc + it, rnorm, J
+            return x, conv, itc + it, rnorm, J
+        # (the batch: the tip of the last accepted iterate comes with the result)
+        x, conv, it, rnorm, J, tip = self._broyden(
+            beta, alpha, F, M, xc, Jc, _REFINE_BUDGET, with_tip=True
+        )
+        return x, conv, itc + it, rnorm, J, tip
 
     def _solve(self, beta, alpha, F, M, x0, J0, warm: bool):
         """One configuration, then its shape: Broyden from (x0, J0) when ``warm`` (a compiled
@@ -842,11 +850,10 @@ class _CosseratModel:
         # not robust: small budgets (converging solves need 3-6 iterations; a configuration that
         # needs more, or long line searches, is cheaper to re-solve in a small robust chunk than
         # to hold up the whole vmapped chunk)
-        x, conv, _, rnorm, _ = self._coarse_to_fine(
+        x, conv, _, rnorm, _, tip = self._coarse_to_fine(
             beta, alpha, F, M, x0, restarts=robust, newton_refine=False
         )
-        yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False)
-        return yL[:3], x, conv, rnorm
+        return tip, x, conv, rnorm
 
 
 @functools.lru_cache(maxsize=16)
