@@ -236,7 +236,7 @@ class ConcentricTubeRobot:
         self.max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
         self.n_restarts = as_int(n_restarts, "n_restarts", minimum=0)
         # cold solves iterate on a grid of a quarter of the steps (16 by default, 4x cheaper)
-        # and finish with Broyden on the full grid from the coarse Jacobian; see _CosseratModel
+        # and finish on the full grid; see _CosseratModel._coarse_to_fine
         self._coarse_steps = min(self.n_steps, max(4 * len(tubes), self.n_steps // 4))
         self._k = np.array([t.bending_stiffness for t in tubes])
         self._c = np.array([t.torsional_stiffness for t in tubes])
