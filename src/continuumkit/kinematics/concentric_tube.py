@@ -35,7 +35,7 @@ from __future__ import annotations
 import functools
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import NamedTuple
@@ -235,9 +235,6 @@ class ConcentricTubeRobot:
         self.tol = as_scalar(tol, "tol", positive=True)
         self.max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
         self.n_restarts = as_int(n_restarts, "n_restarts", minimum=0)
-        # cold solves iterate on a grid of a quarter of the steps (16 by default, 4x cheaper)
-        # and finish on the full grid; see _CosseratModel._coarse_to_fine
-        self._coarse_steps = min(self.n_steps, max(4 * len(tubes), self.n_steps // 4))
         self._k = np.array([t.bending_stiffness for t in tubes])
         self._c = np.array([t.torsional_stiffness for t in tubes])
         self._kappa = np.array([t.curvature for t in tubes])
@@ -507,7 +504,6 @@ class ConcentricTubeRobot:
         return _Settings(
             self.n_tubes,
             self.n_steps,
-            self._coarse_steps,
             self.tol,
             self.max_iterations,
             self.n_restarts,
@@ -521,13 +517,14 @@ class ConcentricTubeRobot:
         return {n: jnp.asarray(a) for n, a in zip(names, arrays, strict=True)}
 
     def _solve_jit(self, *args, warm: bool):
-        return _compiled(self._static)[1 if warm else 0](self._params, *args)
+        programs = _compiled(self._static)
+        return (programs.solve_warm if warm else programs.solve)(self._params, *args)
 
     def _batch_jit(self, *args):
-        return _compiled(self._static)[2](self._params, *args)
+        return _compiled(self._static).batch(self._params, *args)
 
     def _robust_jit(self, *args):
-        return _compiled(self._static)[3](self._params, *args)
+        return _compiled(self._static).batch_robust(self._params, *args)
 
 
 class _Settings(NamedTuple):
@@ -535,7 +532,6 @@ class _Settings(NamedTuple):
 
     n_tubes: int
     n_steps: int
-    coarse_steps: int
     tol: float
     max_iterations: int
     n_restarts: int
@@ -551,7 +547,9 @@ class _CosseratModel:
 
     def __init__(self, static: _Settings, params):
         self.n_tubes, self.n_steps, self.tol = static.n_tubes, static.n_steps, static.tol
-        self.coarse_steps = static.coarse_steps
+        # cold solves iterate on a grid of a quarter of the steps (16 by default, 4x cheaper)
+        # and finish on the full grid; see _coarse_root
+        self.coarse_steps = min(self.n_steps, max(4 * self.n_tubes, self.n_steps // 4))
         self.max_iterations, self.n_restarts = static.max_iterations, static.n_restarts
         self._restart_budget = static.restart_budget
         self._k, self._c, self._kappa = params["k"], params["c"], params["kappa"]
@@ -786,43 +784,35 @@ class _CosseratModel:
         out = (x, norm_inf(r) <= tol, it, norm_inf(r), J)
         return (*out, tip) if with_tip else out
 
-    def _coarse_to_fine(self, beta, alpha, F, M, x0, restarts: bool, newton_refine: bool):
-        """Newton on the coarse grid (``coarse_steps``), then the full grid.
+    def _coarse_root(self, beta, alpha, F, M, x0, restarts: bool):
+        """Newton on the coarse grid (``coarse_steps``); the callers finish on the full grid.
 
         A coarse-grid residual costs a quarter of a full one and its Jacobian is close to the
         full grid's (16 transition-aligned RK4 steps move the root by ~1e-5 of its size), so the
-        Newton iterations, the expensive part of a cold solve, run there and the full grid only
+        Newton iterations, the expensive part of a cold solve, run here and the full grid only
         finishes the job: Broyden from the coarse root and Jacobian (the batch) meets ``tol`` in
-        1-2 residual evaluations, Newton (``newton_refine``, the single solve) in one iteration.
-        Measured on 1000 random configurations of the reference robot, vmapped Newton on the
-        coarse grid then Broyden on the full one converged for the same 891 members as Newton on
-        the full grid alone, tips equal to 2e-12 m, in a third of the time.
+        1-2 residual evaluations, Newton (the single solve) in one iteration. Measured on 1000
+        random configurations of the reference robot, vmapped Newton on the coarse grid then
+        Broyden on the full one converged for the same 891 members as Newton on the full grid
+        alone, tips equal to 2e-12 m, in a third of the time.
 
         ``restarts``: Newton with the restarts of :meth:`_newton_with_restarts` (robust, for the
         single solve and the batch's second pass); without, the batch's first pass: a few damped
         Newton iterations, then Broyden on the coarse grid (887 of the 891 still converge, in
         0.40 s instead of 0.55 s for the 1000).
+
+        Returns:
+            (coarse root, iterations, coarse Jacobian).
         """
         nc = self.coarse_steps
         if restarts:
             xc, _, itc, _, Jc = self._newton_with_restarts(beta, alpha, F, M, x0, n_steps=nc)
-        else:
-            xc, _, itc, _, Jc = self._newton(
-                beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc
-            )
-            xc, _, itb, _, Jc = self._broyden(beta, alpha, F, M, xc, Jc, _BATCH_BROYDEN, n_steps=nc)
-            itc = itc + itb
-        if newton_refine:
-            # the single solve: Newton on the full grid, whose Jacobian (not the coarse one) is
-            # what the next warm start's Broyden iterations should begin from; it is also the
-            # last resort when the coarse grid found no root
-            x, conv, it, rnorm, J = self._newton(beta, alpha, F, M, xc, self.max_iterations)
-            return x, conv, itc + it, rnorm, J
-        # (the batch: the tip of the last accepted iterate comes with the result)
-        x, conv, it, rnorm, J, tip = self._broyden(
-            beta, alpha, F, M, xc, Jc, _REFINE_BUDGET, with_tip=True
+            return xc, itc, Jc
+        xc, _, itc, _, Jc = self._newton(
+            beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc
         )
-        return x, conv, itc + it, rnorm, J, tip
+        xc, _, itb, _, Jc = self._broyden(beta, alpha, F, M, xc, Jc, _BATCH_BROYDEN, n_steps=nc)
+        return xc, itc + itb, Jc
 
     def _solve(self, beta, alpha, F, M, x0, J0, warm: bool):
         """One configuration, then its shape: Broyden from (x0, J0) when ``warm`` (a compiled
@@ -831,9 +821,12 @@ class _CosseratModel:
         if warm:
             x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
         else:
-            x, conv, it, rnorm, J = self._coarse_to_fine(
-                beta, alpha, F, M, x0, restarts=True, newton_refine=True
-            )
+            xc, itc, _ = self._coarse_root(beta, alpha, F, M, x0, restarts=True)
+            # Newton on the full grid: its Jacobian (not the coarse one) is what the next warm
+            # start's Broyden iterations should begin from, and it is the last resort when the
+            # coarse grid found no root
+            x, conv, it, rnorm, J = self._newton(beta, alpha, F, M, xc, self.max_iterations)
+            it = it + itc
         it = jnp.asarray(it, jnp.int32)
         _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
         states = jnp.concatenate([y0[None], ys], axis=0)
@@ -850,14 +843,25 @@ class _CosseratModel:
         # not robust: small budgets (converging solves need 3-6 iterations; a configuration that
         # needs more, or long line searches, is cheaper to re-solve in a small robust chunk than
         # to hold up the whole vmapped chunk)
-        x, conv, _, rnorm, _, tip = self._coarse_to_fine(
-            beta, alpha, F, M, x0, restarts=robust, newton_refine=False
+        xc, _, Jc = self._coarse_root(beta, alpha, F, M, x0, restarts=robust)
+        # Broyden on the full grid; the tip of its last accepted iterate comes with the result
+        x, conv, _, rnorm, _, tip = self._broyden(
+            beta, alpha, F, M, xc, Jc, _REFINE_BUDGET, with_tip=True
         )
         return tip, x, conv, rnorm
 
 
+class _Programs(NamedTuple):
+    """The compiled programs of one static configuration."""
+
+    solve: Callable
+    solve_warm: Callable
+    batch: Callable
+    batch_robust: Callable
+
+
 @functools.lru_cache(maxsize=16)
-def _compiled(static):
+def _compiled(static) -> _Programs:
     """jit-compiled single and batched solves for one static configuration."""
 
     def solve(params, *args):
@@ -873,9 +877,9 @@ def _compiled(static):
         return _CosseratModel(static, params)._batch_one(*args, robust=True)
 
     axes = (None, 0, 0, 0, 0, 0)
-    return (
-        jax.jit(solve),
-        jax.jit(solve_warm),
-        jax.jit(jax.vmap(batch_one, in_axes=axes)),
-        jax.jit(jax.vmap(batch_robust, in_axes=axes)),
+    return _Programs(
+        solve=jax.jit(solve),
+        solve_warm=jax.jit(solve_warm),
+        batch=jax.jit(jax.vmap(batch_one, in_axes=axes)),
+        batch_robust=jax.jit(jax.vmap(batch_robust, in_axes=axes)),
     )
