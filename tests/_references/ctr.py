@@ -13,11 +13,18 @@ from scipy.optimize import root
 from continuumkit import geometry
 
 
-def reference_solve(tubes, beta, alpha, F, M):
+def reference_solve(tubes, beta, alpha, F, M, x0=None):
     """Shooting with DOP853 on each interval between transition points and MINPACK's hybrd.
 
-    State: p (3), R (9, row-major), psi (n), uz (n), m (3). Written from the equations of
-    specs/mechanics.md section 4, separately from the JAX implementation.
+    State: p (3), R (9, row-major), psi (n), uz (n), m (3), and the elastic energy stored in
+    [0, s] (1). Written from the equations of specs/mechanics.md section 4, separately from the
+    JAX implementation. Unknowns x = [u_z(0) (n), m_xy(0) [N m] (2)], from ``x0`` (zero by
+    default).
+
+    Returns:
+        (tip position, SciPy's root result, elastic energy of the solution [J]): the bending
+        and torsion energy sum_i integral of k_i |u_i,xy - u*_i|^2 / 2 + c_i u_iz^2 / 2 over
+        every tube, the straight transmission behind the base (length -beta_i) included.
     """
     n = len(tubes)
     k = np.array(
@@ -34,7 +41,7 @@ def reference_solve(tubes, beta, alpha, F, M):
 
     def rhs(s, y, present, curved):
         R = y[3:12].reshape(3, 3)
-        psi, uz, m = y[12 : 12 + n], y[12 + n : 12 + 2 * n], y[12 + 2 * n :]
+        psi, uz, m = y[12 : 12 + n], y[12 + n : 12 + 2 * n], y[12 + 2 * n : 15 + 2 * n]
         theta = psi - psi[0]
         ustar = np.where(curved, kap, 0.0)
         K = k[present].sum()
@@ -44,19 +51,24 @@ def reference_solve(tubes, beta, alpha, F, M):
             u_xy += k[i] * np.array([np.cos(theta[i]), np.sin(theta[i])]) * ustar[i]
         u_xy /= K
         u1 = np.array([u_xy[0], u_xy[1], uz[0]])
-        duz = np.zeros(n)
-        for i in np.flatnonzero(curved):
+        duz, energy = np.zeros(n), 0.0
+        for i in np.flatnonzero(present):
             ct, st = np.cos(theta[i]), np.sin(theta[i])
             ui = np.array([[ct, st], [-st, ct]]) @ u_xy  # Rz(theta)^T u_xy
-            duz[i] = (k[i] / c[i]) * (ui[0] * 0.0 - ui[1] * ustar[i])
+            energy += 0.5 * k[i] * ((ui[0] - ustar[i]) ** 2 + ui[1] ** 2) + 0.5 * c[i] * uz[i] ** 2
+            if curved[i]:
+                duz[i] = (k[i] / c[i]) * (ui[0] * 0.0 - ui[1] * ustar[i])
         dp = R[:, 2]
-        return np.concatenate([dp, (R @ geometry.hat(u1)).ravel(), uz, duz, -np.cross(dp, F)])
+        dR = (R @ geometry.hat(u1)).ravel()
+        return np.concatenate([dp, dR, uz, duz, -np.cross(dp, F), [energy]])
 
     def integrate(x):
         uz0 = x[:n]
         psi0 = alpha - beta * uz0
         m0 = np.array([x[n], x[n + 1], np.sum(c * uz0)])
-        y = np.concatenate([np.zeros(3), geometry.rot_z(psi0[0]).ravel(), psi0, uz0, m0])
+        behind = np.sum(0.5 * c * uz0**2 * -beta)  # torsion of the transmissions behind s = 0
+        R0 = geometry.rot_z(psi0[0]).ravel()
+        y = np.concatenate([np.zeros(3), R0, psi0, uz0, m0, [behind]])
         for a, b in itertools.pairwise(cuts):
             mid = 0.5 * (a + b)
             present = mid < ends
@@ -70,11 +82,13 @@ def reference_solve(tubes, beta, alpha, F, M):
     def residual(x):
         y = integrate(x)
         R = y[3:12].reshape(3, 3)
-        uz, m = y[12 + n : 12 + 2 * n], y[12 + 2 * n :]
+        uz, m = y[12 + n : 12 + 2 * n], y[12 + 2 * n : 15 + 2 * n]
         last = int(np.argmax(ends))
         r = uz.copy()
         r[last] = c[last] * uz[last] - (R.T @ M)[2]
         return np.concatenate([r, (R.T @ (m - M))[:2]])
 
-    sol = root(residual, np.zeros(n + 2), method="hybr", options={"xtol": 1e-13})
-    return integrate(sol.x)[:3], sol
+    start = np.zeros(n + 2) if x0 is None else np.asarray(x0, dtype=float)
+    sol = root(residual, start, method="hybr", options={"xtol": 1e-13})
+    y = integrate(sol.x)
+    return y[:3], sol, y[-1]

@@ -18,18 +18,35 @@ def robot():
     return ConcentricTubeRobot.reference()
 
 
+def _reference(robot, beta, alpha, F=None, M=None, x0=None):
+    F = np.zeros(3) if F is None else np.asarray(F, dtype=float)
+    M = np.zeros(3) if M is None else np.asarray(M, dtype=float)
+    return reference_solve(robot.tubes, np.asarray(beta), np.asarray(alpha), F, M, x0)
+
+
+def _reference_unknowns(robot, shape):
+    """Our shooting vector in the reference's unknowns (m_xy(0) in N m, not scaled)."""
+    n = robot.n_tubes
+    return np.concatenate([shape.shooting[:n], shape.shooting[n:] * np.sum(robot._k)])
+
+
 def _check_against_reference(robot, beta, alpha, F=None, M=None):
     shape = robot.solve(beta, alpha, tip_force=F, tip_moment=M)
     assert shape.converged
-    ref_tip, sol = reference_solve(
-        robot.tubes,
-        np.asarray(beta),
-        np.asarray(alpha),
-        np.zeros(3) if F is None else np.asarray(F),
-        np.zeros(3) if M is None else np.asarray(M),
-    )
+    ref_tip, sol, ref_energy = _reference(robot, beta, alpha, F, M)
     if not sol.success:  # the reference's basin of attraction, not ours: start it at our answer
         pytest.skip("reference root finder did not converge from zero")
+    if np.linalg.norm(shape.tip_position - ref_tip) >= 1e-6:
+        # The BVP has several solutions here and the reference's zero guess found another one.
+        # Ours must be a solution of the reference's equations too (SciPy from a slightly
+        # perturbed copy comes back to it; the basins are narrow, from 5 % away it may find a
+        # third), and without load the lower-energy one (the default guess relaxes the tubes
+        # from their untwisted state, see _torsion_guess).
+        x0 = _reference_unknowns(robot, shape) + 1e-3
+        ref_tip, sol, energy = _reference(robot, beta, alpha, F, M, x0=x0)
+        assert sol.success
+        if F is None and M is None:
+            assert energy < ref_energy
     assert np.linalg.norm(shape.tip_position - ref_tip) < 1e-6
     return shape
 
@@ -52,6 +69,29 @@ def test_matches_the_scipy_reference_with_tip_force_and_moment(robot):
     _check_against_reference(
         robot, HOME_BETA, [0.3, -0.4, 1.0], F=[-0.2, 0.1, -0.3], M=[0.0, 0.001, -0.001]
     )
+
+
+def test_cold_solves_find_the_lower_energy_equilibrium(robot):
+    # with large relative rotations the BVP has several solutions; Newton from zero torsion
+    # often lands on a higher-energy one (~18 % of random configurations), the default guess
+    # on the one reached by relaxing the tubes from their untwisted state
+    betas, alphas = robot.sample_joints(12, 11)
+    compared = 0
+    for b, a in zip(betas, alphas, strict=True):
+        default = robot.solve(b, a)
+        from_zero = robot.solve(b, a, initial_guess=np.zeros(robot.n_tubes + 2))
+        assert default.converged and from_zero.converged
+        if np.linalg.norm(default.tip_position - from_zero.tip_position) < 1e-6:
+            continue
+        energies = []
+        for shape in (default, from_zero):  # each confirmed a root by the reference
+            x0 = _reference_unknowns(robot, shape) + 1e-3
+            ref_tip, sol, energy = _reference(robot, b, a, x0=x0)
+            assert sol.success and np.linalg.norm(ref_tip - shape.tip_position) < 1e-6
+            energies.append(energy)
+        assert energies[0] < energies[1]
+        compared += 1
+    assert compared >= 2  # the sample holds configurations with several equilibria
 
 
 def test_two_and_four_tube_robots_match_the_reference():
@@ -269,8 +309,8 @@ def test_non_convergence_is_reported_never_nan(robot):
     assert np.isfinite(shape.positions).all() and np.isfinite(shape.tip_position).all()
     with pytest.raises(ConvergenceError, match="did not converge"):
         stingy.solve(beta, alpha, raise_on_failure=True)
-    with pytest.warns(ConvergenceWarning):
-        tips = stingy.tip_positions(beta[None], alpha[None])
+    with pytest.warns(ConvergenceWarning):  # from zero: the batch's budgets do not suffice
+        tips = stingy.tip_positions(beta[None], alpha[None], initial_guess=np.zeros(5))
     assert np.isfinite(tips).all()
 
 

@@ -26,7 +26,10 @@ at s = L (F, M: tip force and moment in the world frame).
 Numerics: fixed-step classical RK4 in ``jax.lax.scan`` on a grid with a static number of steps
 whose nodes are aligned to every transition point (tube ends and starts of curved sections), so
 the right-hand side is smooth within each step and a new joint value never recompiles; Newton's
-method on the shooting residual with a ``jax.jacfwd`` Jacobian and a backtracking line search.
+method on the shooting residual with a ``jax.jacfwd`` Jacobian and a backtracking line search,
+started from the torsion of a lumped energy model (``_CosseratModel._torsion_guess``): where
+large relative rotations give the BVP several solutions, this selects the one reached by relaxing
+the tubes from their untwisted state (lower energy than what Newton from zero torsion finds).
 Moments are scaled by the total bending stiffness so that every unknown and residual is in 1/m.
 """
 
@@ -58,6 +61,7 @@ _BATCH_ITERATIONS, _BATCH_HALVINGS, _BATCH_BROYDEN = 3, 3, 10
 _CHUNK = 16  # configurations per vmapped batch solve (fixed size: compiled once)
 _ROBUST_CHUNK = 1  # members per robust re-solve (vmapped, the slowest member would set the pace)
 _REFINE_BUDGET = 4  # Broyden iterations on the full grid after the coarse-grid Newton
+_GUESS_ITERATIONS = 30  # majorise-minimise steps of the lumped torsion model (the default guess)
 
 
 @dataclass(frozen=True)
@@ -240,9 +244,9 @@ class ConcentricTubeRobot:
         self._kappa = np.array([t.curvature for t in tubes])
         self._ls = np.array([t.straight_length for t in tubes])
         self._lengths = np.array([t.length for t in tubes])
-        # Newton from the given guess (zero by default) ends in a local minimum of |r|^2 for a few
-        # per cent of configurations with large relative base rotations; the BVP still has a
-        # solution there, reached from a fixed, deterministic list of torsion guesses on the
+        # Newton from a given guess can end in a local minimum of |r|^2 (from zero torsion: ~11 %
+        # of random configurations, those with large relative base rotations); the BVP still has
+        # a solution there, reached from a fixed, deterministic list of torsion guesses on the
         # scale of the precurvatures (restarts cost nothing when the first attempt converges).
         scale = max(float(np.max(np.abs(self._kappa))), 1.0 / float(np.max(self._lengths)))
         starts = np.random.default_rng(20100525).uniform(
@@ -368,6 +372,9 @@ class ConcentricTubeRobot:
             tip_moment: (3,) moment at the tip, world frame [N m]; zero by default.
             initial_guess: a previous :class:`CTRShape` (warm start with Broyden iterations from
                 its Jacobian, falling back to Newton) or a ``shooting`` vector (Newton from it).
+                By default Newton starts from the torsion of a lumped energy model (the tubes
+                relaxed from their untwisted state), which also picks the equilibrium where the
+                BVP has several (large relative rotations).
             raise_on_failure: raise :class:`~continuumkit.errors.ConvergenceError` instead of
                 returning ``converged=False``.
         """
@@ -384,11 +391,12 @@ class ConcentricTubeRobot:
             if warm:
                 x0 = self._secant_predictor(initial_guess, joints, wrench, x0)
         J0 = np.eye(self.n_tubes + 2) if J0 is None else J0
-        out = self._solve_jit(b, a, F, M, x0, J0, warm=warm)
+        has_guess = initial_guess is not None
+        out = self._solve_jit(b, a, F, M, x0, J0, has_guess, warm=warm)
         extra = 0
         if warm and not out[1]:  # the warm start failed: the cold path from its best point
             extra = int(out[2])
-            out = self._solve_jit(b, a, F, M, np.asarray(out[0]), J0, warm=False)
+            out = self._solve_jit(b, a, F, M, np.asarray(out[0]), J0, True, warm=False)
         # one np.asarray per output: several times cheaper than jax.device_get of the tuple
         x, conv, iters, rnorm, J, states, s_nodes, n_used, rotations = map(np.asarray, out)
         n_used, iters = int(n_used), int(iters) + extra
@@ -454,7 +462,8 @@ class ConcentricTubeRobot:
         Args:
             betas, alphas: (B, N) joint values.
             tip_forces, tip_moments: (3,) or (B, 3) world-frame tip wrench; zero by default.
-            initial_guess: (N + 2,) or (B, N + 2) shooting vectors to start from.
+            initial_guess: (N + 2,) or (B, N + 2) shooting vectors to start from; by default
+                the lumped-model guess of :meth:`solve`, so both return the same equilibrium.
             return_info: also return ``(converged (B,), residual (B,), shooting (B, N + 2))``.
 
         Returns:
@@ -467,6 +476,7 @@ class ConcentricTubeRobot:
         F = self._wrench(tip_forces, "tip_forces", (B, 3))
         M = self._wrench(tip_moments, "tip_moments", (B, 3))
         x0 = self._guess(initial_guess, (B, self.n_tubes + 2))
+        has_guess = np.full(B, initial_guess is not None)
         tips, x = np.empty((B, 3)), np.empty((B, self.n_tubes + 2))
         conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
         # vmapped coarse-to-fine solves in fixed-size chunks (compiled once), then the members
@@ -477,14 +487,15 @@ class ConcentricTubeRobot:
             for lo in range(0, idx.size, size):
                 sub = idx[lo : lo + size]
                 pad = np.concatenate([sub, np.full(size - sub.size, sub[-1])])
-                out = fn(b[pad], a[pad], F[pad], M[pad], x0[pad])
+                out = fn(b[pad], a[pad], F[pad], M[pad], x0[pad], has_guess[pad])
                 out = [np.asarray(o)[: sub.size] for o in out]
                 better = out[2] | (out[3] < rnorm[sub])
                 sub = sub[better]
                 tips[sub], x[sub], conv[sub], rnorm[sub] = (o[better] for o in out)
         # ... and any left after that get the single solve's last resort (Newton on the full grid)
         for i in np.flatnonzero(~conv):
-            shape = self.solve(b[i], a[i], F[i], M[i], initial_guess=x0[i])
+            guess = x0[i] if initial_guess is not None else None
+            shape = self.solve(b[i], a[i], F[i], M[i], initial_guess=guess)
             if shape.converged or shape.residual < rnorm[i]:
                 tips[i], x[i] = shape.tip_position, shape.shooting
                 conv[i], rnorm[i] = shape.converged, shape.residual
@@ -608,6 +619,55 @@ class _CosseratModel:
         dR = jnp.cross(R, jnp.concatenate([uxy, uz[:1]])[None, :])  # rows of R [u]^ = r x u
         dm = -jnp.cross(dp, F)  # m' = -p' x F
         return jnp.concatenate([dp, dR.ravel(), uz, duz, dm])
+
+    def _torsion_guess(self, beta, alpha):
+        """The default initial guess: each tube's torsion from a lumped energy model.
+
+        Minimising the bending energy sum_P k_i |u_xy - R(theta_i) u*_i|^2 / 2 over the common
+        curvature leaves the interaction energy -sum_{i<j} (k_i k_j kappa_i kappa_j / K)
+        cos(theta_i - theta_j) per unit length where tubes i and j are both curved (K = sum_P
+        k). Lumping it: tube i is a torsion spring of stiffness c_i / l_i from its base to its
+        curved section (l_i = its straight length inside plus half its curved length inside
+        the robot), turned from alpha_i to phi_i, and the curved sections interact with weights
+        W_ij = k_i k_j kappa_i kappa_j * integral of 1 / K over their common curved arclength.
+        The phi that minimises
+
+            E(phi) = sum_i c_i (phi_i - alpha_i)^2 / (2 l_i) - sum_{i<j} W_ij cos(phi_i - phi_j)
+
+        is reached from the untwisted phi = alpha by majorise-minimise steps phi <- phi - g / D,
+        with g = grad E and D_i = c_i / l_i + 2 sum_j W_ij >= the Hessian (Gershgorin), so every
+        step lowers E, and the guess is u_iz(0) = (phi_i - alpha_i) / l_i, m_xy(0) = 0.
+
+        Why: Newton from zero torsion stalls for ~11 % of random configurations of the reference
+        robot (large relative rotations) and converges to a higher-energy equilibrium for
+        another ~18 %: measured on 1000, every configuration whose solution from this guess
+        differed from the zero-guess one had the lower elastic energy (median 0.67 of it), and
+        the batch's first pass converged for all 1000 instead of 887.
+        """
+        n = self.n_tubes
+        ends, curve_starts = beta + self._lengths, beta + self._ls
+        L = jnp.max(ends)
+        # the intervals between transition points, where presence and curvature are constant
+        pts = jnp.clip(jnp.concatenate([ends, curve_starts]), 0.0, L)
+        b = jnp.sort(jnp.concatenate([jnp.zeros(1), pts]))
+        seg, mid = jnp.diff(b), 0.5 * (b[1:] + b[:-1])
+        present = mid[:, None] < ends[None, :]
+        curved = (present & (mid[:, None] > curve_starts[None, :])).astype(beta.dtype)
+        K = jnp.sum(jnp.where(present, self._k, 0.0), axis=1)
+        w = jnp.where(K > 0, seg / jnp.where(K > 0, K, 1.0), 0.0)
+        kk = self._k * self._kappa
+        W = (curved.T * w) @ curved * jnp.outer(kk, kk) * (1.0 - jnp.eye(n))
+        lever = jnp.maximum(curve_starts, 0.0) - beta + 0.5 * (seg @ curved)
+        lever = jnp.maximum(lever, 1e-9 * L)
+        spring = self._c / lever
+        D = spring + 2.0 * jnp.sum(W, axis=1)
+
+        def step(_, phi):
+            g = spring * (phi - alpha) + jnp.sum(W * jnp.sin(phi[:, None] - phi[None, :]), axis=1)
+            return phi - g / D
+
+        phi = jax.lax.fori_loop(0, _GUESS_ITERATIONS, step, alpha)
+        return jnp.concatenate([(phi - alpha) / lever, jnp.zeros(2, beta.dtype)])
 
     def _initial_state(self, x, beta, alpha):
         n = self.n_tubes
@@ -814,13 +874,14 @@ class _CosseratModel:
         xc, _, itb, _, Jc = self._broyden(beta, alpha, F, M, xc, Jc, _BATCH_BROYDEN, n_steps=nc)
         return xc, itc + itb, Jc
 
-    def _solve(self, beta, alpha, F, M, x0, J0, warm: bool):
+    def _solve(self, beta, alpha, F, M, x0, J0, has_guess, warm: bool):
         """One configuration, then its shape: Broyden from (x0, J0) when ``warm`` (a compiled
         program of its own, so the warm start carries none of the cold path's machinery: ~40 us
         per solve), else Newton on the coarse grid with restarts, then on the full grid."""
         if warm:
             x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
         else:
+            x0 = jnp.where(has_guess, x0, self._torsion_guess(beta, alpha))
             xc, itc, _ = self._coarse_root(beta, alpha, F, M, x0, restarts=True)
             # Newton on the full grid: its Jacobian (not the coarse one) is what the next warm
             # start's Broyden iterations should begin from, and it is the last resort when the
@@ -838,8 +899,9 @@ class _CosseratModel:
             X = 0.5 * X @ (3.0 * jnp.eye(3) - jnp.swapaxes(X, 1, 2) @ X)
         return x, conv, it, rnorm, J, states, s_nodes, n_used, X
 
-    def _batch_one(self, beta, alpha, F, M, x0, robust: bool):
+    def _batch_one(self, beta, alpha, F, M, x0, has_guess, robust: bool):
         """One member of a vmapped batch: the tip position and the solver's verdict."""
+        x0 = jnp.where(has_guess, x0, self._torsion_guess(beta, alpha))
         # not robust: small budgets (converging solves need 3-6 iterations; a configuration that
         # needs more, or long line searches, is cheaper to re-solve in a small robust chunk than
         # to hold up the whole vmapped chunk)
@@ -876,7 +938,7 @@ def _compiled(static) -> _Programs:
     def batch_robust(params, *args):
         return _CosseratModel(static, params)._batch_one(*args, robust=True)
 
-    axes = (None, 0, 0, 0, 0, 0)
+    axes = (None, 0, 0, 0, 0, 0, 0)
     return _Programs(
         solve=jax.jit(solve),
         solve_warm=jax.jit(solve_warm),
