@@ -43,6 +43,9 @@ def test_quick_obstacle_run():
         m["sync_learned_error_mean_mm"]
     )
     assert m["sync_hybrid_error_mean_mm"] < m["analytic_error_mean_mm"]
+    # and once more with forgetting (its effect is tested in tests/learning/test_ogpoe.py)
+    assert m["forget_hybrid_error_mean_mm"] < m["analytic_error_mean_mm"]
+    assert any("forgetting" in name for name in r.tables)
 
 
 def test_synchronous_twin_is_deterministic_and_learns():

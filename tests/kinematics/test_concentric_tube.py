@@ -315,14 +315,17 @@ def test_non_convergence_is_reported_never_nan(robot):
 
 
 def test_hard_configurations_converge_with_restarts(robot):
-    # Newton from zero stalls here (local minimum of |r|^2); the solution exists and is unique
+    # Newton from zero torsion stalls here (local minimum of |r|^2); the restarts find the root
     beta, alpha = np.array([-0.045, -0.0235, -0.0043]), np.array([1.61, -2.41, -1.59])
-    shape = robot.solve(beta, alpha)
+    zero = np.zeros(robot.n_tubes + 2)
+    shape = robot.solve(beta, alpha, initial_guess=zero)
     assert shape.converged
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        tips = robot.tip_positions(beta[None], alpha[None])  # the batch's robust second pass
+        # from zero the batch's first pass fails too: its robust second pass solves it
+        tips = robot.tip_positions(beta[None], alpha[None], initial_guess=zero)
     np.testing.assert_allclose(tips[0], shape.tip_position, atol=1e-9)
+    assert robot.solve(beta, alpha).converged  # and from the default guess
 
 
 def test_coarse_grid_changes_the_path_not_the_solution(robot):

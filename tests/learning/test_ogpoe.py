@@ -137,6 +137,29 @@ def test_online_learner_surfaces_training_errors():
     assert not any(t.name == "OnlineLearner" and t.is_alive() for t in threading.enumerate())
 
 
+def test_forgetting_lets_the_model_follow_a_target_that_changed(tmp_path):
+    # the same inputs, first labelled sin(x) then sin(x) + 0.3 (an obstacle removed, a tube
+    # re-seated): without forgetting the update explains the conflict by a larger noise variance
+    # and keeps the old target; with it the old data fade and the model follows the new one
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-2, 2, (240, 1))
+    noise = 0.05 * rng.standard_normal(240)
+    old, new = np.sin(x[:, 0]) + noise, np.sin(x[:, 0]) + 0.3 + noise
+    xt = np.linspace(-1.8, 1.8, 30)[:, None]
+    errors = {}
+    for gamma in (1.0, 0.3):
+        model = OGPoE(num_inducing=10, cluster_size=10.0, max_iter=30, forgetting=gamma)
+        for lo in range(0, 240, 30):  # one stream: four batches of the old target, four new
+            model.partial_fit(x[lo : lo + 30], (old if lo < 120 else new)[lo : lo + 30])
+        errors[gamma] = np.max(np.abs(model.predict(xt) - (np.sin(xt[:, 0]) + 0.3)))
+    assert errors[1.0] > 0.25  # still on the old target (measured 0.31)
+    assert errors[0.3] < 0.1  # measured 0.035
+    path = model.save(tmp_path / "forgetting.npz")
+    assert OGPoE.load(path).forgetting == 0.3
+    with pytest.raises(ValueError, match="forgetting"):
+        OGPoE(forgetting=0.0).partial_fit(x[:5], old[:5])
+
+
 def test_inducing_refresh_candidates_and_validation():
     X, y = _sinc_stream(80)
     model = OGPoE(num_inducing=6, cluster_size=1.0, inducing_refresh=(0.1, 0.5), max_iter=20)

@@ -120,6 +120,31 @@ def test_sequential_updates_with_fixed_hyperparameters_are_exact():
     assert first.lower_bound + second.lower_bound == pytest.approx(both.lower_bound, abs=1e-4)
 
 
+def test_forgetting_weighs_old_data_as_if_their_noise_were_inflated():
+    # raising the old data's term q_old(a) / p_old(a) to the power gamma is, for a Gaussian
+    # likelihood, the old batch observed with noise variance s2 / gamma: compare with the DTC
+    # posterior of u for that heteroscedastic noise, written out densely here
+    X, y, _ = _data()
+    Z = X[:10]
+    k, s2, gamma = SquaredExponential([1.0, 1.5], 0.8), 0.05, 0.3
+    first = fit_sgpr(X[:20], y[:20], Z, k, s2, optimize=False)
+    second = osgpr_update(first, X[20:], y[20:], Z, optimize=False, forgetting=gamma)
+    Kuu, Kuf = k(Z, Z), k(Z, X)
+    precision = np.where(np.arange(len(X)) < 20, gamma / s2, 1.0 / s2)
+    A = Kuu + (Kuf * precision) @ Kuf.T
+    cov = Kuu @ np.linalg.solve(A, Kuu)
+    mean = Kuu @ np.linalg.solve(A, Kuf @ (precision * y))
+    assert np.allclose(second.q_mu[:, 0], mean, atol=1e-6)
+    assert np.allclose(second.q_cov, cov, atol=1e-6)
+    # gamma = 1 is the published bound, bit for bit
+    plain = osgpr_update(first, X[20:], y[20:], Z, optimize=False)
+    same = osgpr_update(first, X[20:], y[20:], Z, optimize=False, forgetting=1.0)
+    assert np.array_equal(plain.q_mu, same.q_mu) and plain.lower_bound == same.lower_bound
+    for bad in (0.0, 1.5, -0.1):
+        with pytest.raises(ValueError, match="forgetting"):
+            osgpr_update(first, X[20:], y[20:], Z, forgetting=bad)
+
+
 def test_osgpr_first_batch_is_sgpr():
     X, y, _ = _data()
     a = SGPR(num_inducing=8, seed=3).fit(X, y)

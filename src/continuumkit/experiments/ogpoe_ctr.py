@@ -49,6 +49,10 @@ _MAX_BATCH = 64  # at most this many queued samples per background update
 _SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
 # the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz
 _SYNC_EVERY = 6
+# forgetting factor of the extra twin (an addition to the source, which never forgets): chosen on
+# seed 0 from {1, 0.7, 0.5} as the value that costs least in free space (hybrid 0.54 vs 0.51 mm)
+# while unlearning the removed wall (obstacle hybrid max 5.2 vs 11.0 mm); other seeds unseen
+_FORGETTING = 0.7
 _SRC = "dissertation ch. 3, CTR online learning (Figs. 3.6-3.7)"
 _PUBLISHED = {
     "free": {
@@ -147,7 +151,8 @@ def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
     fig2, (ax1, ax2) = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
     steps = np.arange(len(meas))
     for k, e in errors.items():
-        ax1.plot(steps, e, lw=0.8, color=colors[k], label=k)
+        style = dict(color=colors[k]) if k in colors else dict(color="tab:purple", ls="--")
+        ax1.plot(steps, e, lw=0.8, label=k, **style)
     if obstacle_steps is not None and obstacle_steps.any():
         ax1.fill_between(
             steps,
@@ -172,9 +177,15 @@ def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
     return fig1, fig2
 
 
-def _initial_models(seed, model_fn, X_init, init_meas):
+def _initial_models(seed, model_fn, X_init, init_meas, forgetting=1.0):
     """The learned and hybrid OGPoE models after the initialisation samples."""
-    options = dict(num_inducing=_M, cluster_size=_LAMBDA, standardize="outputs", seed=seed)
+    options = dict(
+        num_inducing=_M,
+        cluster_size=_LAMBDA,
+        standardize="outputs",
+        seed=seed,
+        forgetting=forgetting,
+    )
     learned = OGPoE(**options)
     hybrid = OGPoE(**options, mean_function=model_fn)
     learned.partial_fit(X_init, init_meas)
@@ -279,6 +290,8 @@ def _run(name, obstacle, quick, seed, progress):
     progress(3, 4, "deterministic twin")
     twin_learned, twin_hybrid = _initial_models(seed, model_fn, X_init, init_meas)
     twin = _synchronous({"learned": twin_learned, "hybrid": twin_hybrid}, X_traj, meas, n_traj)
+    f_learned, f_hybrid = _initial_models(seed, model_fn, X_init, init_meas, _FORGETTING)
+    forget = _synchronous({"learned": f_learned, "hybrid": f_hybrid}, X_traj, meas, n_traj)
     progress(3.5, 4, "tables and figures")
     err_meas = {k: 1e3 * np.linalg.norm(p - meas, axis=1) for k, p in preds.items()}
     err_true = {k: 1e3 * np.linalg.norm(p - true_tips, axis=1) for k, p in preds.items()}
@@ -309,19 +322,27 @@ def _run(name, obstacle, quick, seed, progress):
                 "max [mm]": round(float(et.max()), 2),
             }
         )
-    rows_sync = []
-    for k, p in twin.items():
-        e = 1e3 * np.linalg.norm(p - meas, axis=1)
-        metrics[f"sync_{k}_error_mean_mm"] = float(e.mean())
-        metrics[f"sync_{k}_error_max_mm"] = float(e.max())
-        rows_sync.append(
-            {
-                "model": k,
-                "mean +- sd [mm]": f"{e.mean():.2f} +- {e.std():.2f}",
-                "max [mm]": round(float(e.max()), 2),
-                "pass 1 / pass 2 mean [mm]": f"{e[:n_traj].mean():.2f} / {e[n_traj:].mean():.2f}",
-            }
-        )
+    rows_sync, rows_forget = [], []
+    for prefix, run, table in (("sync", twin, rows_sync), ("forget", forget, rows_forget)):
+        for k, p in run.items():
+            e = 1e3 * np.linalg.norm(p - meas, axis=1)
+            metrics[f"{prefix}_{k}_error_mean_mm"] = float(e.mean())
+            metrics[f"{prefix}_{k}_error_sd_mm"] = float(e.std())
+            metrics[f"{prefix}_{k}_error_max_mm"] = float(e.max())
+            table.append(
+                {
+                    "model": k,
+                    "mean +- sd [mm]": f"{e.mean():.2f} +- {e.std():.2f}",
+                    "max [mm]": round(float(e.max()), 2),
+                    "pass 1 / pass 2 mean [mm]": (
+                        f"{e[:n_traj].mean():.2f} / {e[n_traj:].mean():.2f}"
+                    ),
+                }
+            )
+    err_fig = dict(err_meas)
+    err_fig[f"hybrid, twin with forgetting {_FORGETTING}"] = 1e3 * np.linalg.norm(
+        forget["hybrid"] - meas, axis=1
+    )
     metrics["update_median_s"] = float(np.median(updates)) if updates.size else float("nan")
     metrics["update_batch_median"] = float(np.median(batch_sizes)) if batch_sizes.size else 0.0
     metrics["prediction_rate_hz"] = 1.0 / float(np.median(predict_s))
@@ -334,7 +355,7 @@ def _run(name, obstacle, quick, seed, progress):
     sources["update_median_s"] = "dissertation ch. 3 (0.3 s update)"
     sources["prediction_rate_hz"] = "dissertation ch. 3 (106 Hz prediction)"
     title = "CTR online learning, " + ("obstacle on pass 1" if obstacle else "free space")
-    fig1, fig2 = _figures(meas, preds, err_meas, experts, contact if obstacle else None, 50, title)
+    fig1, fig2 = _figures(meas, preds, err_fig, experts, contact if obstacle else None, 50, title)
     progress(4, 4, "done")
     return Result(
         name=name,
@@ -350,6 +371,8 @@ def _run(name, obstacle, quick, seed, progress):
             f"deterministic twin (update every {_SYNC_EVERY} samples), errors vs tracker": (
                 rows_sync
             ),
+            f"deterministic twin with forgetting {_FORGETTING} (not in the source), errors vs "
+            "tracker": rows_forget,
         },
         notes=(
             f"{n_traj}-point trajectory traversed twice after 50 initialisation samples; "
@@ -361,7 +384,10 @@ def _run(name, obstacle, quick, seed, progress):
             f"{metrics['update_batch_median']:.0f} samples) and the numbers depend on the "
             "machine. The deterministic twin replays the same measured samples with an update "
             f"in the loop every {_SYNC_EVERY} samples (0.3 s at 20 Hz, the published update "
-            "time): the same numbers on any machine, for a given seed. "
+            "time): the same numbers on any machine, for a given seed. The last table replays "
+            f"them once more with forgetting = {_FORGETTING} (OGPoE's old data down-weighted "
+            "at every expert update; an addition to the published method, which never forgets "
+            "and so keeps predicting the wall after it is removed). "
             + (
                 f"A wall normal to x meets the tip on {100 * contact[:n_traj].mean():.0f}% of "
                 "the first pass and is removed for the second; it stands at the "

@@ -80,6 +80,11 @@ class OGPoE:
             the 1-D sinc toy (M = 10) 0.5 fits better (GPoE RMSE 0.058 vs 0.090 with 0.1 and
             0.067 with the three candidates 0.1, 0.25, 0.5; quick run, 2 seeds).
         seed: seeds the inducing-input initialisation.
+        forgetting: gamma in (0, 1]: at each update of an expert its old data are down-weighted
+            by gamma (their noise variance divided by it; see
+            :func:`~continuumkit.learning.sparse_gp.osgpr_update`), so the model can unlearn a
+            target that changed. 1 (the default) is the method as published, which never
+            forgets. An addition to the source.
 
     Example:
         >>> import numpy as np
@@ -105,6 +110,7 @@ class OGPoE:
         min_signal_variance: float = 1e-2,
         inducing_refresh=0.5,
         seed: int = 0,
+        forgetting: float = 1.0,
     ):
         self.num_inducing = num_inducing
         self.cluster_size = cluster_size
@@ -119,6 +125,7 @@ class OGPoE:
         self.min_signal_variance = min_signal_variance
         self.inducing_refresh = inducing_refresh
         self.seed = seed
+        self.forgetting = forgetting
 
     # ------------------------------------------------------------ parameters
 
@@ -143,6 +150,9 @@ class OGPoE:
         r = as_float_array(self.inducing_refresh, "inducing_refresh")
         if r.ndim > 1 or r.size == 0 or np.any(r < 0) or np.any(r > 1):
             raise ValueError(f"inducing_refresh must be fraction(s) in [0, 1], got {r}")
+        gamma = as_scalar(self.forgetting, "forgetting", positive=True)
+        if gamma > 1.0:
+            raise ValueError(f"forgetting must be in (0, 1], got {gamma}")
 
     @property
     def _lengthscale_max(self):
@@ -289,6 +299,7 @@ class OGPoE:
             lengthscale_max=self._lengthscale_max,
             min_noise_variance=self.min_noise_variance,
             min_signal_variance=self.min_signal_variance,
+            forgetting=self.forgetting,
         )
         fractions = np.atleast_1d(np.asarray(self.inducing_refresh, dtype=float))
         candidates = [
@@ -434,6 +445,7 @@ class OGPoE:
             "min_signal_variance": self.min_signal_variance,
             "inducing_refresh": np.atleast_1d(self.inducing_refresh).tolist(),
             "seed": self.seed,
+            "forgetting": self.forgetting,
         }
 
     def save(self, path) -> Path:

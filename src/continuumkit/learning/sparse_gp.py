@@ -418,6 +418,7 @@ def osgpr_update(
     min_signal_variance: float = 1e-6,
     max_iter: int = 200,
     optimize: bool = True,
+    forgetting: float = 1.0,
 ) -> GPState:
     """One online VFE update (Bui et al. 2017) of ``state`` with the batch (X, Y).
 
@@ -429,7 +430,16 @@ def osgpr_update(
         kernel, noise_variance: initial hyperparameters; default to the state's.
         optimize: False keeps Z_b and the hyperparameters fixed (then, for Z_b = Z_a, the update
             is exact Bayesian conditioning of the sparse model).
+        forgetting: gamma in (0, 1], the power to which the old data's term q_old(a) / p_old(a)
+            of the bound is raised (1: the bound of Bui et al. as published). Its precision
+            P = S_a^-1 - K'_aa^-1, natural mean S_a^-1 m_a and constant scale by gamma: the
+            data seen so far count as if their noise variance were sigma^2 / gamma, so after k
+            updates an old batch weighs gamma^k, as in exponentially weighted recursive least
+            squares. An addition to the source, for targets that change (a removed obstacle).
     """
+    gamma = as_scalar(forgetting, "forgetting", positive=True)
+    if gamma > 1.0:
+        raise ValueError(f"forgetting must be in (0, 1], got {gamma}")
     X, Y = _check_xy(X, Y, state.input_dim)
     if Y.shape[1] != state.n_outputs:
         raise ValueError(f"y must have {state.n_outputs} output column(s), got {Y.shape[1]}")
@@ -450,6 +460,9 @@ def osgpr_update(
         JITTER_START,
         "OSGPR: the old posterior's covariance is not positive definite",
     )
+    if gamma != 1.0:
+        Za, Sainv_ma, P, const = old
+        old = (Za, gamma * Sainv_ma, gamma * P, gamma * const)
     if optimize:
         theta, jitter, _ = _optimize(
             _osgpr_vg,
@@ -601,7 +614,17 @@ class SGPR(_SparseGPBase):
 
 class OSGPR(_SparseGPBase):
     """Streaming sparse GP (Bui et al. 2017): the first batch is an SGPR fit, each later batch an
-    online VFE update with Z_b initialised from a mix of the old Z_a and the new inputs."""
+    online VFE update with Z_b initialised from a mix of the old Z_a and the new inputs
+    (``forgetting`` < 1 down-weights the old data at every update, see :func:`osgpr_update`)."""
+
+    def __init__(self, *args, forgetting: float = 1.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.forgetting = forgetting
+
+    def _check_params(self):
+        super()._check_params()
+        if not 0.0 < as_scalar(self.forgetting, "forgetting") <= 1.0:
+            raise ValueError(f"forgetting must be in (0, 1], got {self.forgetting}")
 
     def partial_fit(self, X, y):
         if not hasattr(self, "state_"):
@@ -622,6 +645,7 @@ class OSGPR(_SparseGPBase):
             min_noise_variance=self.min_noise_variance,
             max_iter=self.max_iter,
             optimize=self.optimize,
+            forgetting=self.forgetting,
         )
         return self
 
