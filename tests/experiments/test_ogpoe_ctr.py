@@ -3,7 +3,7 @@
 import numpy as np
 
 import continuumkit as ck
-from continuumkit.experiments.ogpoe_ctr import _CachedModel, _features, trajectory
+from continuumkit.experiments.ogpoe_ctr import _HOME_BETA, _CachedModel, _features, trajectory
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.learning import OGPoE
 
@@ -25,6 +25,11 @@ def test_trajectory_respects_the_joint_limits():
     assert np.all(betas <= 0) and np.all(np.diff(betas, axis=1) >= 0)
     assert np.all(np.diff(ends, axis=1) <= 0)
     assert np.all(np.abs(alphas) <= 1.0)
+    # it starts at home, where the initialisation samples are, and closes smoothly
+    np.testing.assert_allclose(betas[0], _HOME_BETA, atol=1e-15)
+    np.testing.assert_allclose(alphas[0], 0.0, atol=1e-15)
+    step = np.max(np.abs(np.diff(alphas, axis=0)))
+    assert np.max(np.abs(alphas[0] - alphas[-1])) <= 1.01 * step
 
 
 def test_quick_obstacle_run():

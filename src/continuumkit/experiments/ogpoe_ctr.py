@@ -42,16 +42,19 @@ _ALPHA_OFFSET = np.array([0.0, 0.06, -0.06])
 _BETA_OFFSET = np.array([0.0, 0.0, 0.002])
 # the wall sits at this quantile of the free tip's x along the path: a design constant, set once
 # so that the analytic model's largest pass-1 error (mismatch plus deflection) is of the published
-# size (13.1 mm on the full path against the published 13.42; 0.8 gave 17.5 mm, 0.9 gave 9.8 mm)
-_WALL_QUANTILE = 0.87
+# size (13.0 mm from the true tip on the full path, against the published 13.42; 0.87 / 0.88 /
+# 0.885 / 0.895 / 0.9
+# gave 16.6 / 14.9 / 13.9 / 12.4 / 11.4 mm)
+_WALL_QUANTILE = 0.89
 _LAMBDA, _M = 3.75, 25
 _MAX_BATCH = 64  # at most this many queued samples per background update
 _SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
 # the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz
 _SYNC_EVERY = 6
 # forgetting factor of the extra twin (an addition to the source, which never forgets): chosen on
-# seed 0 from {1, 0.7, 0.5} as the value that costs least in free space (hybrid 0.54 vs 0.51 mm)
-# while unlearning the removed wall (obstacle hybrid max 5.2 vs 11.0 mm); other seeds unseen
+# seed 0 from {1, 0.7, 0.5}; twin errors vs tracker, mm, for gamma = 1 / 0.7 / 0.5: free hybrid
+# 0.52 / 0.55 / 0.59 and learned 1.27 / 0.70 / 0.80; obstacle pass 2 (wall removed) hybrid
+# 1.06 / 0.53 / 0.60 and learned 0.74 / 0.64 / 0.77. Seeds 1 and 2 were not looked at to choose.
 _FORGETTING = 0.7
 _SRC = "dissertation ch. 3, CTR online learning (Figs. 3.6-3.7)"
 _PUBLISHED = {
@@ -76,12 +79,18 @@ _PUBLISHED_SD = {
 
 
 def trajectory(n: int):
-    """The open-loop joint trajectory: one smooth closed loop about home (betas, alphas (n, 3))."""
+    """The open-loop joint trajectory: one smooth closed loop that starts and ends at home, where
+    the initialisation samples were taken (betas, alphas (n, 3)).
+
+    (An earlier loop started 43 deg of alpha_1 and alpha_3 away from home: its first samples
+    were a jump into unexplored joint space, and the learned model's first predictions there
+    were off by ~20 mm, which is the initialisation's reach, not the learner's.)
+    """
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     common = 0.008 * np.sin(t)[:, None]
-    own = 0.004 * np.stack([np.sin(2 * t + 0.3), np.sin(3 * t + 1.0), np.sin(2 * t + 2.0)], 1)
+    own = 0.004 * np.stack([np.sin(2 * t), np.sin(3 * t), np.sin(2 * t)], 1)
     betas = _HOME_BETA + common + own
-    alphas = np.stack([0.9 * np.sin(t + 0.5), 1.0 * np.sin(2 * t), 0.8 * np.sin(3 * t + 1.2)], 1)
+    alphas = np.stack([0.9 * np.sin(t), 1.0 * np.sin(2 * t), 0.8 * np.sin(3 * t)], 1)
     return betas, alphas
 
 
