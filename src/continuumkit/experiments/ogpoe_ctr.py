@@ -42,9 +42,8 @@ _ALPHA_OFFSET = np.array([0.0, 0.06, -0.06])
 _BETA_OFFSET = np.array([0.0, 0.0, 0.002])
 # the wall sits at this quantile of the free tip's x along the path: a design constant, set once
 # so that the analytic model's largest pass-1 error (mismatch plus deflection) is of the published
-# size (13.0 mm from the true tip on the full path, against the published 13.42; 0.87 / 0.88 /
-# 0.885 / 0.895 / 0.9
-# gave 16.6 / 14.9 / 13.9 / 12.4 / 11.4 mm)
+# size (13.0 mm from the true tip on the full path, against the published 13.42; quantiles
+# 0.87 / 0.88 / 0.885 / 0.895 / 0.9 gave 16.6 / 14.9 / 13.9 / 12.4 / 11.4 mm)
 _WALL_QUANTILE = 0.89
 _LAMBDA, _M = 3.75, 25
 _MAX_BATCH = 64  # at most this many queued samples per background update
