@@ -635,7 +635,7 @@ class _CosseratModel:
             E(phi) = sum_i c_i (phi_i - alpha_i)^2 / (2 l_i) - sum_{i<j} W_ij cos(phi_i - phi_j)
 
         is reached from the untwisted phi = alpha by majorise-minimise steps phi <- phi - g / D,
-        with g = grad E and D_i = c_i / l_i + 2 sum_j W_ij >= the Hessian (Gershgorin), so every
+        with g = grad E and D_i = c_i / l_i + 2 sum_j |W_ij| >= the Hessian (Gershgorin), so every
         step lowers E, and the guess is u_iz(0) = (phi_i - alpha_i) / l_i, m_xy(0) = 0.
 
         Why: Newton from zero torsion stalls for ~11 % of random configurations of the reference
@@ -660,7 +660,7 @@ class _CosseratModel:
         lever = jnp.maximum(curve_starts, 0.0) - beta + 0.5 * (seg @ curved)
         lever = jnp.maximum(lever, 1e-9 * L)
         spring = self._c / lever
-        D = spring + 2.0 * jnp.sum(W, axis=1)
+        D = spring + 2.0 * jnp.sum(jnp.abs(W), axis=1)  # |W|: precurvatures may differ in sign
 
         def step(_, phi):
             g = spring * (phi - alpha) + jnp.sum(W * jnp.sin(phi[:, None] - phi[None, :]), axis=1)
