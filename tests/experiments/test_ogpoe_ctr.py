@@ -14,8 +14,8 @@ def test_hybrid_mean_equals_the_ctr_model_before_any_data():
     X = _features(betas, alphas)
     model_fn = _CachedModel(robot, X[:0], np.zeros((0, 3)))  # empty cache: solves on demand
     hybrid = OGPoE(num_inducing=5, cluster_size=3.75, mean_function=model_fn)
-    expected = robot.tip_positions(betas, alphas)
-    assert np.allclose(hybrid.predict(X), expected, atol=1e-9)
+    expected = robot.tip_positions(betas, alphas)  # m; the models learn mm
+    assert np.allclose(hybrid.predict(X), 1e3 * expected, atol=1e-6)
 
 
 def test_trajectory_respects_the_joint_limits():

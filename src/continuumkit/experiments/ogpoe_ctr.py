@@ -7,9 +7,12 @@ x 0.91, 0.94, 0.95: clearance between the tubes), joint offsets (alpha_2 +3.4 de
 that the analytic model's error is of the published size (about 5 mm); it is not tuned per seed.
 
 Protocol: 50 samples uniformly within +-2.5 mm / +-5 deg of home initialise two OGPoE models
-(M = 25, lambda = 3.75 on inputs in mm (beta) and rad (alpha); outputs standardised from the
-initialisation): *learned* (GP on the tip
-position) and *hybrid* (the nominal Cosserat model as mean function, GP on the residual). Then an
+(M = 25, lambda = 3.75 on inputs in mm (beta) and rad (alpha); tips in mm): *learned* (GP on the
+tip position, outputs standardised from the initialisation) and *hybrid* (the nominal Cosserat
+model as mean function, GP on the residual in mm, not standardised: the initialisation's residual
+spread is little more than the tracker noise, and standardising by it made the wall's ~10 mm
+deflection a ~30 sd outlier that the online bound explained as noise, with noise variances of
+3-29 standardised units where the tracker's is ~0.1 mm^2). Then an
 open-loop joint trajectory of 600 points is traversed twice. At each point the three models
 predict the tip *before* the sample is learned; the measured tip is then queued to the
 background :class:`~continuumkit.learning.OnlineLearner` of each model, which trains while the
@@ -50,6 +53,7 @@ _MAX_BATCH = 64  # at most this many queued samples per background update
 _SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
 # the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz
 _SYNC_EVERY = 6
+_MM = 1e3  # the models learn tips in mm (the loop and the tables keep metres)
 # forgetting factor of the extra twin (an addition to the source, which never forgets): chosen on
 # seed 0 from {1, 0.7, 0.5}; twin errors vs tracker, mm, for gamma = 1 / 0.7 / 0.5: free hybrid
 # 0.52 / 0.55 / 0.59 and learned 1.27 / 0.70 / 0.80; obstacle pass 2 (wall removed) hybrid
@@ -115,7 +119,8 @@ def _solve_path(robot, betas, alphas, offsets=(0.0, 0.0)):
 
 
 class _CachedModel:
-    """The nominal model as a mean function: tips of the joints it has already solved."""
+    """The nominal model as a mean function: tips of the joints it has already solved, in mm
+    (the models' output unit) from tips in m."""
 
     def __init__(self, robot, X, tips):
         self.robot = robot
@@ -134,7 +139,7 @@ class _CachedModel:
                 tip = self.robot.solve(x[:3] * 1e-3, x[3:]).tip_position
                 self.cache[self._key(x)] = tip
             out[i] = tip
-        return out
+        return _MM * out
 
 
 def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
@@ -186,18 +191,13 @@ def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
 
 
 def _initial_models(seed, model_fn, X_init, init_meas, forgetting=1.0):
-    """The learned and hybrid OGPoE models after the initialisation samples."""
-    options = dict(
-        num_inducing=_M,
-        cluster_size=_LAMBDA,
-        standardize="outputs",
-        seed=seed,
-        forgetting=forgetting,
-    )
-    learned = OGPoE(**options)
-    hybrid = OGPoE(**options, mean_function=model_fn)
-    learned.partial_fit(X_init, init_meas)
-    hybrid.partial_fit(X_init, init_meas)
+    """The learned and hybrid OGPoE models after the initialisation samples (tips in m; the
+    models learn mm, see :data:`_MM`)."""
+    options = dict(num_inducing=_M, cluster_size=_LAMBDA, seed=seed, forgetting=forgetting)
+    learned = OGPoE(**options, standardize="outputs")
+    hybrid = OGPoE(**options, standardize=False, mean_function=model_fn)
+    learned.partial_fit(X_init, _MM * init_meas)
+    hybrid.partial_fit(X_init, _MM * init_meas)
     return learned, hybrid
 
 
@@ -211,12 +211,12 @@ def _synchronous(models, X_traj, meas, n_traj, every=_SYNC_EVERY):
     for k in range(steps):
         x = X_traj[k % n_traj : k % n_traj + 1]
         for key, model in models.items():
-            preds[key][k] = model.predict(x)[0]
+            preds[key][k] = model.predict(x)[0] / _MM
         batch.append(k)
         if len(batch) == every or k == steps - 1:
             rows = np.asarray(batch)
             for model in models.values():
-                model.partial_fit(X_traj[rows % n_traj], meas[rows])
+                model.partial_fit(X_traj[rows % n_traj], _MM * meas[rows])
             batch = []
     return preds
 
@@ -254,7 +254,7 @@ def _run(name, obstacle, quick, seed, progress):
     warm = learned.snapshot()
     for n in (1, 9, 17, 33, 65):
         idx = np.arange(n) % len(X_init)
-        warm.partial_fit(X_init[idx], init_meas[idx])
+        warm.partial_fit(X_init[idx], _MM * init_meas[idx])
     warm.predict(X_init[:1])
 
     progress(2, 4, "online loop")
@@ -273,17 +273,17 @@ def _run(name, obstacle, quick, seed, progress):
             i = k % n_traj
             x = X_traj[i : i + 1]
             preds["analytic"][k] = analytic_traj[i]
-            preds["learned"][k] = L_learned.predict(x)[0]
+            preds["learned"][k] = L_learned.predict(x)[0] / _MM
             t0 = time.perf_counter()
-            preds["hybrid"][k] = L_hybrid.predict(x)[0]
+            preds["hybrid"][k] = L_hybrid.predict(x)[0] / _MM
             predict_s.append(time.perf_counter() - t0)
             world.obstacle_active = obstacle and k < n_traj  # removed for the second pass
             s = world.sample(tb[i], ta[i])
             meas[k], true_tips[k], contact[k] = s.measured, s.true, s.in_contact
             experts["learned"][k] = L_learned.snapshot.n_experts
             experts["hybrid"][k] = L_hybrid.snapshot.n_experts
-            L_learned.submit(x, meas[k : k + 1])
-            L_hybrid.submit(x, meas[k : k + 1])
+            L_learned.submit(x, _MM * meas[k : k + 1])
+            L_hybrid.submit(x, _MM * meas[k : k + 1])
             if k % 20 == 0:
                 progress(2 + k / steps, 4, f"sample {k}/{steps}")
             # keep the tracker's rate: the learners train in the time that is left
