@@ -56,8 +56,8 @@ _SYNC_EVERY = 6
 _MM = 1e3  # the models learn tips in mm (the loop and the tables keep metres)
 # forgetting factor of the extra twin (an addition to the source, which never forgets): chosen on
 # seed 0 from {1, 0.7, 0.5}; twin errors vs tracker, mm, for gamma = 1 / 0.7 / 0.5: free hybrid
-# 0.52 / 0.55 / 0.59 and learned 1.27 / 0.70 / 0.80; obstacle pass 2 (wall removed) hybrid
-# 1.06 / 0.53 / 0.60 and learned 0.74 / 0.64 / 0.77. Seeds 1 and 2 were not looked at to choose.
+# 0.51 / 0.54 / 0.56 and learned 2.04 / 0.70 / 0.80; obstacle pass 2 (wall removed) hybrid
+# 1.11 / 0.54 / 0.57 and learned 1.08 / 0.65 / 0.74. Seeds 1 and 2 were not looked at to choose.
 _FORGETTING = 0.7
 _SRC = "dissertation ch. 3, CTR online learning (Figs. 3.6-3.7)"
 _PUBLISHED = {
