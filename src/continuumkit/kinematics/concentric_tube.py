@@ -567,14 +567,25 @@ class _CosseratModel:
         self._ls, self._lengths = params["ls"], params["lengths"]
         self._restarts = params["restarts"]
 
-    def _grid(self, beta, n_steps=None):
-        """Step starts s_j, lengths h_j and per-step tube masks on the aligned grid."""
-        N = self.n_steps if n_steps is None else n_steps
+    def _transitions(self, beta):
+        """Tube ends, starts of the curved sections, L and the 2n + 1 sorted breakpoints in
+        [0, L] between which the tube set and their curvatures are constant."""
         ends = beta + self._lengths
         curve_starts = beta + self._ls
         L = jnp.max(ends)
         pts = jnp.clip(jnp.concatenate([ends, curve_starts]), 0.0, L)
-        b = jnp.sort(jnp.concatenate([jnp.zeros(1), pts]))  # 2n + 1 breakpoints
+        return ends, curve_starts, L, jnp.sort(jnp.concatenate([jnp.zeros(1), pts]))
+
+    @staticmethod
+    def _masks(s, ends, curve_starts):
+        """Which tubes are present, and curved, at the arclengths s (a point inside each piece)."""
+        present = s[:, None] < ends[None, :]
+        return present, present & (s[:, None] > curve_starts[None, :])
+
+    def _grid(self, beta, n_steps=None):
+        """Step starts s_j, lengths h_j and per-step tube masks on the aligned grid."""
+        N = self.n_steps if n_steps is None else n_steps
+        ends, curve_starts, L, b = self._transitions(beta)
         seg = jnp.diff(b)  # 2n intervals, some of zero length
         n_int = seg.shape[0]
         # steps per interval: ceil of a proportional share of N - 2n, so sum <= N; the rest are
@@ -587,9 +598,7 @@ class _CosseratModel:
         valid = j < cum[-1]
         h = jnp.where(valid, seg[k] / jnp.maximum(counts[k], 1.0), 0.0)
         start = jnp.where(valid, b[k] + (j - (cum[k] - counts[k])) * h, L)
-        mid = start + 0.5 * h
-        present = mid[:, None] < ends[None, :]
-        curved = present & (mid[:, None] > curve_starts[None, :])
+        present, curved = self._masks(start + 0.5 * h, ends, curve_starts)
         return start, h, present, curved, cum[-1].astype(jnp.int32), L
 
     def _rhs(self, y, F, present, curved):
@@ -645,14 +654,11 @@ class _CosseratModel:
         the batch's first pass converged for all 1000 instead of 887.
         """
         n = self.n_tubes
-        ends, curve_starts = beta + self._lengths, beta + self._ls
-        L = jnp.max(ends)
         # the intervals between transition points, where presence and curvature are constant
-        pts = jnp.clip(jnp.concatenate([ends, curve_starts]), 0.0, L)
-        b = jnp.sort(jnp.concatenate([jnp.zeros(1), pts]))
-        seg, mid = jnp.diff(b), 0.5 * (b[1:] + b[:-1])
-        present = mid[:, None] < ends[None, :]
-        curved = (present & (mid[:, None] > curve_starts[None, :])).astype(beta.dtype)
+        ends, curve_starts, L, b = self._transitions(beta)
+        seg = jnp.diff(b)
+        present, curved = self._masks(0.5 * (b[1:] + b[:-1]), ends, curve_starts)
+        curved = curved.astype(beta.dtype)
         K = jnp.sum(jnp.where(present, self._k, 0.0), axis=1)
         w = jnp.where(K > 0, seg / jnp.where(K > 0, K, 1.0), 0.0)
         kk = self._k * self._kappa
@@ -668,6 +674,11 @@ class _CosseratModel:
 
         phi = jax.lax.fori_loop(0, _GUESS_ITERATIONS, step, alpha)
         return jnp.concatenate([(phi - alpha) / lever, jnp.zeros(2, beta.dtype)])
+
+    def _start(self, beta, alpha, x0, has_guess):
+        """A cold solve's starting point: the caller's guess, else :meth:`_torsion_guess` (a
+        cond, so a single solve from a given guess skips it; under vmap it is a select)."""
+        return jax.lax.cond(has_guess, lambda: x0, lambda: self._torsion_guess(beta, alpha))
 
     def _initial_state(self, x, beta, alpha):
         n = self.n_tubes
@@ -881,7 +892,7 @@ class _CosseratModel:
         if warm:
             x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
         else:
-            x0 = jnp.where(has_guess, x0, self._torsion_guess(beta, alpha))
+            x0 = self._start(beta, alpha, x0, has_guess)
             xc, itc, _ = self._coarse_root(beta, alpha, F, M, x0, restarts=True)
             # Newton on the full grid: its Jacobian (not the coarse one) is what the next warm
             # start's Broyden iterations should begin from, and it is the last resort when the
@@ -901,7 +912,7 @@ class _CosseratModel:
 
     def _batch_one(self, beta, alpha, F, M, x0, has_guess, robust: bool):
         """One member of a vmapped batch: the tip position and the solver's verdict."""
-        x0 = jnp.where(has_guess, x0, self._torsion_guess(beta, alpha))
+        x0 = self._start(beta, alpha, x0, has_guess)
         # not robust: small budgets (converging solves need 3-6 iterations; a configuration that
         # needs more, or long line searches, is cheaper to re-solve in a small robust chunk than
         # to hold up the whole vmapped chunk)

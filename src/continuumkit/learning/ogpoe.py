@@ -38,6 +38,7 @@ from continuumkit.learning.sparse_gp import (
     _check_xy,
     _predict_many,
     _predict_pairs,
+    check_forgetting,
     fit_sgpr,
     initial_inducing_inputs,
     mix_inducing_inputs,
@@ -150,9 +151,7 @@ class OGPoE:
         r = as_float_array(self.inducing_refresh, "inducing_refresh")
         if r.ndim > 1 or r.size == 0 or np.any(r < 0) or np.any(r > 1):
             raise ValueError(f"inducing_refresh must be fraction(s) in [0, 1], got {r}")
-        gamma = as_scalar(self.forgetting, "forgetting", positive=True)
-        if gamma > 1.0:
-            raise ValueError(f"forgetting must be in (0, 1], got {gamma}")
+        check_forgetting(self.forgetting)
 
     @property
     def _lengthscale_max(self):

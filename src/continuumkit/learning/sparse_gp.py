@@ -399,6 +399,14 @@ def fit_sgpr(
     )
 
 
+def check_forgetting(value) -> float:
+    """The forgetting factor gamma of :func:`osgpr_update`, checked to lie in (0, 1]."""
+    gamma = as_scalar(value, "forgetting", positive=True)
+    if gamma > 1.0:
+        raise ValueError(f"forgetting must be in (0, 1], got {gamma}")
+    return gamma
+
+
 def _cap(lengthscale_max, D):
     if lengthscale_max is None:
         return None
@@ -437,9 +445,7 @@ def osgpr_update(
             updates an old batch weighs gamma^k, as in exponentially weighted recursive least
             squares. An addition to the source, for targets that change (a removed obstacle).
     """
-    gamma = as_scalar(forgetting, "forgetting", positive=True)
-    if gamma > 1.0:
-        raise ValueError(f"forgetting must be in (0, 1], got {gamma}")
+    gamma = check_forgetting(forgetting)
     X, Y = _check_xy(X, Y, state.input_dim)
     if Y.shape[1] != state.n_outputs:
         raise ValueError(f"y must have {state.n_outputs} output column(s), got {Y.shape[1]}")
@@ -623,8 +629,7 @@ class OSGPR(_SparseGPBase):
 
     def _check_params(self):
         super()._check_params()
-        if not 0.0 < as_scalar(self.forgetting, "forgetting") <= 1.0:
-            raise ValueError(f"forgetting must be in (0, 1], got {self.forgetting}")
+        check_forgetting(self.forgetting)
 
     def partial_fit(self, X, y):
         if not hasattr(self, "state_"):
