@@ -4,7 +4,7 @@ import pytest
 
 from continuumkit import experiments
 from continuumkit.cli import main
-from continuumkit.experiments import registry
+from continuumkit.experiments import catalog, registry
 
 
 def test_list(capsys):
@@ -41,6 +41,7 @@ def test_reproduce_in_process_reports_failures_and_keeps_going(tmp_path, monkeyp
     def boom(quick, seed, progress):
         raise RuntimeError("deliberate failure")
 
+    monkeypatch.setitem(catalog.CATALOG, "zz-boom", catalog.Entry("zz-boom", "none", "fails"))
     monkeypatch.setitem(
         registry._REGISTRY, "zz-boom", registry.Experiment("zz-boom", "fails", boom)
     )

@@ -1,28 +1,18 @@
 """continuumkit: modeling, estimation and control of continuum robots.
 
-Importing the package enables JAX float64 (``jax_enable_x64``) once, for the whole process: every
-model here is written and tested in double precision.
+Subpackages load on first use (``continuumkit.kinematics``, ``ck.learning``, ...), so
+``import continuumkit`` and the command line's ``--help`` stay fast. The first JAX-using import
+applies the process-wide settings of :mod:`continuumkit.runtime`: float64
+(``jax_enable_x64``) and the persistent compilation cache.
 """
 
-import jax
+from __future__ import annotations
 
-jax.config.update("jax_enable_x64", True)
-
-from continuumkit import (  # noqa: E402
-    control,
-    dynamics,
-    experiments,
-    geometry,
-    kinematics,
-    learning,
-    localization,
-    vision,
-)
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "__version__",
+_SUBPACKAGES = (
     "control",
     "dynamics",
     "experiments",
@@ -30,5 +20,21 @@ __all__ = [
     "kinematics",
     "learning",
     "localization",
+    "runtime",
+    "sim",
     "vision",
-]
+)
+
+__all__ = ["__version__", *_SUBPACKAGES]
+
+
+def __getattr__(name: str):
+    if name in _SUBPACKAGES:
+        module = importlib.import_module(f"continuumkit.{name}")
+        globals()[name] = module  # later lookups skip this hook
+        return module
+    raise AttributeError(f"module 'continuumkit' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_SUBPACKAGES))

@@ -37,6 +37,26 @@ console = Console(stderr=True)
 out_console = Console() if sys.stdout.isatty() else Console(width=160)
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from continuumkit import __version__
+
+        print(f"continuumkit {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main_options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="print the version and exit"
+        ),
+    ] = False,
+) -> None:
+    """Modeling, estimation and control of continuum robots: experiments and benchmarks."""
+
+
 def _progress_bar() -> Progress:
     return Progress(
         TextColumn("[bold]{task.description}"),

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+import continuumkit.runtime  # noqa: F401  (float64 before any JAX)
 from continuumkit._validation import as_float_array
 
 __all__ = [

@@ -23,9 +23,26 @@ def test_unknown_names_and_bad_seeds_are_rejected():
         ck.experiments.run(3)
 
 
-def test_registering_a_name_twice_fails():
+def test_registering_a_name_twice_or_outside_the_catalog_fails():
+    import continuumkit.experiments.cc_fixture  # noqa: F401  (registers cc-fixture)
+
     with pytest.raises(ValueError, match="twice"):
-        register("cc-fixture", "again")(lambda quick, seed, progress: None)
+        register("cc-fixture")(lambda quick, seed, progress: None)
+    with pytest.raises(ValueError, match="catalog"):
+        register("not-in-the-catalog")
+
+
+def test_every_catalog_entry_is_registered_by_its_module():
+    import importlib
+
+    from continuumkit.experiments import CATALOG, registry
+
+    for entry in CATALOG.values():
+        module = importlib.import_module(f"continuumkit.experiments.{entry.module}")
+        fn = registry._REGISTRY[entry.name].fn
+        assert fn.__module__ == module.__name__
+        assert registry._REGISTRY[entry.name].description == entry.description
+    assert set(registry._REGISTRY) == set(CATALOG)
 
 
 def test_quick_fixture_run_matches_the_spec_and_the_references():

@@ -11,6 +11,8 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
+import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
+
 __all__ = ["BenchResult", "cases", "median_time", "register", "run_all"]
 
 

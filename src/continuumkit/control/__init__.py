@@ -1,5 +1,6 @@
 """Closed-loop tip control: online Jacobian estimation and resolved-rate laws."""
 
+import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.control.jacobian import (
     BroydenJacobian,
     OnlineJacobian,

@@ -1,5 +1,6 @@
 """Cable-driven continuum robot dynamics: model, identification, friction, observer, control."""
 
+import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.dynamics.cable_driven import (
     CableDrivenModel,
     CableRobotParameters,

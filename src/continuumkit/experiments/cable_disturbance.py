@@ -119,9 +119,7 @@ def _bar_figure(errors, published_without, published_with):
     return fig
 
 
-@register(
-    "cable-disturbance", "cable-driven robot: payload rejection by observer-based integral control"
-)
+@register("cable-disturbance")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     params = CableRobotParameters()
     model = CableDrivenModel(params)
@@ -222,7 +220,6 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     }
     return Result(
         name="cable-disturbance",
-        description="final tip error under a tip payload, without and with compensation",
         metrics=metrics,
         published=published,
         sources=dict.fromkeys(published, _SOURCE),

@@ -84,9 +84,7 @@ def _figures(t, tracker_t, tracker, dyn_tip, ks_tip, err_dyn, err_ks):
     return {"step_response": fig, "step_error": fig2}
 
 
-@register(
-    "cable-step", "cable-driven robot: dynamic vs kineto-static tip prediction on open-loop steps"
-)
+@register("cable-step")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     params = CableRobotParameters()
     model = CableDrivenModel(params)
@@ -142,7 +140,6 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     figures = _figures(t, tt, meas, dyn.tip_position, ks_tip, err_dyn, err_ks)
     return Result(
         name="cable-step",
-        description="tip error and time lead of the dynamic and kineto-static models on 6 N steps",
         metrics=metrics,
         published=published,
         sources=dict.fromkeys(published, _SOURCE),

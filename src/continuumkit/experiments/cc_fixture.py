@@ -76,7 +76,7 @@ def _figure(seg: ConstantCurvatureSegment, curvatures: np.ndarray):
     return fig
 
 
-@register("cc-fixture", "constant-curvature tip pose and cable lengths vs independent references")
+@register("cc-fixture")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     rng = np.random.default_rng(seed)
     n_random = 200 if quick else 5000
@@ -132,7 +132,6 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     metrics["rod_tip_error_vs_closed_form_max"] = rod_error
     return Result(
         name="cc-fixture",
-        description="constant-curvature tip pose and cable lengths vs independent references",
         metrics=metrics,
         published=dict(_FIXTURE),
         sources={k: _FIXTURE_SOURCE for k in _FIXTURE},

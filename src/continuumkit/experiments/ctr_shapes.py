@@ -67,7 +67,7 @@ def _figure(robot, shapes):
     return fig
 
 
-@register("ctr-shapes", "concentric tube robot shapes, home tip, convergence over the workspace")
+@register("ctr-shapes")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     robot = ConcentricTubeRobot.reference()
     fine = ConcentricTubeRobot.reference(n_steps=2 * robot.n_steps)
@@ -122,7 +122,6 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     ]
     return Result(
         name="ctr-shapes",
-        description="concentric tube robot shapes, home tip, convergence over the workspace",
         metrics=metrics,
         published=published,
         sources={k: _HOME_SOURCE for k in published},

@@ -123,7 +123,7 @@ def _spiral_figures(targets, paths, sigmas, lengths, columns):
     return fig, fig2
 
 
-@register("growing-spiral", "growing robot follows a spiral with online Jacobian corrections")
+@register("growing-spiral")
 def spiral(quick: bool, seed: int, progress: Progress) -> Result:
     n = 120 if quick else 600
     world = GrowingWorld()  # free space: the published spiral is a simulation
@@ -157,7 +157,6 @@ def spiral(quick: bool, seed: int, progress: Progress) -> Result:
     fig, fig2 = _spiral_figures(targets, paths, *figure_data)
     return Result(
         name="growing-spiral",
-        description="growing robot follows a spiral with online Jacobian corrections",
         metrics=metrics,
         published={"total_error_mean_mm": 0.45},
         sources={"total_error_mean_mm": "dissertation ch. 2, spiral simulation (0.45 mm mean)"},
@@ -421,7 +420,7 @@ _FREE_TARGETS = np.array(
 )
 
 
-@register("growing-reach-free", "growing robot reaches five targets, magnet localizer feedback")
+@register("growing-reach-free")
 def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     n_runs = 2 if quick else 5
     q0 = np.array([_BIAS_PRESSURE] * 3 + [0.15])
@@ -443,7 +442,6 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     fig = _reach_figure("Reaching five targets in free space (magnet feedback)", scenarios, results)
     return Result(
         name="growing-reach-free",
-        description="growing robot reaches five targets, magnet localizer feedback",
         metrics=metrics,
         published={
             "total_error_mean_mm": 3.22,
@@ -482,7 +480,7 @@ def _branch_waypoints(branch, trunk_length=0.15, angle=0.61, stations=(0.09, 0.1
     return [split] + [split + d * s for s in stations], [False] + [True] * len(stations)
 
 
-@register("growing-reach-channel", "growing robot reaches targets in a branching channel")
+@register("growing-reach-channel")
 def reach_channel(quick: bool, seed: int, progress: Progress) -> Result:
     n_runs = 1 if quick else 5
     walls = branching_channel()
@@ -505,7 +503,6 @@ def reach_channel(quick: bool, seed: int, progress: Progress) -> Result:
     )
     return Result(
         name="growing-reach-channel",
-        description="growing robot reaches targets in a branching channel",
         metrics=metrics,
         published={
             "total_error_mean_mm": 4.56,

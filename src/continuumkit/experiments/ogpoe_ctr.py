@@ -367,7 +367,6 @@ def _run(name, obstacle, quick, seed, progress):
     progress(4, 4, "done")
     return Result(
         name=name,
-        description=title + ": analytic vs learned vs hybrid tip prediction",
         metrics=metrics,
         published=published,
         sources=sources,
@@ -412,11 +411,11 @@ def _run(name, obstacle, quick, seed, progress):
     )
 
 
-@register("ogpoe-ctr-free", "online learning of CTR tip positions in free space")
+@register("ogpoe-ctr-free")
 def run_free(quick: bool, seed: int, progress: Progress) -> Result:
     return _run("ogpoe-ctr-free", False, quick, seed, progress)
 
 
-@register("ogpoe-ctr-obstacle", "online learning of CTR tip positions with an obstacle")
+@register("ogpoe-ctr-obstacle")
 def run_obstacle(quick: bool, seed: int, progress: Progress) -> Result:
     return _run("ogpoe-ctr-obstacle", True, quick, seed, progress)

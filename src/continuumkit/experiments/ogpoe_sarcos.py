@@ -121,7 +121,7 @@ def _figure(lam_rows, m_rows):
     return fig
 
 
-@register("ogpoe-sarcos", "OGPoE on inverse dynamics (SARCOS or a simulated arm), lambda/M sweeps")
+@register("ogpoe-sarcos")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     X, y, Xt, yt, data_name, real = _load(quick, seed)
     rng = np.random.default_rng(seed)
@@ -209,7 +209,6 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     progress(steps, steps, "done")
     return Result(
         name="ogpoe-sarcos",
-        description="OGPoE on inverse dynamics (SARCOS or a simulated arm), lambda/M sweeps",
         metrics=metrics,
         published=published,
         sources=sources,

@@ -101,7 +101,7 @@ def _mean_sd(values):
     return f"{a.mean():.3f} +- {a.std():.3f}"
 
 
-@register("ogpoe-sinc", "OGPoE on the sinc toy: fused vs nearest / mixture / single expert RMSE")
+@register("ogpoe-sinc")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     seeds = [seed + i for i in range(2 if quick else 10)]
     conv_seeds = seeds[:1] if quick else seeds[:5]
@@ -193,7 +193,6 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
 
     return Result(
         name="ogpoe-sinc",
-        description="OGPoE on the sinc toy: fused vs nearest / mixture / single expert RMSE",
         metrics=metrics,
         published=_PUBLISHED,
         sources=dict.fromkeys(_PUBLISHED, _SOURCE),

@@ -8,11 +8,13 @@ setup. Nothing is tuned per seed, and published numbers enter only ``Result.publ
 from __future__ import annotations
 
 import fnmatch
+import importlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+from continuumkit.experiments.catalog import CATALOG
 from continuumkit.experiments.result import Result
 
 __all__ = ["Experiment", "Progress", "describe", "names", "register", "run", "select"]
@@ -38,26 +40,33 @@ class Experiment:
 _REGISTRY: dict[str, Experiment] = {}
 
 
-def register(name: str, description: str):
-    """Decorator that registers an experiment function under ``name``."""
+def register(name: str):
+    """Decorator that registers an experiment function under ``name``.
+
+    The name must be in :data:`~continuumkit.experiments.catalog.CATALOG`, which holds its
+    description and the module that registers it.
+    """
+    if name not in CATALOG:
+        raise ValueError(f"experiment {name!r} is not in the catalog (experiments/catalog.py)")
 
     def wrap(fn):
         if name in _REGISTRY:
             raise ValueError(f"experiment {name!r} is registered twice")
-        _REGISTRY[name] = Experiment(name, description, fn)
+        _REGISTRY[name] = Experiment(name, CATALOG[name].description, fn)
         return fn
 
     return wrap
 
 
 def names() -> list[str]:
-    """Registered experiment names, sorted."""
-    return sorted(_REGISTRY)
+    """Experiment names, sorted (from the catalog: imports no experiment)."""
+    return list(CATALOG)
 
 
 def describe(name: str) -> str:
-    """One-line description of an experiment."""
-    return _get(name).description
+    """One-line description of an experiment (from the catalog: imports no experiment)."""
+    _check_name(name)
+    return CATALOG[name].description
 
 
 def select(pattern: str | None = None) -> list[str]:
@@ -67,15 +76,21 @@ def select(pattern: str | None = None) -> list[str]:
     return [n for n in names() if fnmatch.fnmatchcase(n, pattern)]
 
 
-def _get(name: str) -> Experiment:
+def _check_name(name) -> None:
     if not isinstance(name, str):
         raise TypeError(f"name must be a string, got {type(name).__name__}")
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise ValueError(
-            f"unknown experiment {name!r}; known: {', '.join(names()) or 'none'}"
-        ) from None
+    if name not in CATALOG:
+        raise ValueError(f"unknown experiment {name!r}; known: {', '.join(names())}")
+
+
+def _get(name: str) -> Experiment:
+    """The registered experiment, importing its module on first use."""
+    _check_name(name)
+    if name not in _REGISTRY:
+        importlib.import_module(f"continuumkit.experiments.{CATALOG[name].module}")
+    if name not in _REGISTRY:
+        raise RuntimeError(f"module {CATALOG[name].module!r} did not register experiment {name!r}")
+    return _REGISTRY[name]
 
 
 def run(name: str, quick: bool = False, seed: int = 0, progress: Progress | None = None) -> Result:
@@ -88,5 +103,6 @@ def run(name: str, quick: bool = False, seed: int = 0, progress: Progress | None
     if not isinstance(result, Result):
         raise TypeError(f"experiment {name!r} returned {type(result).__name__}, not Result")
     result.wall_time_s = time.perf_counter() - t0
+    result.description = exp.description
     result.seed, result.quick = seed, bool(quick)
     return result

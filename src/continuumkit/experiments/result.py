@@ -40,7 +40,8 @@ class Result:
 
     Attributes:
         name: registered experiment name, e.g. ``"cc-fixture"``.
-        description: one line saying what is measured.
+        description: one line saying what is measured; :func:`~continuumkit.experiments.run`
+            fills it from the catalog.
         metrics: measured values; keys say the quantity and unit (``"tip_error_max_m"``).
         published: reference values with the same keys as the metrics they compare with.
         sources: where each published value comes from (``"Table 3.1"``, ``"spec fixture"``).
@@ -56,8 +57,8 @@ class Result:
     """
 
     name: str
-    description: str
     metrics: dict[str, float]
+    description: str = ""
     published: dict[str, float] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
     higher_is_better: frozenset[str] = frozenset()

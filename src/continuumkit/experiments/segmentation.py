@@ -95,10 +95,7 @@ def _figures(examples, energy_example):
     return {"overlays": fig, "energy": fig2}
 
 
-@register(
-    "segmentation-ctr",
-    "segment a concentric tube robot from its kinematic prior (Table 5.2, synthetic images)",
-)
+@register("segmentation-ctr")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     n_images = 2 if quick else 20
     background = ColorRangeBackground()
@@ -197,9 +194,6 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     mismatch = ds.mismatch
     return Result(
         name="segmentation-ctr",
-        description=(
-            "segment a concentric tube robot from its kinematic prior (Table 5.2, synthetic images)"
-        ),
         metrics=metrics,
         published=published,
         sources=sources,

@@ -1,5 +1,6 @@
 """Models of shape: deterministic maps from actuation to backbone shape (no time, no noise)."""
 
+import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.kinematics.concentric_tube import ConcentricTubeRobot, CTRShape, Tube
 from continuumkit.kinematics.constant_curvature import (
     ConstantCurvatureSegment,

@@ -2,6 +2,7 @@
 (chapter 3).
 """
 
+import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.learning.aggregation import AGGREGATIONS, aggregate
 from continuumkit.learning.dpmeans import DPMeans, suggest_lambda
 from continuumkit.learning.kernels import SquaredExponential

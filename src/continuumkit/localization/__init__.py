@@ -1,5 +1,6 @@
 """Where is the tip? Permanent-magnet localization."""
 
+import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.localization.magnet import (
     MU0,
     MagnetLocalizer,

@@ -7,6 +7,7 @@ itself (:func:`segment_robot`, :func:`segment_sequence`) and its scores (:func:`
 :func:`dice`, :func:`centerline_distance`).
 """
 
+import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.vision.background import (
     ColorRangeBackground,
     GaussianMixtureBackground,
