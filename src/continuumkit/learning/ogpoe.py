@@ -45,9 +45,13 @@ from continuumkit.learning.sparse_gp import (
     osgpr_update,
 )
 
-__all__ = ["FORMAT_VERSION", "OGPoE"]
+__all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
 
 FORMAT_VERSION = 1
+#: queries per compiled prediction call over all experts: a larger batch runs in chunks of this
+#: size and a smaller one is padded to a power of two (>= 8), as is the number of experts, so
+#: predictions of any batch size reuse a few compiled programs (one per power of two)
+PREDICT_CHUNK = 256
 _STANDARDIZE = (True, False, "inputs", "outputs")
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
@@ -318,11 +322,15 @@ class OGPoE:
     # ------------------------------------------------------------ prediction
 
     def _stacked(self):
+        """The experts' arrays stacked on a leading axis padded to a power of two (copies of
+        expert 0), so a growing number of experts reuses one compiled program per doubling."""
         if getattr(self, "_stack", None) is None:
-            self._stack = tuple(
+            stack = [
                 np.stack([getattr(e, f) for e in self.experts_])
                 for f in ("inducing_inputs", "lengthscale", "variance", "q_mu", "q_cov", "kzz")
-            )
+            ]
+            pad = _bucket(len(self.experts_)) - len(self.experts_)
+            self._stack = tuple(np.concatenate([a, np.repeat(a[:1], pad, axis=0)]) for a in stack)
         return self._stack
 
     def predict_experts(self, X):
@@ -339,8 +347,21 @@ class OGPoE:
             raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
         X = as_float_array(X, "X", trailing=(self.n_features_in_,), ndim=2)
         Xs = (X - self.x_mean_) / self.x_scale_
-        means, var = _predict_many(*self._stacked(), Xs)
-        return X, np.asarray(means), np.asarray(var)
+        stack, K, n = self._stacked(), len(self.experts_), X.shape[0]
+        if n == 0:
+            return X, np.zeros((K, 0, stack[3].shape[-1])), np.zeros((K, 0))
+        # static shapes: queries in chunks of PREDICT_CHUNK, a smaller batch padded to a power
+        # of two with copies of its first row (rows do not interact), so no batch size compiles
+        size = min(PREDICT_CHUNK, _bucket(n))
+        means, var = [], []
+        for start in range(0, n, size):
+            chunk = Xs[start : start + size]
+            rows = chunk.shape[0]
+            chunk = np.concatenate([chunk, np.repeat(chunk[:1], size - rows, axis=0)])
+            m, v = _predict_many(*stack, chunk)
+            means.append(np.asarray(m)[:K, :rows])
+            var.append(np.asarray(v)[:K, :rows])
+        return X, np.concatenate(means, axis=1), np.concatenate(var, axis=1)
 
     def _nearest_scaled(self, X, k, prior_var, chunk=4096):
         """Predictions of each input's k nearest experts: (k, n, p), (k, n), distances, priors."""

@@ -1,0 +1,115 @@
+"""No recompilation in steady state: after a warm-up, the real-time entry points build no new
+XLA program for any input size up to their documented limits (counted with JAX's own compile
+events through :class:`continuumkit.runtime.CompileCounter`)."""
+
+import numpy as np
+
+import continuumkit as ck
+from continuumkit.learning.ogpoe import PREDICT_CHUNK
+from continuumkit.localization import (
+    MagnetLocalizer,
+    ring_magnet_moment,
+    sensor_array,
+    simulate_readings,
+)
+from continuumkit.runtime import CompileCounter
+
+
+def _programs(fn, inputs) -> int:
+    with CompileCounter() as counter:
+        for x in inputs:
+            fn(x)
+    return counter.programs
+
+
+def test_online_jacobian_command_and_update():
+    rng = np.random.default_rng(0)
+    est = ck.control.OnlineJacobian(rng.normal(size=(3, 4)), orientation="tangent")
+    z = np.array([0.0, 0.0, 1.0])
+
+    def step(k):
+        est.command(1e-3 * rng.normal(size=3), step_limit=500.0)
+        t = z + 0.01 * k * np.array([0.0, 1.0, 0.0])
+        est.update(1e-3 * rng.normal(size=4), 1e-3 * rng.normal(size=3), z, t / np.linalg.norm(t))
+
+    _programs(step, range(2))
+    assert _programs(step, range(2, 8)) == 0
+
+
+def test_cable_observer_and_controller_steps():
+    model = ck.dynamics.CableDrivenModel()
+    obs = ck.dynamics.HighGainObserver(model, gain=80.0)
+    obs.reset(np.full(3, 0.295), np.zeros(3))
+    ctrl = ck.dynamics.ReferenceIntegralController(model, integral_gain=50.0, windup_limit=0.1)
+    ctrl.reset()
+
+    def step(k):
+        q = np.full(3, 0.295) + 1e-4 * k
+        x_hat = obs.update(q, np.zeros(3), [2.0, 0.5, 0.5], 1 / 150)
+        ctrl.update([0.1, 0.0], q, np.zeros(3), x_hat=[x_hat[0], x_hat[1]])
+
+    _programs(step, range(2))
+    assert _programs(step, range(2, 8)) == 0
+
+
+def test_ctr_solves_and_batches_of_any_size():
+    robot = ck.kinematics.ConcentricTubeRobot.reference()
+    b, a = robot.sample_joints(12, rng=1)
+    shape = robot.solve(b[0], a[0])
+    robot.solve(b[1], a[1], initial_guess=shape)
+    robot.tip_positions(b[:3], a[:3])
+    cold = _programs(lambda i: robot.solve(b[i], a[i]), range(2, 6))
+    warm = _programs(lambda i: robot.solve(b[i], a[i], initial_guess=shape), range(6, 12))
+    batch = _programs(lambda n: robot.tip_positions(*robot.sample_joints(n, rng=n)), [1, 5, 17])
+    assert (cold, warm, batch) == (0, 0, 0)
+
+
+def test_magnet_localizer_solve():
+    sensors, moment = sensor_array(), ring_magnet_moment()
+    loc = MagnetLocalizer(sensors, moment)
+
+    def solve(i):
+        p = np.array([0.01 * i, 0.02, 0.1])
+        loc.solve(simulate_readings(p, [0.0, 0.0, 1.0], moment, sensors, noise=0.0))
+
+    _programs(solve, range(2))
+    assert _programs(solve, range(2, 6)) == 0
+
+
+def _stream(n, d, seed):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-2, 2, size=(n, d))
+    return X, np.sin(X).sum(axis=1) + 0.05 * rng.normal(size=n)
+
+
+def test_ogpoe_partial_fit_any_batch_size_up_to_the_largest_bucket():
+    # training batches are padded to powers of two: warm each bucket once (8, 16, 32)
+    X, y = _stream(400, 3, 0)
+    model = ck.learning.OGPoE(num_inducing=10, cluster_size=100.0, max_iter=20, seed=0)
+    pos = 0
+
+    def batch(n):
+        nonlocal pos
+        model.partial_fit(X[pos : pos + n], y[pos : pos + n])
+        pos += n
+
+    _programs(batch, [32, 32, 16, 8])
+    assert _programs(batch, [3, 29, 1, 11, 20, 32, 7]) == 0
+    assert model.n_experts == 1
+
+
+def test_ogpoe_predict_any_batch_size_and_a_growing_number_of_experts():
+    X, y = _stream(600, 2, 1)
+    model = ck.learning.OGPoE(num_inducing=8, cluster_size=1.0, max_iter=10, seed=0)
+    sizes = [1, 3, 8, 9, 31, 100, PREDICT_CHUNK + 5]
+    compiled_at, buckets_seen = [], set()
+    for start in range(0, 600, 40):
+        model.partial_fit(X[start : start + 40], y[start : start + 40])
+        bucket = max(8, 1 << (model.n_experts - 1).bit_length())
+        programs = _programs(lambda n: model.predict(X[:n]), sizes)
+        if programs:
+            compiled_at.append(bucket)
+        assert programs == 0 or bucket not in buckets_seen  # compiles once per power of two
+        buckets_seen.add(bucket)
+    assert model.n_experts > 8  # the stream crossed at least one power of two
+    assert len(compiled_at) == len(buckets_seen)
