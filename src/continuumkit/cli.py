@@ -257,6 +257,48 @@ def bench(
         json_path.write_text(json.dumps([r.to_dict() for r in results], indent=2))
 
 
+@app.command("warmup")
+def warmup(
+    only: Annotated[
+        str | None, typer.Option(help="shell pattern of task names ('lib:*', 'exp:ogpoe-*')")
+    ] = None,
+    list_tasks: Annotated[bool, typer.Option("--list", help="list the tasks and exit")] = False,
+) -> None:
+    """Compile the library's and the experiments' programs into the persistent cache."""
+    from continuumkit import warmup as warmup_mod
+
+    names = warmup_mod.select(only)
+    if not names:
+        raise typer.BadParameter(f"no warm-up task matches {only!r}", param_hint="--only")
+    if list_tasks:
+        for n in names:
+            out_console.print(n)
+        return
+    from continuumkit.runtime import CompileCounter, cache_dir
+
+    folder = cache_dir()
+    console.print(
+        f"compilation cache: {folder}" if folder else "compilation cache is off: nothing persists"
+    )
+    failed = []
+    with _progress_bar() as bar, CompileCounter() as counter:
+        task = bar.add_task("warmup", total=len(names), message="")
+        for n in names:
+            bar.update(task, message=n)
+            try:
+                warmup_mod.run(n)
+            except Exception as exc:  # report and go on: one broken task must not stop the rest
+                failed.append(f"{n}: {type(exc).__name__}: {exc}")
+            bar.update(task, advance=1)
+    console.print(
+        f"{counter.programs} programs: {counter.backend_compiles} compiled, "
+        f"{counter.cache_hits} loaded from the cache"
+    )
+    if failed:
+        console.print("[red]failed:[/red] " + "; ".join(failed))
+        raise typer.Exit(1)
+
+
 data_app = typer.Typer(no_args_is_help=True, help="Fetch or register data sets.")
 app.add_typer(data_app, name="data")
 

@@ -102,4 +102,5 @@ def _load() -> None:
         localization,
         ogpoe,
         segmentation,
+        startup,
     )
