@@ -67,3 +67,19 @@ def test_bench_quick(tmp_path, capsys):
     assert main(["bench", "--quick", "--only", "cc-*", "--cores", "0", "--json", str(out)]) == 0
     rows = json.loads(out.read_text())
     assert rows and all(r["value"] > 0 for r in rows)
+
+
+def test_warmup_lists_runs_and_rejects_unknown_patterns(capsys):
+    assert main(["warmup", "--list"]) == 0
+    listed = capsys.readouterr().out.split()
+    assert "lib:ctr" in listed and "exp:cc-fixture" in listed
+    assert main(["warmup", "--only", "zzz*"]) == 2
+    assert main(["warmup", "--only", "lib:online-jacobian"]) == 0
+    assert "programs" in capsys.readouterr().err
+
+
+def test_version(capsys):
+    import continuumkit
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"continuumkit {continuumkit.__version__}"
