@@ -17,7 +17,7 @@ def reference_solve(tubes, beta, alpha, F, M, x0=None):
     """Shooting with DOP853 on each interval between transition points and MINPACK's hybrd.
 
     State: p (3), R (9, row-major), psi (n), uz (n), m (3), and the elastic energy stored in
-    [0, s] (1). Written from the equations of specs/mechanics.md section 4, separately from the
+    [0, s] (1). Written from the model's equations (Rucker et al. 2010), separately from the
     JAX implementation. Unknowns x = [u_z(0) (n), m_xy(0) [N m] (2)], from ``x0`` (zero by
     default).
 

@@ -1,6 +1,6 @@
 """Concentric tube robot solves: warm-started, cold and batched, against the SciPy reference.
 
-Targets (``specs/mechanics.md`` section 4): warm-started solve <= 1 ms median, cold <= 20 ms,
+Targets: warm-started solve <= 1 ms median, cold <= 20 ms,
 batched ``tip_positions`` >= 2000 configurations/s. The baseline is the independent SciPy
 reference of the test suite (``tests/_references/ctr.py``), measured in the same run when the
 benchmarks run from a checkout.

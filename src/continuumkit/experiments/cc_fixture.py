@@ -8,8 +8,8 @@ Checks the three layers every later model stands on:
   the length of the cable's path measured as a fine polyline around the integrated rod;
 * the rod integrator (Eq. 5.1) with a constant curvature against the closed form.
 
-The reference values are the fixture of ``specs/mechanics.md`` section 2 (kx = 3, ky = 4 1/m,
-h = 0.2 m, rho = 0.01 m), not a dissertation table.
+The reference values are the project's closed-form fixture (kx = 3, ky = 4 1/m, h = 0.2 m,
+rho = 0.01 m), not a dissertation table.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
 from continuumkit.kinematics import ConstantCurvatureSegment, integrate_centerline
 
-_FIXTURE_SOURCE = "specs/mechanics.md section 2 fixture"
+_FIXTURE_SOURCE = "closed-form fixture (kx = 3, ky = 4 1/m, h = 0.2 m, rho = 0.01 m)"
 _FIXTURE = {
     "tip_x_m": 0.07355163,
     "tip_y_m": -0.05516372,
@@ -159,7 +159,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             ]
         },
         notes=(
-            "Reference values are the fixture of specs/mechanics.md (not a dissertation table). "
+            "Reference values are the closed-form fixture (not a dissertation table). "
             "The cable reference is the length of the cable's path around the integrated rod, "
             "measured as a polyline and Richardson-extrapolated; its residual error is "
             "discretisation, not model error."

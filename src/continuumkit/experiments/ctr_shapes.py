@@ -1,8 +1,8 @@
-"""Concentric tube robot shapes: the reference robot of ``specs/mechanics.md`` section 4.
+"""Concentric tube robot shapes: the project's three-tube reference robot.
 
 Solves the Cosserat-rod model at a handful of configurations (home, rotated tubes, retracted
 tubes, a tip load) and draws each tube's centerline in 3-D; checks the home tip against the
-spec's value and measures, over random configurations inside the joint limits, how often the
+fixture's value and measures, over random configurations inside the joint limits, how often the
 solver converges, how many Newton iterations it needs, and how much the tip moves when the step
 count doubles (discretisation error).
 """
@@ -16,7 +16,7 @@ from continuumkit.experiments.result import Result
 from continuumkit.kinematics import ConcentricTubeRobot
 
 _HOME_BETA = np.array([-0.12, -0.10, -0.08])
-_HOME_SOURCE = "specs/mechanics.md section 4 (reference robot home tip)"
+_HOME_SOURCE = "reference robot home tip (CTR fixture)"
 
 # (label, beta, alpha, tip force [N])
 _CONFIGS = [
@@ -132,7 +132,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         figures={"centerlines": _figure(robot, shapes)},
         tables={"configurations": rows},
         notes=(
-            f"Reference robot of the spec, default grid of {robot.n_steps} RK4 steps aligned to "
+            f"Reference robot, default grid of {robot.n_steps} RK4 steps aligned to "
             f"the transition points. {n_random} random configurations inside the joint limits "
             f"(seed {seed}); the step-count check compares {n_check} of them with a "
             f"{fine.n_steps}-step grid. Newton iterations (restarts included) are the mean "

@@ -8,7 +8,7 @@ against the whole-robot ground truth (raw) and with the occluded pixels left out
 The sequence is segmented a second time warm-started from the previous frame's du
 (:func:`~continuumkit.vision.segment_sequence`) for the timing and its IoU.
 
-Dataset order as published (assumed from the spec): 1 orthogonal, 2 endoscopic, 3 orthogonal
+Dataset order as published (an assumption): 1 orthogonal, 2 endoscopic, 3 orthogonal
 with an occluding instrument, 4 endoscopic with the instrument.
 """
 

@@ -1,7 +1,7 @@
 """Concentric tube robots: the Cosserat-rod model with torsion and a tip wrench.
 
-The model of Rucker, Jones & Webster (IEEE T-RO 2010) and Dupont et al. (IEEE T-RO 2010), as
-stated in ``specs/mechanics.md`` section 4. Tube i (1 = innermost) has bending stiffness
+The model of Rucker, Jones & Webster (IEEE T-RO 2010) and Dupont et al. (IEEE T-RO 2010), in
+the form below. Tube i (1 = innermost) has bending stiffness
 k_i = E_i I_i and torsional stiffness c_i = G_i J_i with I = pi (OD^4 - ID^4) / 64 and J = 2 I; it
 is straight for ``straight_length`` and then has the constant precurvature u*_i = [kappa_i, 0, 0]
 (about its body x axis, so a positive kappa bends toward -y) for ``curved_length``.
@@ -257,7 +257,7 @@ class ConcentricTubeRobot:
 
     @classmethod
     def reference(cls, **kwargs) -> ConcentricTubeRobot:
-        """The three-tube reference robot of ``specs/mechanics.md`` (E = 65 GPa, nu = 0.32)."""
+        """The project's three-tube reference robot (E = 65 GPa, nu = 0.32)."""
         mm = 1e-3
         spec = [  # OD, ID [mm]; straight, curved [mm]; radius of curvature [m]
             (0.92, 0.80, 190.0, 60.0, 0.040),

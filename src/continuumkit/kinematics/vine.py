@@ -4,7 +4,7 @@ The body of deployed length h (paid out by a spool) carries three fabric pneumat
 muscles along its whole length at angles theta_i = 0, 120, 240 deg and distance d from the body
 axis. Pressure p_i gives the free contraction strain e_i = c p_i (linear pressure-contraction
 law). The body is inextensible, so the curvature that best matches the three strains is
-(``specs/mechanics.md`` section 5)
+
 
     kappa d (cos phi, sin phi) = (2/3) sum_i e_i (cos theta_i, sin theta_i),
 
@@ -41,9 +41,9 @@ class VineRobot:
         max_length: longest deployable body [m] (published robot: 0.445 m).
         body_diameter: [m] (published: 20 mm).
         muscle_offset: distance d of the muscles from the body axis [m] (10 mm).
-        max_pressure: highest muscle pressure [Pa]. Assumed 20 kPa (not given in the spec).
+        max_pressure: highest muscle pressure [Pa]. Assumed 20 kPa (no value in the source).
         strain_per_pascal: c of e = c p [1/Pa]. Assumed 1.25e-5 (25 % free contraction at
-            20 kPa, typical of fabric PAMs; not given in the spec).
+            20 kPa, typical of fabric PAMs; no value in the source).
 
     Example:
         >>> import numpy as np, continuumkit as ck
