@@ -217,7 +217,7 @@ def test_reverse_mode_gradients_are_finite_at_zero_angle():
     import jax.numpy as jnp
 
     def tip_sum(k):
-        return g._se3_exp(jnp.array([0.0, 0.0, 0.1, k[0], k[1], 0.0]))[:3, 3].sum()
+        return g.kernels.se3_exp(jnp.array([0.0, 0.0, 0.1, k[0], k[1], 0.0]))[:3, 3].sum()
 
     grad = np.asarray(jax.grad(tip_sum)(jnp.zeros(2)))
     assert np.all(np.isfinite(grad))
@@ -226,7 +226,9 @@ def test_reverse_mode_gradients_are_finite_at_zero_angle():
     assert np.all(
         np.isfinite(
             np.asarray(
-                jax.grad(lambda w: g._so3_log(g._so3_exp(w)).sum())(jnp.array([1e-3, 0.0, 0.0]))
+                jax.grad(lambda w: g.kernels.so3_log(g.kernels.so3_exp(w)).sum())(
+                    jnp.array([1e-3, 0.0, 0.0])
+                )
             )
         )
     )

@@ -12,6 +12,7 @@ from continuumkit.localization import (
     sensor_array,
     simulate_readings,
 )
+from continuumkit.padding import bucket_size
 from continuumkit.runtime import CompileCounter
 
 
@@ -105,7 +106,7 @@ def test_ogpoe_predict_any_batch_size_and_a_growing_number_of_experts():
     compiled_at, buckets_seen = [], set()
     for start in range(0, 600, 40):
         model.partial_fit(X[start : start + 40], y[start : start + 40])
-        bucket = max(8, 1 << (model.n_experts - 1).bit_length())
+        bucket = bucket_size(model.n_experts)
         programs = _programs(lambda n: model.predict(X[:n]), sizes)
         if programs:
             compiled_at.append(bucket)

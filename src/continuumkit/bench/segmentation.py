@@ -22,7 +22,7 @@ def _energy_eval_time(frame, camera, background, band, repeats):
     basis = jnp.asarray(prior.basis(4))
     gram = jnp.asarray(prior.gram(4) * prior.length)
     radius = jnp.asarray(prior.radius)
-    arrays = prior._arrays()
+    arrays = prior.jax_arrays()
     C = jnp.zeros((4, 2))
     _, centres, radii, _ = (
         np.asarray(a) for a in seg._project_prior(arrays, basis, C, radius, level.cam)

@@ -30,9 +30,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
-from continuumkit.dynamics._integrate import ros2_hold
 from continuumkit.dynamics.friction import ViscousFriction
-from continuumkit.kinematics.constant_curvature import _tip_pose
+from continuumkit.dynamics.integrate import ros2_hold
+from continuumkit.kinematics.constant_curvature import arc_tip_pose
 
 #: version of the ``.npz`` written by :meth:`CableRobotParameters.save`
 FORMAT_VERSION = 1
@@ -41,6 +41,9 @@ __all__ = [
     "CableDrivenModel",
     "CableRobotParameters",
     "SimulationResult",
+    "cable_jacobian_matrix",
+    "simulate_states",
+    "state_derivative",
     "tip_angles_from_position",
 ]
 
@@ -177,20 +180,21 @@ class SimulationResult:
     tip_position: np.ndarray
 
 
-def _cable_jacobian(p, n):
+def cable_jacobian_matrix(p, n):
+    """dl/dx = rho [sin theta_i, -cos theta_i] (n, 2) for parameter arrays p (traceable)."""
     a = 2.0 * jnp.pi * jnp.arange(n) / n
     return p["rho"] * jnp.stack([jnp.sin(a), -jnp.cos(a)], axis=-1)
 
 
 def _tip_position(x, h):
-    return _tip_pose(x / h, h)[:3, 3]
+    return arc_tip_pose(x / h, h)[:3, 3]
 
 
-def _derivative(p, n, friction, state, pull, tip_force):
+def state_derivative(p, n, friction, state, pull, tip_force):
     """Right-hand side of Eq. (4.13) for state [x, x', q, q'] (2 + 2 + n + n)."""
     x, xd = state[:2], state[2:4]
     q, qd = state[4 : 4 + n], state[4 + n :]
-    J = _cable_jacobian(p, n)
+    J = cable_jacobian_matrix(p, n)
     l = p["h"] + J @ x
     stretch_force = p["Ks"] * (q - l)  # = -tension
     tau = J.T @ stretch_force - p["D"] * xd - p["Kb"] * (x - p["x_eq"])
@@ -352,12 +356,12 @@ class CableDrivenModel:
 
     def _f(self, state, pull, tip_force, p=None):
         p = self.params.arrays() if p is None else p
-        return _derivative(p, self.n_cables, self.friction, state, pull, tip_force)
+        return state_derivative(p, self.n_cables, self.friction, state, pull, tip_force)
 
     @cached_property
     def _tip_pose_jit(self):
         h = self.params.length
-        return jax.jit(jax.vmap(lambda x: _tip_pose(x / h, h)))
+        return jax.jit(jax.vmap(lambda x: arc_tip_pose(x / h, h)))
 
     @cached_property
     def _derivative_jit(self):

@@ -23,9 +23,9 @@ import scipy.optimize
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics.cable_driven import (
     CableRobotParameters,
-    _cable_jacobian,
-    _derivative,
+    cable_jacobian_matrix,
     simulate_states,
+    state_derivative,
 )
 
 __all__ = ["FITTABLE", "IdentificationResult", "identify"]
@@ -119,13 +119,13 @@ def identify(
 
     def cost(theta):
         p = unpack(theta)
-        J = _cable_jacobian(p, n)
+        J = cable_jacobian_matrix(p, n)
         x0 = p["x_eq"] - (J.T @ pulls_j[0]) / p["Kb"]
         q0 = p["h"] + J @ x0 - pulls_j[0] / p["Ks"]
         s0 = jnp.concatenate([x0, jnp.zeros(2), q0, jnp.zeros(n)])
 
         def f(y, u, F):
-            return _derivative(p, n, lambda q, qd, uu: p["b"] * qd, y, u, None)
+            return state_derivative(p, n, lambda q, qd, uu: p["b"] * qd, y, u, None)
 
         S = simulate_states(f, s0, pulls_j, None, dt, substeps)
         ex = jnp.mean((S[:, :2] - xm) ** 2) / var_x

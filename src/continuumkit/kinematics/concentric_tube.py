@@ -684,7 +684,7 @@ class _CosseratModel:
         n = self.n_tubes
         uz0 = x[:n]
         psi0 = alpha - beta * uz0
-        R0 = geometry._rot_z(psi0[0])
+        R0 = geometry.kernels.rot_z(psi0[0])
         m0 = jnp.concatenate([x[n:] * jnp.sum(self._k), jnp.sum(self._c * uz0)[None]])
         return jnp.concatenate([jnp.zeros(3), R0.ravel(), psi0, uz0, m0])
 

@@ -28,7 +28,12 @@ import numpy as np
 from continuumkit import geometry
 from continuumkit._validation import as_float_array, as_int, as_scalar
 
-__all__ = ["ConstantCurvatureSegment", "PiecewiseConstantCurvatureRobot", "arc_from_cable_lengths"]
+__all__ = [
+    "ConstantCurvatureSegment",
+    "PiecewiseConstantCurvatureRobot",
+    "arc_from_cable_lengths",
+    "arc_tip_pose",
+]
 
 
 def _twist(curvature_xy: jax.Array, length) -> jax.Array:
@@ -38,9 +43,11 @@ def _twist(curvature_xy: jax.Array, length) -> jax.Array:
     return jnp.asarray(length)[..., None] * jnp.stack([z, z, jnp.ones_like(kx), kx, ky, z], axis=-1)
 
 
-def _tip_pose(curvature_xy: jax.Array, length) -> jax.Array:
-    """Closed-form tip pose exp(xi^ h) (series near kappa = 0)."""
-    return geometry._se3_exp(_twist(curvature_xy, length))
+def arc_tip_pose(curvature_xy: jax.Array, length) -> jax.Array:
+    """Closed-form tip pose exp(xi^ h) of arcs with curvature (kx, ky) and length h (series near
+    kappa = 0): a traceable JAX kernel (``jax.Array`` in and out, batched, no validation) for
+    models built on constant-curvature arcs."""
+    return geometry.kernels.se3_exp(_twist(curvature_xy, length))
 
 
 def _cable_matrix(n_cables: int, cable_radius: float) -> np.ndarray:
@@ -139,16 +146,16 @@ class ConstantCurvatureSegment:
 
     @cached_property
     def _tip_pose_jit(self):
-        return jax.jit(lambda k: _tip_pose(k, self.length))
+        return jax.jit(lambda k: arc_tip_pose(k, self.length))
 
     @cached_property
     def _position_jacobian_jit(self):
-        jac = jax.jacfwd(lambda k: _tip_pose(k, self.length)[:3, 3])
+        jac = jax.jacfwd(lambda k: arc_tip_pose(k, self.length)[:3, 3])
         return jax.jit(jax.vmap(jac))
 
     @cached_property
     def _se3_exp_jit(self):
-        return jax.jit(geometry._se3_exp)
+        return jax.jit(geometry.kernels.se3_exp)
 
 
 def arc_from_cable_lengths(cable_lengths, cable_radius) -> tuple[np.ndarray, np.ndarray]:
@@ -208,7 +215,7 @@ class PiecewiseConstantCurvatureRobot:
         return float(sum(s.length for s in self.segments))
 
     def _segment_poses(self, curvatures: jax.Array) -> jax.Array:
-        local = _tip_pose(curvatures, self._lengths)  # (..., S, 4, 4)
+        local = arc_tip_pose(curvatures, self._lengths)  # (..., S, 4, 4)
         poses = [local[..., 0, :, :]]
         for j in range(1, self.n_segments):
             poses.append(poses[-1] @ local[..., j, :, :])

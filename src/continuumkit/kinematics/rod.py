@@ -78,7 +78,7 @@ def _integrate_frames(g0: jax.Array, u_nodes: jax.Array, ds) -> jax.Array:
     omega = 0.5 * ds * (xi[:, 0] + xi[:, 1]) + (np.sqrt(3.0) / 12.0) * ds**2 * _se3_bracket(
         xi[:, 0], xi[:, 1]
     )
-    steps = geometry._se3_exp(omega)
+    steps = geometry.kernels.se3_exp(omega)
 
     def body(g, step):
         g_next = g @ step
@@ -133,7 +133,7 @@ def integrate_centerline(
                 f"curvature must be a callable or an array of shape (3,), got {u0.shape}"
             )
         u = np.broadcast_to(u0, (n_steps, 2, 3))
-    g0 = np.eye(4) if base_pose is None else geometry._as_pose(base_pose, "base_pose")
+    g0 = np.eye(4) if base_pose is None else geometry.as_pose(base_pose, "base_pose")
     if g0.shape != (4, 4):
         raise ValueError(f"base_pose must have shape (4, 4), got {g0.shape}")
     g = np.asarray(_integrate_frames_jit(jnp.asarray(g0), jnp.asarray(u), ds))

@@ -26,7 +26,7 @@ import numpy as np
 
 from continuumkit import geometry
 from continuumkit._validation import as_float_array, as_int, as_scalar
-from continuumkit.kinematics.constant_curvature import _tip_pose
+from continuumkit.kinematics.constant_curvature import arc_tip_pose
 
 __all__ = ["VineRobot"]
 
@@ -77,13 +77,15 @@ class VineRobot:
 
     # -- checks -----------------------------------------------------------------------------
 
-    def _pressures(self, pressures) -> np.ndarray:
+    def check_pressures(self, pressures) -> np.ndarray:
+        """pressures (..., 3) as float64, or a ValueError outside [0, max_pressure]."""
         p = as_float_array(pressures, "pressures", trailing=(3,))
         if np.any(p < 0) or np.any(p > self.max_pressure):
             raise ValueError(f"pressures must be in [0, max_pressure = {self.max_pressure:g}] Pa")
         return p
 
-    def _length(self, length) -> np.ndarray:
+    def check_length(self, length) -> np.ndarray:
+        """length as float64, or a ValueError outside (0, max_length]."""
         h = as_float_array(length, "length")
         if np.any(h <= 0) or np.any(h > self.max_length):
             raise ValueError(f"length must be in (0, max_length = {self.max_length:g}] m")
@@ -104,27 +106,27 @@ class VineRobot:
         return jnp.stack([-vy, vx], axis=-1)
 
     def _tip(self, p, h):
-        return _tip_pose(self._curvature(p), h)
+        return arc_tip_pose(self._curvature(p), h)
 
     def curvature(self, pressures) -> np.ndarray:
         """Curvature vector (kx, ky) [1/m] for pressures (..., 3)."""
-        return np.asarray(self._curvature(jnp.asarray(self._pressures(pressures))))
+        return np.asarray(self._curvature(jnp.asarray(self.check_pressures(pressures))))
 
     def tip_pose(self, pressures, length) -> np.ndarray:
         """Tip pose (..., 4, 4) for pressures (..., 3) [Pa] and deployed length (...) [m]."""
-        p, h = self._pressures(pressures), self._length(length)
+        p, h = self.check_pressures(pressures), self.check_length(length)
         return np.asarray(self._tip_jit(p, h))
 
     def jacobian(self, pressures, length) -> np.ndarray:
         """d tip position / d (p1, p2, p3, length), (3, 4), by forward-mode autodiff."""
-        p, h = self._pressures(pressures), self._length(length)
+        p, h = self.check_pressures(pressures), self.check_length(length)
         if p.shape != (3,) or h.shape != ():
             raise ValueError("jacobian takes one configuration: pressures (3,), length scalar")
         return np.asarray(self._jacobian_jit(np.append(p, h)))
 
     def backbone(self, pressures, length, n_points: int = 50) -> np.ndarray:
         """Body centerline (n_points, 3) from the base to the tip."""
-        p, h = self._pressures(pressures), self._length(length)
+        p, h = self.check_pressures(pressures), self.check_length(length)
         if p.shape != (3,) or h.shape != ():
             raise ValueError("backbone takes one configuration: pressures (3,), length scalar")
         n_points = as_int(n_points, "n_points", minimum=2)

@@ -4,7 +4,7 @@
 
 The optimisers work on unconstrained parameters: log lengthscales and log signal variance
 (bounds such as l_i <= 2 lambda become box bounds on log l_i, which L-BFGS-B enforces).
-The traceable kernels ``_se_ard`` / ``_se_ard_diag`` are used inside jitted objectives; the
+The traceable kernels ``se_ard`` / ``se_ard_diag`` are used inside jitted objectives; the
 dataclass :class:`SquaredExponential` is the NumPy-facing view of one set of hyperparameters.
 """
 
@@ -17,10 +17,10 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_scalar
 
-__all__ = ["SquaredExponential"]
+__all__ = ["SquaredExponential", "se_ard", "se_ard_diag"]
 
 
-def _se_ard(x1, x2, lengthscale, variance):
+def se_ard(x1, x2, lengthscale, variance):
     """Gram matrix k(x1_i, x2_j) (Eq. 3.1); x1 (n, D), x2 (m, D), lengthscale (D,)."""
     a = x1 / lengthscale
     b = x2 / lengthscale
@@ -29,7 +29,7 @@ def _se_ard(x1, x2, lengthscale, variance):
     return variance * jnp.exp(-0.5 * jnp.maximum(sq, 0.0))
 
 
-def _se_ard_diag(x, variance):
+def se_ard_diag(x, variance):
     """Diagonal of the Gram matrix of x with itself: sf^2 everywhere."""
     return jnp.full(x.shape[0], variance)
 
@@ -66,7 +66,7 @@ class SquaredExponential:
         """Gram matrix between the rows of x1 (n, D) and x2 (m, D) (x2 defaults to x1)."""
         x1 = as_float_array(x1, "x1", trailing=(self.input_dim,), ndim=2)
         x2 = x1 if x2 is None else as_float_array(x2, "x2", trailing=(self.input_dim,), ndim=2)
-        return np.asarray(_se_ard(x1, x2, self.lengthscale, self.variance))
+        return np.asarray(se_ard(x1, x2, self.lengthscale, self.variance))
 
     def to_unconstrained(self) -> np.ndarray:
         """[log l_1, ..., log l_D, log sf^2]."""

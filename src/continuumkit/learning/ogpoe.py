@@ -34,16 +34,16 @@ from continuumkit.learning.dpmeans import DISTANCES, DPMeans
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import (
     GPState,
-    _bucket,
-    _check_xy,
-    _predict_many,
-    _predict_pairs,
     check_forgetting,
+    check_xy,
     fit_sgpr,
     initial_inducing_inputs,
     mix_inducing_inputs,
     osgpr_update,
+    predict_many,
+    predict_pairs,
 )
+from continuumkit.padding import bucket_size, padded_chunks
 
 __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
 
@@ -166,7 +166,7 @@ class OGPoE:
     # ------------------------------------------------------------ data handling
 
     def _check_xy(self, X, y):
-        X, Y = _check_xy(X, y, self.n_features_in_ if self.is_fitted else None)
+        X, Y = check_xy(X, y, self.n_features_in_ if self.is_fitted else None)
         if self.is_fitted and Y.shape[1] != self.n_outputs_:
             raise ValueError(f"y must have {self.n_outputs_} output column(s), got {Y.shape[1]}")
         return X, Y
@@ -329,7 +329,7 @@ class OGPoE:
                 np.stack([getattr(e, f) for e in self.experts_])
                 for f in ("inducing_inputs", "lengthscale", "variance", "q_mu", "q_cov", "kzz")
             ]
-            pad = _bucket(len(self.experts_)) - len(self.experts_)
+            pad = bucket_size(len(self.experts_)) - len(self.experts_)
             self._stack = tuple(np.concatenate([a, np.repeat(a[:1], pad, axis=0)]) for a in stack)
         return self._stack
 
@@ -352,13 +352,9 @@ class OGPoE:
             return X, np.zeros((K, 0, stack[3].shape[-1])), np.zeros((K, 0))
         # static shapes: queries in chunks of PREDICT_CHUNK, a smaller batch padded to a power
         # of two with copies of its first row (rows do not interact), so no batch size compiles
-        size = min(PREDICT_CHUNK, _bucket(n))
         means, var = [], []
-        for start in range(0, n, size):
-            chunk = Xs[start : start + size]
-            rows = chunk.shape[0]
-            chunk = np.concatenate([chunk, np.repeat(chunk[:1], size - rows, axis=0)])
-            m, v = _predict_many(*stack, chunk)
+        for rows, idx in padded_chunks(n, min(PREDICT_CHUNK, bucket_size(n))):
+            m, v = predict_many(*stack, Xs[idx])
             means.append(np.asarray(m)[:K, :rows])
             var.append(np.asarray(v)[:K, :rows])
         return X, np.concatenate(means, axis=1), np.concatenate(var, axis=1)
@@ -375,16 +371,11 @@ class OGPoE:
         pairs_e = idx.reshape(-1)
         pairs_x = np.repeat(np.arange(X.shape[0]), k)
         means, var = [], []
-        size = min(chunk, _bucket(pairs_e.size))
-        for start in range(0, pairs_e.size, size):
-            e = pairs_e[start : start + size]
-            x = pairs_x[start : start + size]
-            pad = size - e.size  # static shapes: pad the last chunk with its first pair
-            e = np.concatenate([e, np.full(pad, e[0])])
-            x = np.concatenate([x, np.full(pad, x[0])])
-            m, v = _predict_pairs(*(a[e] for a in stack), Xs[x][:, None, :])
-            means.append(np.asarray(m)[: size - pad, 0])
-            var.append(np.asarray(v)[: size - pad, 0])
+        for rows, chunk_idx in padded_chunks(pairs_e.size, min(chunk, bucket_size(pairs_e.size))):
+            e, x = pairs_e[chunk_idx], pairs_x[chunk_idx]
+            m, v = predict_pairs(*(a[e] for a in stack), Xs[x][:, None, :])
+            means.append(np.asarray(m)[:rows, 0])
+            var.append(np.asarray(v)[:rows, 0])
         n = X.shape[0]
         means = np.concatenate(means).reshape(n, k, -1).transpose(1, 0, 2)
         var = np.concatenate(var).reshape(n, k).T

@@ -45,15 +45,19 @@ from scipy.optimize import minimize
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.errors import ConvergenceError
-from continuumkit.learning.kernels import SquaredExponential, _se_ard
+from continuumkit.learning.kernels import SquaredExponential, se_ard
+from continuumkit.padding import bucket_size
 
 __all__ = [
     "OSGPR",
     "SGPR",
     "CholeskyError",
     "GPState",
+    "check_xy",
     "fit_sgpr",
     "osgpr_update",
+    "predict_many",
+    "predict_pairs",
     "predict_state",
     "prior_state",
 ]
@@ -140,9 +144,9 @@ def _sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter):
     p = Y.shape[1]
     N = jnp.sum(w)
     sigma = jnp.sqrt(noise)
-    Kuu = _se_ard(Z, Z, ell, sf2)
+    Kuu = se_ard(Z, Z, ell, sf2)
     L = _chol(Kuu, jitter)
-    Kuf = _se_ard(Z, X, ell, sf2) * w[None, :]
+    Kuf = se_ard(Z, X, ell, sf2) * w[None, :]
     Yw = Y * w[:, None]
     A = _tri(L, Kuf) / sigma
     AAT = A @ A.T
@@ -188,11 +192,11 @@ def _osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
     p = Y.shape[1]
     N = jnp.sum(w)
     sigma = jnp.sqrt(noise)
-    Kbb = _se_ard(Z, Z, ell, sf2)
+    Kbb = se_ard(Z, Z, ell, sf2)
     Lb = _chol(Kbb, jitter)
-    Kbf = _se_ard(Z, X, ell, sf2) * w[None, :]
-    Kba = _se_ard(Z, Za, ell, sf2)
-    Kaa_cur = _se_ard(Za, Za, ell, sf2)
+    Kbf = se_ard(Z, X, ell, sf2) * w[None, :]
+    Kba = se_ard(Z, Za, ell, sf2)
+    Kaa_cur = se_ard(Za, Za, ell, sf2)
     Yw = Y * w[:, None]
 
     c = Kbf @ Yw / noise + Kba @ Sainv_ma
@@ -237,7 +241,7 @@ _old_terms_jit = jax.jit(_old_terms)
 
 
 def _predict(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
-    Ksz = _se_ard(Xs, Z, ell, sf2)
+    Ksz = se_ard(Xs, Z, ell, sf2)
     Lz = jnp.linalg.cholesky(kzz)
     A = jsl.cho_solve((Lz, True), Ksz.T)  # Kzz^-1 Kzs, (M, n)
     mean = A.T @ q_mu
@@ -247,21 +251,17 @@ def _predict(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
 
 _predict_jit = jax.jit(_predict)
 #: every expert at once: leading axis over experts, shared test inputs
-_predict_many = jax.jit(jax.vmap(_predict, in_axes=(0, 0, 0, 0, 0, 0, None)))
+predict_many = jax.jit(jax.vmap(_predict, in_axes=(0, 0, 0, 0, 0, 0, None)))
 #: one (expert, test input) pair per leading index: each query fused from its own experts
-_predict_pairs = jax.jit(jax.vmap(_predict))
+predict_pairs = jax.jit(jax.vmap(_predict))
 
 
 # ---------------------------------------------------------------- NumPy-level driver
 
 
-def _bucket(n: int) -> int:
-    return max(8, 1 << (n - 1).bit_length())
-
-
 def _pad(X, Y):
     n = X.shape[0]
-    size = _bucket(n)
+    size = bucket_size(n)
     Xp = np.zeros((size, X.shape[1]))
     Yp = np.zeros((size, Y.shape[1]))
     w = np.zeros(size)
@@ -335,7 +335,8 @@ def _checked_terms(terms_fn, theta_or_parts, args, jitter, what):
     return float(bound), q_mu, 0.5 * (q_cov + q_cov.T), kzz, jitter
 
 
-def _check_xy(X, Y, input_dim=None):
+def check_xy(X, Y, input_dim=None):
+    """Validate training data: X (n, D) and y (n,) or (n, p) as float64, y returned 2-D."""
     X = as_float_array(X, "X", ndim=2)
     Y = as_float_array(Y, "y")
     if Y.ndim == 1:
@@ -370,7 +371,7 @@ def fit_sgpr(
 
     ``optimize=False`` keeps Z and the hyperparameters and only computes the posterior.
     """
-    X, Y = _check_xy(X, Y)
+    X, Y = check_xy(X, Y)
     Z = as_float_array(inducing_inputs, "inducing_inputs", trailing=(X.shape[1],), ndim=2)
     M, D = Z.shape
     ell = kernel.lengthscale
@@ -446,7 +447,7 @@ def osgpr_update(
             squares. An addition to the source, for targets that change (a removed obstacle).
     """
     gamma = check_forgetting(forgetting)
-    X, Y = _check_xy(X, Y, state.input_dim)
+    X, Y = check_xy(X, Y, state.input_dim)
     if Y.shape[1] != state.n_outputs:
         raise ValueError(f"y must have {state.n_outputs} output column(s), got {Y.shape[1]}")
     Z = state.inducing_inputs if inducing_inputs is None else inducing_inputs
@@ -503,7 +504,7 @@ def prior_state(inducing_inputs, kernel: SquaredExponential, noise_variance: flo
     An online update from this state is exactly the SGPR fit of the batch.
     """
     Z = as_float_array(inducing_inputs, "inducing_inputs", trailing=(kernel.input_dim,), ndim=2)
-    K = np.asarray(_se_ard(Z, Z, kernel.lengthscale, kernel.variance))
+    K = np.asarray(se_ard(Z, Z, kernel.lengthscale, kernel.variance))
     K = K + JITTER_START * np.mean(np.diag(K)) * np.eye(Z.shape[0])
     return GPState(
         Z,
@@ -612,7 +613,7 @@ class SGPR(_SparseGPBase):
 
     def fit(self, X, y):
         self._check_params()
-        X, Y = _check_xy(X, y)
+        X, Y = check_xy(X, y)
         self._squeeze = np.ndim(y) == 1
         self.state_ = self._initial_fit(X, Y, np.random.default_rng(self.seed))
         return self
@@ -634,12 +635,12 @@ class OSGPR(_SparseGPBase):
     def partial_fit(self, X, y):
         if not hasattr(self, "state_"):
             self._check_params()
-            X, Y = _check_xy(X, y)
+            X, Y = check_xy(X, y)
             self._squeeze = np.ndim(y) == 1
             self._rng = np.random.default_rng(self.seed)
             self.state_ = self._initial_fit(X, Y, self._rng)
             return self
-        X, Y = _check_xy(X, y, self.state_.input_dim)
+        X, Y = check_xy(X, y, self.state_.input_dim)
         Z = mix_inducing_inputs(self.state_.inducing_inputs, X, self._rng)
         self.state_ = osgpr_update(
             self.state_,

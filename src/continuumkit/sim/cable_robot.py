@@ -37,8 +37,8 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics import CableRobotParameters, tip_angles_from_position
-from continuumkit.dynamics._integrate import ros2_hold
-from continuumkit.geometry import _so3_exp
+from continuumkit.dynamics.integrate import ros2_hold
+from continuumkit.geometry.kernels import so3_exp
 
 __all__ = ["CableRobotPlant", "ClosedLoopRecord", "PlantRecord", "closed_loop"]
 
@@ -146,7 +146,7 @@ class CableRobotPlant:
 
         def body(carry, ab):
             p, R = carry
-            R = R @ _so3_exp(jnp.array([ab[0], ab[1], 0.0]))
+            R = R @ so3_exp(jnp.array([ab[0], ab[1], 0.0]))
             disk = p + R @ ez * half
             return (disk + R @ ez * half, R), (disk, R)
 

@@ -239,7 +239,7 @@ class GrowingWorld:
         ds = length / self.n_segments
         z = jnp.zeros(self.n_segments)
         xi = ds * jnp.stack([z, z, jnp.ones_like(z), kappa[:, 0], kappa[:, 1], z], axis=-1)
-        steps = geometry._se3_exp(xi)
+        steps = geometry.kernels.se3_exp(xi)
 
         def body(g, step):
             g = g @ step
@@ -258,7 +258,7 @@ class GrowingWorld:
         pts = []
         for f in fracs:
             xi = f * ds * jnp.stack([z, z, jnp.ones_like(z), kappa[:, 0], kappa[:, 1], z], axis=-1)
-            local = geometry._se3_exp(xi)[:, :3, 3]
+            local = geometry.kernels.se3_exp(xi)[:, :3, 3]
             pts.append(jnp.einsum("nij,nj->ni", frames[:-1, :3, :3], local) + frames[:-1, :3, 3])
         return jnp.concatenate(pts, axis=0)
 
@@ -291,8 +291,8 @@ class GrowingWorld:
         the actuation is ramped up from a straight body in ``ramp_steps`` increments, so the body
         meets the walls as it bends instead of starting deep inside them.
         """
-        p = self.robot._pressures(pressures)
-        h = float(self.robot._length(length))
+        p = self.robot.check_pressures(pressures)
+        h = float(self.robot.check_length(length))
         key = (tuple(p.ravel()), h)
         if self._solved is not None and self._solved[0] == key:
             return self._solved[1], self._solved[2]  # same inputs: the equilibrium is known
@@ -314,7 +314,7 @@ class GrowingWorld:
     def tip_pose(self, pressures, length) -> np.ndarray:
         """The true tip pose (4, 4) at equilibrium with the walls."""
         kappa, _ = self.shape(pressures, length)
-        h = float(self.robot._length(length))
+        h = float(self.robot.check_length(length))
         return np.asarray(self._frames_jit(jnp.asarray(kappa), h)[-1])
 
     def max_penetration(self, pressures, length) -> float:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from continuumkit._validation import as_int, as_scalar
-from continuumkit.vision._image import as_image, as_mask
+from continuumkit.vision.image import as_image, as_mask
 
 __all__ = ["ColorRangeBackground", "GaussianMixtureBackground", "apply_background", "rgb_to_hsv"]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from continuumkit._validation import as_float_array
-from continuumkit.vision._image import as_mask
+from continuumkit.vision.image import as_mask
 
 __all__ = ["centerline_distance", "dice", "iou"]
 

@@ -57,7 +57,7 @@ class ShapePrior:
             r = np.full(s.size, float(r))
         if r.shape != s.shape or np.any(r < 0):
             raise ValueError(f"radius must be a scalar or ({s.size},), >= 0")
-        g0 = geometry._as_pose(self.base_pose, "base_pose")
+        g0 = geometry.as_pose(self.base_pose, "base_pose")
         for name, val in (("arclength", s), ("twists", xi), ("radius", r), ("base_pose", g0)):
             object.__setattr__(self, name, val)
 
@@ -122,7 +122,7 @@ class ShapePrior:
         ends = beta + np.array([t.length for t in robot.tubes])
         od = np.array([t.outer_diameter for t in robot.tubes])
         radius = np.array([0.5 * od[np.nonzero(x < ends + 1e-12)[0]].max(initial=od[0]) for x in s])
-        base = np.eye(4) if base_pose is None else geometry._as_pose(base_pose, "base_pose")
+        base = np.eye(4) if base_pose is None else geometry.as_pose(base_pose, "base_pose")
         # the CTR shape is in its base frame; the prior lives in the world frame
         return cls(s, twists, radius, base @ g[0])
 
@@ -161,13 +161,15 @@ class ShapePrior:
             if coefficients is None
             else self.correction(coefficients)
         )
-        return np.asarray(_frames_jit(*self._arrays(), jnp.asarray(du)))
+        return np.asarray(_frames_jit(*self.jax_arrays(), jnp.asarray(du)))
 
     def centerline(self, coefficients=None) -> np.ndarray:
         """(n + 1, 3) centerline points [m], with the curvature correction if given."""
         return self.frames(coefficients)[:, :3, 3]
 
-    def _arrays(self):
+    def jax_arrays(self):
+        """(base pose (4, 4), twists (n, 6), segment lengths (n,)) as ``jax.Array``: the prior
+        as the traceable kernels of this package take it."""
         return (
             jnp.asarray(self.base_pose),
             jnp.asarray(self.twists),
@@ -178,7 +180,7 @@ class ShapePrior:
 def prior_frames(base_pose, twists, ds, du) -> jax.Array:
     """Traceable: frames g_{k+1} = g_k exp(ds_k [v_k, u_k + (du_k, 0)]^), (n + 1, 4, 4)."""
     xi = twists.at[:, 3:5].add(du)
-    steps = geometry._se3_exp(ds[:, None] * xi)
+    steps = geometry.kernels.se3_exp(ds[:, None] * xi)
 
     def body(g, T):
         g = g @ T

@@ -50,8 +50,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
-from continuumkit.vision._image import as_image, as_mask
 from continuumkit.vision.camera import PinholeCamera
+from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
 from continuumkit.vision.silhouette import capsule_distance_band, distance_image, project_tube
 
@@ -313,7 +313,7 @@ def segment_robot(
     basis = jnp.asarray(shape_prior.basis(knots))
     gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)  # mean of (du L)^2
     radius = jnp.asarray(shape_prior.radius)
-    arrays = shape_prior._arrays()
+    arrays = shape_prior.jax_arrays()
     w_arr = jnp.asarray(weights.array())
 
     def silhouette(level_cam, camera_obj, coeffs, margin):

@@ -1,32 +1,24 @@
-"""Rigid-body geometry on SO(3) and SE(3).
+"""Traceable JAX kernels of SO(3) and SE(3): ``jax.Array`` in, ``jax.Array`` out, no validation.
 
-Conventions (see the README): rotations are 3x3 matrices mapping body to world (columns are body
-axes), poses are 4x4 homogeneous matrices, and twists are ordered ``[v, w]`` (linear; angular).
-Every function is batched over leading axes.
-
-Two layers live here:
-
-* public functions (``hat``, ``so3_exp``, ``rodrigues_align``, ...) accept array-likes, validate
-  them and return ``numpy.ndarray``;
-* the traceable JAX kernels behind them (``_hat``, ``_so3_exp``, ...) take and return ``jax.Array``
-  and are what the other packages of continuumkit call inside ``jax.jit``.
-
-Closed forms switch to Taylor series near zero angle so that straight (``theta = 0``) and nearly
-straight configurations are exact to rounding, and their derivatives stay finite.
+These are what :mod:`continuumkit.geometry`'s NumPy functions wrap and what the other packages
+call inside ``jax.jit`` (kinematics, simulators, vision). Same names, conventions and batching as
+the NumPy layer: rotations are 3x3 matrices mapping body to world, poses 4x4, twists ``[v, w]``,
+every function batched over leading axes. Closed forms switch to Taylor series near zero angle
+so that straight (``theta = 0``) and nearly straight configurations are exact to rounding, and
+their derivatives stay finite.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import continuumkit.runtime  # noqa: F401  (float64 before any JAX)
-from continuumkit._validation import as_float_array
 
 __all__ = [
     "hat",
     "mean_rotation",
+    "pose",
     "project_to_so3",
     "rodrigues_align",
     "rot_z",
@@ -43,12 +35,7 @@ __all__ = [
 _SERIES_ANGLE = 0.1
 
 
-# --------------------------------------------------------------------------------------------
-# JAX kernels
-# --------------------------------------------------------------------------------------------
-
-
-def _hat(w: jax.Array) -> jax.Array:
+def hat(w: jax.Array) -> jax.Array:
     """Skew-symmetric matrix [w] with [w] v = w x v; shape (..., 3) -> (..., 3, 3)."""
     z = jnp.zeros_like(w[..., 0])
     wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
@@ -62,8 +49,8 @@ def _hat(w: jax.Array) -> jax.Array:
     )
 
 
-def _vee(W: jax.Array) -> jax.Array:
-    """Inverse of :func:`_hat` (uses the skew part, so it is exact for skew input)."""
+def vee(W: jax.Array) -> jax.Array:
+    """Inverse of :func:`hat` (uses the skew part, so it is exact for skew input)."""
     return 0.5 * jnp.stack(
         [W[..., 2, 1] - W[..., 1, 2], W[..., 0, 2] - W[..., 2, 0], W[..., 1, 0] - W[..., 0, 1]],
         axis=-1,
@@ -88,19 +75,19 @@ def _exp_coefficients(t2: jax.Array):
     return A, B, C
 
 
-def _so3_exp(w: jax.Array) -> jax.Array:
+def so3_exp(w: jax.Array) -> jax.Array:
     """Rodrigues' formula R = I + A [w] + B [w]^2."""
-    W = _hat(w)
+    W = hat(w)
     A, B, _ = _exp_coefficients(jnp.sum(w * w, axis=-1))
     eye = jnp.eye(3, dtype=w.dtype)
     return eye + A[..., None, None] * W + B[..., None, None] * (W @ W)
 
 
-def _so3_log(R: jax.Array) -> jax.Array:
+def so3_log(R: jax.Array) -> jax.Array:
     """Rotation vector of R, angle in [0, pi]; accurate near 0 and near pi."""
     eye = jnp.eye(3, dtype=R.dtype)
     cos_t = jnp.clip(0.5 * (jnp.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
-    skew = _vee(R)  # = sin(t) n
+    skew = vee(R)  # = sin(t) n
     sin_t = jnp.linalg.norm(skew, axis=-1)
     t = jnp.arctan2(sin_t, cos_t)
     # Branch for cos t > 0: w = t / sin t * skew, with the series of t / sin t near 0.
@@ -122,24 +109,24 @@ def _so3_log(R: jax.Array) -> jax.Array:
     return jnp.where((cos_t > 0)[..., None], w_near_zero, w_near_pi)
 
 
-def _se3_exp(xi: jax.Array) -> jax.Array:
+def se3_exp(xi: jax.Array) -> jax.Array:
     """exp of the twist xi = [v, w]: R = exp([w]), p = (I + B [w] + C [w]^2) v."""
     v, w = xi[..., :3], xi[..., 3:]
-    W = _hat(w)
+    W = hat(w)
     W2 = W @ W
     A, B, C = _exp_coefficients(jnp.sum(w * w, axis=-1))
     eye = jnp.eye(3, dtype=xi.dtype)
     R = eye + A[..., None, None] * W + B[..., None, None] * W2
     V = eye + B[..., None, None] * W + C[..., None, None] * W2
     p = jnp.einsum("...ij,...j->...i", V, v)
-    return _pose(R, p)
+    return pose(R, p)
 
 
-def _se3_log(T: jax.Array) -> jax.Array:
+def se3_log(T: jax.Array) -> jax.Array:
     """Twist [v, w] of a pose, with |w| in [0, pi]."""
     R, p = T[..., :3, :3], T[..., :3, 3]
-    w = _so3_log(R)
-    W = _hat(w)
+    w = so3_log(R)
+    W = hat(w)
     t2 = jnp.sum(w * w, axis=-1)
     small = t2 < _SERIES_ANGLE**2
     t = jnp.sqrt(jnp.where(small, 1.0, t2))
@@ -153,7 +140,7 @@ def _se3_log(T: jax.Array) -> jax.Array:
     return jnp.concatenate([v, w], axis=-1)
 
 
-def _pose(R: jax.Array, p: jax.Array) -> jax.Array:
+def pose(R: jax.Array, p: jax.Array) -> jax.Array:
     """Assemble 4x4 poses from rotations (..., 3, 3) and positions (..., 3)."""
     top = jnp.concatenate([R, p[..., :, None]], axis=-1)
     bottom = jnp.broadcast_to(
@@ -162,13 +149,13 @@ def _pose(R: jax.Array, p: jax.Array) -> jax.Array:
     return jnp.concatenate([top, bottom], axis=-2)
 
 
-def _se3_inv(T: jax.Array) -> jax.Array:
+def se3_inv(T: jax.Array) -> jax.Array:
     R, p = T[..., :3, :3], T[..., :3, 3]
     Rt = jnp.swapaxes(R, -1, -2)
-    return _pose(Rt, -jnp.einsum("...ij,...j->...i", Rt, p))
+    return pose(Rt, -jnp.einsum("...ij,...j->...i", Rt, p))
 
 
-def _rot_z(phi: jax.Array) -> jax.Array:
+def rot_z(phi: jax.Array) -> jax.Array:
     c, s = jnp.cos(phi), jnp.sin(phi)
     z, o = jnp.zeros_like(phi), jnp.ones_like(phi)
     return jnp.stack(
@@ -184,7 +171,7 @@ def _any_perpendicular(a: jax.Array) -> jax.Array:
     return n / jnp.linalg.norm(n, axis=-1, keepdims=True)
 
 
-def _rodrigues_align(a: jax.Array, b: jax.Array) -> jax.Array:
+def rodrigues_align(a: jax.Array, b: jax.Array) -> jax.Array:
     """Minimal rotation R with R a/|a| = b/|b| (Eqs. 2.6-2.8), exact at every angle.
 
     With unit a, b, w = a x b = sin(t) n and c = cos(t), Eq. (2.8) reads
@@ -198,7 +185,7 @@ def _rodrigues_align(a: jax.Array, b: jax.Array) -> jax.Array:
     c = jnp.sum(a * b, axis=-1)
     w = jnp.cross(a, b)
     eye = jnp.eye(3, dtype=a.dtype)
-    W = _hat(w)
+    W = hat(w)
     W2 = W @ W
     pos = c >= 0
     R_pos = eye + W + W2 / jnp.where(pos, 1.0 + c, 1.0)[..., None, None]
@@ -213,7 +200,7 @@ def _rodrigues_align(a: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.where(pos[..., None, None], R_pos, R_small @ R_half)
 
 
-def _project_to_so3(M: jax.Array) -> jax.Array:
+def project_to_so3(M: jax.Array) -> jax.Array:
     """Closest rotation to M in the Frobenius norm: U diag(1, 1, det(U V^T)) V^T."""
     U, _, Vt = jnp.linalg.svd(M)
     d = jnp.sign(jnp.linalg.det(U @ Vt))
@@ -222,136 +209,8 @@ def _project_to_so3(M: jax.Array) -> jax.Array:
     return U @ Vt
 
 
-def _mean_rotation(Rs: jax.Array, weights: jax.Array) -> jax.Array:
+def mean_rotation(Rs: jax.Array, weights: jax.Array) -> jax.Array:
     """Weighted element mean projected to SO(3) (Eq. 2.10)."""
     wn = weights / jnp.sum(weights, axis=-1, keepdims=True)
     M = jnp.einsum("...n,...nij->...ij", wn, Rs)
-    return _project_to_so3(M)
-
-
-# --------------------------------------------------------------------------------------------
-# Public NumPy API
-# --------------------------------------------------------------------------------------------
-
-_jit = {
-    name: jax.jit(fn)
-    for name, fn in {
-        "hat": _hat,
-        "vee": _vee,
-        "so3_exp": _so3_exp,
-        "so3_log": _so3_log,
-        "se3_exp": _se3_exp,
-        "se3_log": _se3_log,
-        "se3_inv": _se3_inv,
-        "rot_z": _rot_z,
-        "rodrigues_align": _rodrigues_align,
-        "project_to_so3": _project_to_so3,
-        "mean_rotation": _mean_rotation,
-    }.items()
-}
-
-
-def hat(w) -> np.ndarray:
-    """Skew-symmetric matrix of w, ``hat(w) @ v == cross(w, v)``; (..., 3) -> (..., 3, 3)."""
-    return np.asarray(_jit["hat"](as_float_array(w, "w", trailing=(3,))))
-
-
-def vee(W) -> np.ndarray:
-    """Vector of the skew part of W (inverse of :func:`hat`); (..., 3, 3) -> (..., 3)."""
-    return np.asarray(_jit["vee"](as_float_array(W, "W", trailing=(3, 3))))
-
-
-def so3_exp(omega) -> np.ndarray:
-    """Rotation matrix exp([omega]) of rotation vectors omega (..., 3) (Rodrigues' formula)."""
-    return np.asarray(_jit["so3_exp"](as_float_array(omega, "omega", trailing=(3,))))
-
-
-def so3_log(R) -> np.ndarray:
-    """Rotation vector (angle in [0, pi] times unit axis) of rotation matrices R (..., 3, 3).
-
-    R is assumed to be a rotation; use :func:`project_to_so3` first for noisy matrices.
-    """
-    return np.asarray(_jit["so3_log"](as_float_array(R, "R", trailing=(3, 3))))
-
-
-def se3_exp(xi) -> np.ndarray:
-    """Pose exp(xi^) of twists xi = [v, w] (..., 6) -> (..., 4, 4)."""
-    return np.asarray(_jit["se3_exp"](as_float_array(xi, "xi", trailing=(6,))))
-
-
-def se3_log(T) -> np.ndarray:
-    """Twist [v, w] (..., 6) with |w| <= pi of poses T (..., 4, 4)."""
-    return np.asarray(_jit["se3_log"](_as_pose(T, "T")))
-
-
-def se3_inv(T) -> np.ndarray:
-    """Inverse of rigid poses T (..., 4, 4)."""
-    return np.asarray(_jit["se3_inv"](_as_pose(T, "T")))
-
-
-def rot_z(phi) -> np.ndarray:
-    """Rotation by phi about z; phi of any shape -> (..., 3, 3)."""
-    return np.asarray(_jit["rot_z"](as_float_array(phi, "phi")))
-
-
-def rodrigues_align(a, b) -> np.ndarray:
-    """The minimal rotation R with ``R @ a/|a| == b/|b|`` (Eqs. 2.6-2.8).
-
-    Exact (to rounding) for parallel vectors (R = I), anti-parallel vectors (a half turn about an
-    axis normal to a) and everything between. Batched over leading axes of a and b (broadcast).
-
-    Raises:
-        ValueError: if a or b has zero length, wrong shape or non-finite entries.
-
-    Example:
-        >>> import numpy as np, continuumkit as ck
-        >>> R = ck.geometry.rodrigues_align([1, 0, 0], [0, 2, 0])
-        >>> np.round(R @ [1, 0, 0], 12)
-        array([0., 1., 0.])
-    """
-    a = as_float_array(a, "a", trailing=(3,))
-    b = as_float_array(b, "b", trailing=(3,))
-    for name, v in (("a", a), ("b", b)):
-        if np.any(np.linalg.norm(v, axis=-1) == 0.0):
-            raise ValueError(f"{name} must be a non-zero vector (its direction is undefined)")
-    a, b = np.broadcast_arrays(a, b)
-    return np.asarray(_jit["rodrigues_align"](a, b))
-
-
-def project_to_so3(M) -> np.ndarray:
-    """The rotation closest to M (..., 3, 3) in the Frobenius norm (SVD, det fixed to +1)."""
-    return np.asarray(_jit["project_to_so3"](as_float_array(M, "M", trailing=(3, 3))))
-
-
-def mean_rotation(Rs, weights=None) -> np.ndarray:
-    """Weighted mean rotation, projected back to SO(3) (Eq. 2.10).
-
-    The element-wise weighted mean M = sum_i w_i R_i / sum_i w_i is projected to the closest
-    rotation U diag(1, 1, det(U V^T)) V^T, with M = U S V^T.
-
-    Args:
-        Rs: rotations (..., N, 3, 3).
-        weights: non-negative weights (..., N) with a positive sum; ``None`` for equal weights.
-    """
-    Rs = as_float_array(Rs, "Rs", trailing=(3, 3))
-    if Rs.ndim < 3:
-        raise ValueError(f"Rs must have shape (..., N, 3, 3), got {Rs.shape}")
-    if weights is None:
-        weights = np.ones(Rs.shape[:-2])
-    weights = as_float_array(weights, "weights")
-    if weights.shape != Rs.shape[:-2]:
-        raise ValueError(
-            f"weights must have shape {Rs.shape[:-2]} to match Rs, got {weights.shape}"
-        )
-    if np.any(weights < 0):
-        raise ValueError("weights must be non-negative")
-    if np.any(weights.sum(axis=-1) <= 0):
-        raise ValueError("weights must have a positive sum")
-    return np.asarray(_jit["mean_rotation"](Rs, weights))
-
-
-def _as_pose(T, name: str) -> np.ndarray:
-    T = as_float_array(T, name, trailing=(4, 4))
-    if not np.allclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0]):
-        raise ValueError(f"{name} must be homogeneous poses with last row [0, 0, 0, 1]")
-    return T
+    return project_to_so3(M)
