@@ -11,6 +11,8 @@ from continuumkit.cli import main
 @pytest.fixture
 def data_home(tmp_path, monkeypatch):
     monkeypatch.setenv("CONTINUUMKIT_DATA", str(tmp_path / "home"))
+    # small stand-ins for the release's 44,484 and 4,449 rows
+    monkeypatch.setattr(datasets, "SARCOS_SHAPES", {"train": (30, 28), "test": (7, 28)})
     return tmp_path
 
 
@@ -55,3 +57,31 @@ def test_cli_data_sarcos(data_home, capsys):
     assert "lacks" in capsys.readouterr().err
     folder = _fake_sarcos(data_home / "ok")
     assert main(["data", "sarcos", "--path", str(folder)]) == 0
+
+
+def test_wrong_files_first_do_not_poison_the_record(data_home):
+    folder = data_home / "later_right"
+    folder.mkdir()
+    savemat(folder / "sarcos_inv.mat", {"sarcos_inv": np.zeros((12, 28))})
+    savemat(folder / "sarcos_inv_test.mat", {"sarcos_inv_test": np.zeros((7, 28))})
+    with pytest.raises(ValueError, match="expected 30 rows"):
+        datasets.register_sarcos(folder)
+    with pytest.raises(ValueError, match="expected 30 rows"):
+        datasets.sarcos(folder)
+    assert not (folder / "sarcos.sha256.json").exists()
+    _fake_sarcos(folder)  # the right files now
+    datasets.register_sarcos(folder)
+    assert datasets.sarcos().X_train.shape == (30, 21)
+
+
+def test_files_with_nan_are_refused(data_home):
+    folder = _fake_sarcos(data_home / "nan")
+    a = np.zeros((30, 28))
+    a[3, 4] = np.nan
+    savemat(folder / "sarcos_inv.mat", {"sarcos_inv": a})
+    with pytest.raises(ValueError, match="NaN"):
+        datasets.register_sarcos(folder)
+
+
+def test_downloads_use_https():
+    assert datasets._BASE_URL.startswith("https://")

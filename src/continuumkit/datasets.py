@@ -8,10 +8,12 @@ Where the files are looked for, in order: the ``path`` argument; the folder regi
 ``continuumkit data sarcos --path P``; ``$CONTINUUMKIT_DATA/sarcos`` (default
 ``~/.cache/continuumkit/sarcos``).
 
-Integrity: this project could not download the files when it was written (no network), so no
-checksum is pinned in the code. The first time files are fetched or registered their sha256 is
-written to ``sarcos.sha256.json`` beside them and every later load verifies it; a pinned value
-can be given with ``$CONTINUUMKIT_SARCOS_SHA256_TRAIN`` / ``..._TEST``.
+Integrity: the files are fetched over https, and a folder is accepted only once both files parse
+and have the release's shapes (:data:`SARCOS_SHAPES`). Only then is their sha256 written to
+``sarcos.sha256.json`` beside them (a folder of wrong files therefore never records anything),
+and every later load verifies it. The release's own hashes are not pinned in the code: this
+project could not download the files when it was written (no network); pin them yourself with
+``$CONTINUUMKIT_SARCOS_SHA256_TRAIN`` / ``..._TEST``, which take precedence over the record.
 """
 
 from __future__ import annotations
@@ -25,14 +27,23 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["SARCOS_FILES", "DatasetNotFoundError", "SarcosData", "fetch_sarcos", "sarcos"]
+__all__ = [
+    "SARCOS_FILES",
+    "SARCOS_SHAPES",
+    "DatasetNotFoundError",
+    "SarcosData",
+    "fetch_sarcos",
+    "sarcos",
+]
 
-_BASE_URL = "http://www.gaussianprocess.org/gpml/data/"
+_BASE_URL = "https://gaussianprocess.org/gpml/data/"
 #: split -> (file name, MATLAB variable)
 SARCOS_FILES = {
     "train": ("sarcos_inv.mat", "sarcos_inv"),
     "test": ("sarcos_inv_test.mat", "sarcos_inv_test"),
 }
+#: split -> (rows, columns) of the published release
+SARCOS_SHAPES = {"train": (44484, 28), "test": (4449, 28)}
 _CHECKSUMS = "sarcos.sha256.json"
 _REGISTRY = "sarcos_location.json"
 
@@ -114,8 +125,15 @@ def _load(folder: Path) -> SarcosData:
         if var not in mat:
             raise ValueError(f"{folder / name} has no variable {var!r}")
         a = np.asarray(mat[var], dtype=float)
-        if a.ndim != 2 or a.shape[1] != 28:
-            raise ValueError(f"{folder / name}: expected 28 columns, got shape {a.shape}")
+        rows, cols = SARCOS_SHAPES[split]
+        if a.ndim != 2 or a.shape[1] != cols:
+            raise ValueError(f"{folder / name}: expected {cols} columns, got shape {a.shape}")
+        if a.shape[0] != rows:
+            raise ValueError(
+                f"{folder / name}: expected {rows} rows (the published release), got {a.shape[0]}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{folder / name}: holds NaN or infinite values")
         arrays[split] = a
     tr, te = arrays["train"], arrays["test"]
     return SarcosData(tr[:, :21], tr[:, 21:], te[:, :21], te[:, 21:], folder)
@@ -126,8 +144,9 @@ def sarcos(path=None) -> SarcosData:
     instructions when the files are absent. Never downloads by itself."""
     for folder in _candidates(path):
         if all((folder / name).exists() for name, _ in SARCOS_FILES.values()):
+            data = _load(folder)  # parse and check shapes before any checksum is recorded
             _verify(folder, record=not (folder / _CHECKSUMS).exists())
-            return _load(folder)
+            return data
     raise DatasetNotFoundError(_how_to_get())
 
 
@@ -137,8 +156,8 @@ def register_sarcos(path) -> Path:
     missing = [n for n, _ in SARCOS_FILES.values() if not (folder / n).exists()]
     if missing:
         raise DatasetNotFoundError(f"{folder} lacks {', '.join(missing)}. " + _how_to_get())
+    _load(folder)  # readable and of the right shape, before anything is recorded
     _verify(folder, record=True)
-    _load(folder)  # readable and of the right shape
     data_home().mkdir(parents=True, exist_ok=True)
     (data_home() / _REGISTRY).write_text(json.dumps({"path": str(folder)}))
     return folder
@@ -164,6 +183,6 @@ def fetch_sarcos(folder=None, base_url: str = _BASE_URL) -> Path:
                 f"could not download {base_url + name}: {exc}. " + _how_to_get()
             ) from None
         tmp.rename(target)
-    _verify(folder, record=True)
     _load(folder)
+    _verify(folder, record=True)
     return folder

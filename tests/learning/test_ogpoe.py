@@ -133,7 +133,10 @@ def test_online_learner_surfaces_training_errors():
     learner.submit(np.zeros((2, 1)), np.zeros(2))
     with pytest.raises(RuntimeError, match="boom"):
         learner.wait(timeout=10)
-    learner.close()
+    with pytest.raises(RuntimeError, match="boom"):  # kept until cleared
+        learner.close()
+    assert isinstance(learner.clear_error(), FloatingPointError)
+    learner.close()  # closing twice is fine
     assert not any(t.name == "OnlineLearner" and t.is_alive() for t in threading.enumerate())
 
 

@@ -159,11 +159,16 @@ class OnlineJacobian:
             t_now = as_float_array(now, "orientation_now", ndim=1)
             if t_prev.shape != (3,) or t_now.shape != (3,):
                 raise ValueError("tangent orientations must be vectors of shape (3,)")
+            for name, t in (("orientation_prev", t_prev), ("orientation_now", t_now)):
+                if not np.any(t):
+                    raise ValueError(f"{name} must be a non-zero tangent vector, got {t.tolist()}")
             return geometry.rodrigues_align(t_now, t_prev)  # new onto old
         T_prev = as_float_array(prev, "orientation_prev", ndim=2)
         T_now = as_float_array(now, "orientation_now", ndim=2)
         if T_prev.shape != (3, 3) or T_now.shape != (3, 3):
             raise ValueError("full orientations must be rotation matrices of shape (3, 3)")
+        geometry.check_rotations(T_prev, "orientation_prev")
+        geometry.check_rotations(T_now, "orientation_now")
         return T_prev @ T_now.T  # world-frame rotation from the new frame back to the old one
 
     def update(self, dq, dx, orientation_prev=None, orientation_now=None) -> np.ndarray:

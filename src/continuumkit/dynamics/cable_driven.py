@@ -33,6 +33,7 @@ from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics.friction import ViscousFriction
 from continuumkit.dynamics.integrate import ros2_hold
 from continuumkit.kinematics.constant_curvature import arc_tip_pose
+from continuumkit.savefile import read_npz
 
 #: version of the ``.npz`` written by :meth:`CableRobotParameters.save`
 FORMAT_VERSION = 1
@@ -127,16 +128,23 @@ class CableRobotParameters:
 
     @classmethod
     def load(cls, path) -> CableRobotParameters:
-        """Read parameters written by :meth:`save` (exact round trip)."""
-        with np.load(Path(path)) as data:
-            version = int(data["format_version"])
-            if version != FORMAT_VERSION:
-                raise ValueError(f"unsupported parameter file version {version}")
+        """Read parameters written by :meth:`save` (exact round trip), each one validated.
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: not a readable parameter file, another version, or a missing or
+                out-of-range parameter; the message starts with the path and names it.
+        """
+        with read_npz(path) as f:
+            f.version("format_version", FORMAT_VERSION)
             kw = {}
-            for f in fields(cls):
-                v = data[f.name]
-                kw[f.name] = tuple(v.tolist()) if v.ndim else v.item()
-        return cls(**kw)
+            for fld in fields(cls):
+                v = f.array(fld.name, dtype="int" if fld.name == "n_cables" else "float")
+                kw[fld.name] = tuple(v.tolist()) if v.ndim else v.item()
+            try:
+                return cls(**kw)
+            except (TypeError, ValueError) as exc:
+                raise f.fail(str(exc)) from None
 
     @property
     def cable_angles(self) -> np.ndarray:
@@ -262,9 +270,21 @@ class CableDrivenModel:
     # -- kinematics and statics -------------------------------------------------------------
 
     def cable_lengths(self, x) -> np.ndarray:
-        """l(x) = h 1 + J x, ``(..., 2) -> (..., n)``."""
+        """l(x) = h 1 + J x, ``(..., 2) -> (..., n)``.
+
+        Raises:
+            ValueError: where the bending angles would give a cable of zero or negative length
+                (|x| rho >= h: beyond the physical range of the section).
+        """
         x = as_float_array(x, "x", trailing=(2,))
-        return self.params.length + x @ self.cable_jacobian.T
+        lengths = self.params.length + x @ self.cable_jacobian.T
+        if np.any(lengths <= 0):
+            limit = self.params.length / self.params.cable_radius
+            raise ValueError(
+                "x gives non-positive cable length(s): the bending angle |x| must stay below "
+                f"h / rho = {limit:.6g} rad"
+            )
+        return lengths
 
     def tip_pose(self, x) -> np.ndarray:
         """Tip pose of the arc with bending angles x, ``(..., 2) -> (..., 4, 4)``."""
@@ -276,8 +296,11 @@ class CableDrivenModel:
         return self.tip_pose(x)[..., :3, 3]
 
     def kineto_static(self, pull) -> np.ndarray:
-        """Kineto-static configuration Kb (x - x_eq) = -J^T pull, (..., n) -> (..., 2)."""
-        pull = as_float_array(pull, "pull", trailing=(self.n_cables,))
+        """Kineto-static configuration Kb (x - x_eq) = -J^T pull, (..., n) -> (..., 2).
+
+        Pulls are >= 0: a cable cannot push (a ValueError otherwise).
+        """
+        pull = _check_pull(as_float_array(pull, "pull", trailing=(self.n_cables,)))
         Kb = np.asarray(self.params.bending_stiffness)
         return np.asarray(self.params.rest_angles) - (pull @ self.cable_jacobian) / Kb
 
@@ -303,7 +326,7 @@ class CableDrivenModel:
         """Simulate with the pull held constant over each step of ``dt`` (zero-order hold).
 
         Args:
-            pull: ``(T, n)`` pulls [N], one per sample period.
+            pull: ``(T, n)`` pulls [N] (>= 0: cables only pull), one per sample period, T >= 1.
             dt: sample (control) period [s]; ``substeps`` ROS2 steps integrate each period
                 (8 at 150 Hz is a 1.2 kHz integrator).
             initial_state: [x, x', q, q'] (default: the rest state under the first pull).
@@ -314,7 +337,9 @@ class CableDrivenModel:
         """
         dt = as_scalar(dt, "dt", positive=True)
         substeps = as_int(substeps, "substeps", minimum=1)
-        pull = as_float_array(pull, "pull", trailing=(self.n_cables,), ndim=2)
+        pull = _check_pull(as_float_array(pull, "pull", trailing=(self.n_cables,), ndim=2))
+        if pull.shape[0] == 0:
+            raise ValueError("pull must have at least one sample, got shape (0, n)")
         state0 = self.equilibrium(pull[0]) if initial_state is None else initial_state
         state0, _, F = self._check(state0, pull[0], tip_force)
         F = None if F is None else jnp.asarray(F)
@@ -376,7 +401,7 @@ class CableDrivenModel:
 
     def _check(self, state, pull, tip_force):
         state = as_float_array(state, "initial_state", trailing=(self.state_size,), ndim=1)
-        pull = as_float_array(pull, "pull", trailing=(self.n_cables,), ndim=1)
+        pull = _check_pull(as_float_array(pull, "pull", trailing=(self.n_cables,), ndim=1))
         F = (
             None
             if tip_force is None
@@ -396,6 +421,14 @@ class CableDrivenModel:
             pull=np.vstack([pull, pull[-1:]]),
             tip_position=self.tip_position(x),
         )
+
+
+def _check_pull(pull: np.ndarray) -> np.ndarray:
+    if np.any(pull < 0):
+        raise ValueError(
+            f"pull must be >= 0 (cables only pull, a push is not physical), got {pull.min():.6g}"
+        )
+    return pull
 
 
 def simulate_states(f, state0, pulls, tip_force, dt, substeps):

@@ -156,11 +156,32 @@ class GPFriction:
 
     @classmethod
     def load(cls, path):
-        with np.load(path) as d:
-            if int(d["format_version"]) != 1:
-                raise ValueError(f"unsupported friction GP file version {int(d['format_version'])}")
-            ell, sf2, sn2, b = d["hyper"]
-            return cls(d["X_mean"], d["X_scale"], d["X_train"], d["alpha"], ell, sf2, sn2, b)
+        """Read a model written by :meth:`save`, every entry checked (shapes, finiteness,
+        positive scales and hyperparameters); errors name the file and the entry."""
+        from continuumkit.savefile import read_npz
+
+        with read_npz(path) as f:
+            f.version("format_version", 1)
+            X_train = f.array("X_train", (None, 3))
+            n = X_train.shape[0]
+            if n < 1:
+                raise f.fail("entry 'X_train' holds no training inputs")
+            hyper = f.array("hyper", (4,))
+            if not np.all(hyper[:3] > 0):
+                raise f.fail(
+                    f"entry 'hyper' must hold lengthscale, variance, noise > 0, got {hyper[:3]}"
+                )
+            ell, sf2, sn2, b = hyper
+            return cls(
+                f.array("X_mean", (3,)),
+                f.array("X_scale", (3,), positive=True),
+                X_train,
+                f.array("alpha", (n,)),
+                ell,
+                sf2,
+                sn2,
+                b,
+            )
 
     def __call__(self, q, q_dot, pull):
         q, q_dot, pull = jnp.broadcast_arrays(jnp.asarray(q), jnp.asarray(q_dot), jnp.asarray(pull))

@@ -45,6 +45,10 @@ def _chain(k: int = 3):
     return A, C
 
 
+#: h g |p| kept below this (RK4's real-axis stability limit is 2.785)
+_RK4_MARGIN = 2.5
+
+
 class HighGainObserver:
     """Saturated high-gain observer of Eq. (4.21).
 
@@ -165,7 +169,12 @@ class HighGainObserver:
         self.state_ = self.initial_state(q, pull)
 
     def update(self, q, q_dot, pull, dt: float) -> np.ndarray:
-        """Advance by dt with new measurements; returns the configuration estimate x^ (2,)."""
+        """Advance by dt with new measurements; returns the configuration estimate x^ (2,).
+
+        Raises:
+            ValueError: ``dt`` beyond :meth:`stability_limit`.
+            FloatingPointError: the step gave a non-finite state (the state is not changed).
+        """
         if self.state_ is None:
             raise RuntimeError("call reset(q, pull) before update()")
         n = self.model.n_cables
@@ -173,8 +182,31 @@ class HighGainObserver:
         q_dot = as_float_array(q_dot, "q_dot", trailing=(n,), ndim=1)
         pull = as_float_array(pull, "pull", trailing=(n,), ndim=1)
         dt = as_scalar(dt, "dt", positive=True)
-        self.state_ = self._step_jit(self.state_, q, q_dot, pull, dt)
+        self.check_step(dt)
+        state = self._step_jit(self.state_, q, q_dot, pull, dt)
+        if not np.all(np.isfinite(np.asarray(state))):
+            # keep the last good state: the caller can reset or retry with sane measurements
+            raise FloatingPointError(
+                "the observer diverged (non-finite estimate) on this update; its state is "
+                "left at the previous step: check the measurements q, q_dot and the pull"
+            )
+        self.state_ = state
         return np.asarray(self.estimate(self.state_)[0])
+
+    def stability_limit(self) -> float:
+        """The longest ``dt`` [s] an update integrates stably: RK4 is stable for real error
+        poles p g while h g |p| <= 2.78 (h = dt / substeps); 2.5 leaves a margin."""
+        return _RK4_MARGIN * self.substeps / (self.gain * float(np.max(np.abs(self.poles))))
+
+    def check_step(self, dt: float) -> None:
+        """ValueError if ``dt`` is beyond :meth:`stability_limit` (the estimate would blow up)."""
+        limit = self.stability_limit()
+        if dt > limit:
+            raise ValueError(
+                f"dt = {dt:g} s is beyond the observer's numerical stability limit of "
+                f"{limit:.4g} s (gain {self.gain:g}, {self.substeps} RK4 substeps); use a "
+                "shorter dt or more substeps"
+            )
 
     @cached_property
     def _step_jit(self):

@@ -26,7 +26,9 @@ from continuumkit._validation import as_float_array
 from continuumkit.geometry import kernels
 
 __all__ = [
+    "ROTATION_TOLERANCE",
     "as_pose",
+    "check_rotations",
     "hat",
     "kernels",
     "mean_rotation",
@@ -121,13 +123,37 @@ def rodrigues_align(a, b) -> np.ndarray:
         >>> np.round(R @ [1, 0, 0], 12)
         array([0., 1., 0.])
     """
-    a = as_float_array(a, "a", trailing=(3,))
-    b = as_float_array(b, "b", trailing=(3,))
-    for name, v in (("a", a), ("b", b)):
-        if np.any(np.linalg.norm(v, axis=-1) == 0.0):
-            raise ValueError(f"{name} must be a non-zero vector (its direction is undefined)")
+    a = _direction(as_float_array(a, "a", trailing=(3,)), "a")
+    b = _direction(as_float_array(b, "b", trailing=(3,)), "b")
     a, b = np.broadcast_arrays(a, b)
     return np.asarray(_jit["rodrigues_align"](a, b))
+
+
+def _direction(v: np.ndarray, name: str) -> np.ndarray:
+    """v divided by its largest |component| (so its norm neither overflows beyond 1e154 nor
+    underflows below 1e-154); a ValueError naming ``name`` for a zero vector."""
+    peak = np.max(np.abs(v), axis=-1, keepdims=True)
+    if np.any(peak == 0.0):
+        raise ValueError(f"{name} must be a non-zero vector (its direction is undefined)")
+    return v / peak
+
+
+#: largest |R^T R - I| entry (and |det R - 1|) accepted as a rotation: float32 data pass
+ROTATION_TOLERANCE = 1e-6
+
+
+def check_rotations(R, name: str) -> np.ndarray:
+    """R as float64 rotation matrices (..., 3, 3), checked orthonormal with det +1 to
+    :data:`ROTATION_TOLERANCE`: a ValueError naming ``name`` otherwise."""
+    R = as_float_array(R, name, trailing=(3, 3))
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0)
+    det = np.linalg.det(R) if R.size else np.ones(0)
+    if err > ROTATION_TOLERANCE or np.any(np.abs(det - 1.0) > ROTATION_TOLERANCE):
+        raise ValueError(
+            f"{name} must be rotation matrices (orthonormal, det +1): |R^T R - I| = {err:.3g}, "
+            f"det in [{np.min(det, initial=1):.6g}, {np.max(det, initial=1):.6g}]"
+        )
+    return R
 
 
 def project_to_so3(M) -> np.ndarray:
@@ -141,11 +167,17 @@ def mean_rotation(Rs, weights=None) -> np.ndarray:
     The element-wise weighted mean M = sum_i w_i R_i / sum_i w_i is projected to the closest
     rotation U diag(1, 1, det(U V^T)) V^T, with M = U S V^T.
 
+    This is the chordal L2 mean: the rotation nearest, in the Frobenius norm, to all of Rs.
+    It is the intuitive "average" while the rotations are within 90 deg of their mean; e.g. the
+    mean of R and R^T (a turn of angle t about n and its inverse) is the identity for t < 90 deg,
+    and for t > 90 deg the half turn about n, which is then closer to both (geodesic distance
+    180 - t < t); at exactly 90 deg both are minimisers.
+
     Args:
-        Rs: rotations (..., N, 3, 3).
+        Rs: rotations (..., N, 3, 3) (checked: orthonormal with det +1, to 1e-6).
         weights: non-negative weights (..., N) with a positive sum; ``None`` for equal weights.
     """
-    Rs = as_float_array(Rs, "Rs", trailing=(3, 3))
+    Rs = check_rotations(Rs, "Rs")
     if Rs.ndim < 3:
         raise ValueError(f"Rs must have shape (..., N, 3, 3), got {Rs.shape}")
     if weights is None:

@@ -100,9 +100,21 @@ class ConstantCurvatureSegment:
         return self.length * _cable_matrix(self.n_cables, self.cable_radius)
 
     def cable_lengths(self, curvature_xy) -> np.ndarray:
-        """Cable lengths l_i = h (1 + rho (kx sin theta_i - ky cos theta_i)), shape (..., n)."""
+        """Cable lengths l_i = h (1 + rho (kx sin theta_i - ky cos theta_i)), shape (..., n).
+
+        Raises:
+            ValueError: where a curvature would give a cable of zero or negative length
+                (|kappa| rho >= 1: the cable would pass through the backbone's centre of
+                curvature, outside the physical range of the segment).
+        """
         kappa = self._curvature(curvature_xy)
-        return self.length + kappa @ self.cable_jacobian().T
+        lengths = self.length + kappa @ self.cable_jacobian().T
+        if np.any(lengths <= 0):
+            raise ValueError(
+                "curvature_xy gives non-positive cable length(s): |kappa| rho must stay below 1 "
+                f"(rho = {self.cable_radius} m, so |kappa| < {1 / self.cable_radius:.6g} 1/m)"
+            )
+        return lengths
 
     def curvature_from_cable_lengths(self, cable_lengths) -> np.ndarray:
         """Inverse map: the curvature (..., 2) whose cable lengths best match ``cable_lengths``.
@@ -111,6 +123,8 @@ class ConstantCurvatureSegment:
         length h is held fixed. Use :func:`arc_from_cable_lengths` to recover h as well.
         """
         lengths = as_float_array(cable_lengths, "cable_lengths", trailing=(self.n_cables,))
+        if np.any(lengths <= 0):
+            raise ValueError("cable_lengths must be > 0 (a cable has a positive length)")
         J = self.cable_jacobian()
         return (lengths - self.length) @ np.linalg.pinv(J).T
 

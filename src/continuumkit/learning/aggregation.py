@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from continuumkit._validation import as_float_array
+
 __all__ = ["AGGREGATIONS", "aggregate"]
 
 AGGREGATIONS = ("gpoe", "poe", "bcm", "rbcm", "nle", "moe")
@@ -35,13 +37,40 @@ def _entropy_weights(var, prior_var):
     return np.maximum(0.5 * (log_prior - np.log(var)), 0.0)
 
 
+def _check(means, variances, prior_variances, distances):
+    """Shapes and signs of the experts' predictions, each error naming its argument."""
+    means = as_float_array(means, "means")
+    if means.ndim != 3:
+        raise ValueError(f"means must have shape (K, n, p), got {means.shape}")
+    K, n = means.shape[:2]
+    var = as_float_array(variances, "variances")
+    if var.shape != (K, n):
+        raise ValueError(f"variances must have shape {(K, n)} to match means, got {var.shape}")
+    if np.any(var < 0):
+        raise ValueError("variances must be >= 0 (latent variances of the experts)")
+    prior = as_float_array(prior_variances, "prior_variances")
+    if prior.shape not in ((K,), (K, n)):
+        raise ValueError(
+            f"prior_variances must have shape {(K,)} or {(K, n)} to match means, got {prior.shape}"
+        )
+    if np.any(prior <= 0):
+        raise ValueError("prior_variances must be > 0 (the experts' signal variances)")
+    if distances is not None:
+        distances = as_float_array(distances, "distances")
+        if distances.shape != (K, n):
+            raise ValueError(f"distances must have shape {(K, n)}, got {distances.shape}")
+        if np.any(distances < 0):
+            raise ValueError("distances must be >= 0")
+    return means, var, prior, distances
+
+
 def aggregate(method, means, variances, prior_variances, distances=None, cluster_size=None):
     """Fuse expert predictions; see the module docstring for the rules.
 
     Args:
         method: one of :data:`AGGREGATIONS`.
         means: (K, n, p) expert means.
-        variances: (K, n) expert latent variances (> 0).
+        variances: (K, n) expert latent variances (>= 0; below 1e-300 they are floored there).
         prior_variances: (K,) each expert's prior variance, or (K, n) when each test input is
             fused from its own K experts.
         distances: (K, n) distances of the test inputs to the cluster means (``nle``, ``moe``).
@@ -53,9 +82,8 @@ def aggregate(method, means, variances, prior_variances, distances=None, cluster
     """
     if method not in AGGREGATIONS:
         raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {method!r}")
-    means = np.asarray(means, dtype=float)
-    var = np.maximum(np.asarray(variances, dtype=float), 1e-300)
-    prior = np.asarray(prior_variances, dtype=float)
+    means, var, prior, distances = _check(means, variances, prior_variances, distances)
+    var = np.maximum(var, 1e-300)
     K = means.shape[0]
     prior_mean_var = float(np.mean(prior))  # the fallback prior when experts disagree on sf^2
     if method in ("nle", "moe") and distances is None:

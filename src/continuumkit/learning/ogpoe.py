@@ -13,7 +13,12 @@ Per batch:
    inducing inputs and the new samples; lengthscales bounded by ``lengthscale_bound * lambda``).
 
 Inputs and outputs are standardised once (``standardize``), from the first batch given to
-:meth:`OGPoE.partial_fit` or from all data given to :meth:`OGPoE.fit`, and never re-estimated.
+:meth:`OGPoE.partial_fit` or from all data given to :meth:`OGPoE.fit`, and never re-estimated
+(the experts' inputs live in those units). A stream whose first batch covers a small part of
+the later data (a robot that starts slowly) would then be cut into many small clusters: give the
+scaling you know beforehand with ``input_scale`` (the workspace's centre and spread, or a fitted
+scikit-learn ``StandardScaler``); without it a ``UserWarning`` says when a later batch lies
+far outside the first batch's spread.
 With a ``mean_function`` (for example a mechanics model of the robot) the experts learn the
 residual y - m(x) and m is added back at prediction ("hybrid" model).
 """
@@ -23,6 +28,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+import warnings
 from dataclasses import asdict
 from pathlib import Path
 
@@ -44,6 +50,7 @@ from continuumkit.learning.sparse_gp import (
     predict_pairs,
 )
 from continuumkit.padding import bucket_size, padded_chunks
+from continuumkit.savefile import check_version, read_npz
 
 __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
 
@@ -53,6 +60,10 @@ FORMAT_VERSION = 1
 #: predictions of any batch size reuse a few compiled programs (one per power of two)
 PREDICT_CHUNK = 256
 _STANDARDIZE = (True, False, "inputs", "outputs")
+#: standardised data beyond this are refused (their squares and products must stay finite)
+_MAX_SCALED = 1e100
+#: a later batch this many first-batch standard deviations out warns that the scaling is off
+_SCALE_WARNING = 10.0
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
 
@@ -85,6 +96,10 @@ class OGPoE:
             the 1-D sinc toy (M = 10) 0.5 fits better (GPoE RMSE 0.058 vs 0.090 with 0.1 and
             0.067 with the three candidates 0.1, 0.25, 0.5; quick run, 2 seeds).
         seed: seeds the inducing-input initialisation.
+        input_scale: ``(mean, std)`` of the inputs, each (D,) (std > 0), or an object with
+            ``mean_`` and ``scale_`` (a fitted ``StandardScaler``): the input standardisation to
+            use instead of estimating it from the data. Needs ``standardize`` True or
+            ``"inputs"``.
         forgetting: gamma in (0, 1]: at each update of an expert its old data are down-weighted
             by gamma (their noise variance divided by it; see
             :func:`~continuumkit.learning.sparse_gp.osgpr_update`), so the model can unlearn a
@@ -116,6 +131,7 @@ class OGPoE:
         inducing_refresh=0.5,
         seed: int = 0,
         forgetting: float = 1.0,
+        input_scale=None,
     ):
         self.num_inducing = num_inducing
         self.cluster_size = cluster_size
@@ -131,6 +147,7 @@ class OGPoE:
         self.inducing_refresh = inducing_refresh
         self.seed = seed
         self.forgetting = forgetting
+        self.input_scale = input_scale
 
     # ------------------------------------------------------------ parameters
 
@@ -156,6 +173,35 @@ class OGPoE:
         if r.ndim > 1 or r.size == 0 or np.any(r < 0) or np.any(r > 1):
             raise ValueError(f"inducing_refresh must be fraction(s) in [0, 1], got {r}")
         check_forgetting(self.forgetting)
+        self._given_input_scale(None)
+
+    def _given_input_scale(self, n_features):
+        """``input_scale`` as (mean, std) float arrays (None when not given), checked."""
+        scale = self.input_scale
+        if scale is None:
+            return None
+        if hasattr(scale, "mean_") and hasattr(scale, "scale_"):
+            scale = (scale.mean_, scale.scale_)
+        if not isinstance(scale, (tuple, list)) or len(scale) != 2:
+            raise ValueError(
+                "input_scale must be (mean, std) or a fitted scaler with mean_ and scale_"
+            )
+        if not (self.standardize is True or self.standardize == "inputs"):
+            raise ValueError(
+                f"input_scale needs standardize=True or 'inputs', got {self.standardize!r}"
+            )
+        mean = as_float_array(scale[0], "input_scale mean", ndim=1)
+        std = as_float_array(scale[1], "input_scale std", ndim=1)
+        if mean.shape != std.shape:
+            raise ValueError(f"input_scale mean and std differ in shape: {mean.shape}, {std.shape}")
+        if np.any(std <= 0):
+            raise ValueError("input_scale std must be > 0")
+        if n_features is not None and mean.shape != (n_features,):
+            raise ValueError(
+                f"input_scale must have {n_features} entries (one per column of X), "
+                f"got {mean.shape[0]}"
+            )
+        return mean, std
 
     @property
     def _lengthscale_max(self):
@@ -187,15 +233,13 @@ class OGPoE:
         s = self.standardize
         inputs = s is True or s == "inputs"
         outputs = s is True or s == "outputs"
-
-        def scale(a):
-            sd = a.std(axis=0)
-            return np.where(sd > 0, sd, 1.0)
-
-        self.x_mean_ = X.mean(axis=0) if inputs else np.zeros(X.shape[1])
-        self.x_scale_ = scale(X) if inputs and X.shape[0] > 1 else np.ones(X.shape[1])
-        self.y_mean_ = R.mean(axis=0) if outputs else np.zeros(R.shape[1])
-        self.y_scale_ = scale(R) if outputs and R.shape[0] > 1 else np.ones(R.shape[1])
+        given = self._given_input_scale(X.shape[1])
+        if given is not None:
+            self.x_mean_, self.x_scale_ = given
+        else:
+            self.x_mean_, self.x_scale_ = _mean_std(X) if inputs else _identity(X.shape[1])
+        self._scale_from_batch = given is None and inputs
+        self.y_mean_, self.y_scale_ = _mean_std(R) if outputs else _identity(R.shape[1])
 
     @property
     def is_fitted(self) -> bool:
@@ -223,6 +267,7 @@ class OGPoE:
         X, Y = self._check_xy(X, y)
         self._squeeze = np.ndim(y) == 1
         self._set_scaling(X, Y - self._prior_mean(X, Y.shape[1]))
+        self._scale_from_batch = False  # the scaling is from all the data
         n_batches = -(-X.shape[0] // batch_size)
         for b in range(n_batches):
             sl = slice(b * batch_size, (b + 1) * batch_size)
@@ -232,7 +277,15 @@ class OGPoE:
         return self
 
     def _reset(self):
-        for attr in ("experts_", "_dp", "x_mean_", "_stack", "history_"):
+        for attr in (
+            "experts_",
+            "_dp",
+            "x_mean_",
+            "_stack",
+            "history_",
+            "_scale_from_batch",
+            "_warned_scale",
+        ):
             if hasattr(self, attr):
                 delattr(self, attr)
 
@@ -275,7 +328,27 @@ class OGPoE:
         return self
 
     def _scale(self, X, R):
-        return (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_
+        Xs, Rs = (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_
+        for name, a in (("X", Xs), ("y", Rs)):
+            peak = float(np.max(np.abs(a)))
+            if not peak < _MAX_SCALED:  # the GP squares these: keep far from overflow
+                raise ValueError(
+                    f"{name} is too large after scaling (max |{name}| = {peak:.3g} in the "
+                    "model's units; the GP squares it): use standardize=True or rescale it"
+                )
+        if getattr(self, "_scale_from_batch", False) and not getattr(self, "_warned_scale", False):
+            spread = float(np.max(np.abs(Xs)))
+            if spread > _SCALE_WARNING:
+                self._warned_scale = True
+                warnings.warn(
+                    f"a batch lies {spread:.3g} standard deviations of the first batch from "
+                    "its mean: the input scaling estimated from the first batch does not cover "
+                    "the stream, so DP-means will open many small clusters; give the scaling "
+                    "with OGPoE(input_scale=(mean, std)) (or call fit on representative data)",
+                    UserWarning,
+                    stacklevel=3,
+                )
+        return Xs, Rs
 
     def _initial_expert(self, Xs, Rs) -> GPState:
         n, D = Xs.shape
@@ -457,6 +530,9 @@ class OGPoE:
             "inducing_refresh": np.atleast_1d(self.inducing_refresh).tolist(),
             "seed": self.seed,
             "forgetting": self.forgetting,
+            "input_scale": None
+            if self._given_input_scale(None) is None
+            else [a.tolist() for a in self._given_input_scale(None)],
         }
 
     def save(self, path) -> Path:
@@ -498,48 +574,124 @@ class OGPoE:
     @classmethod
     def load(cls, path, mean_function=None) -> OGPoE:
         """Read a model written by :meth:`save`; predictions and further training continue
-        exactly as from the saved model."""
-        with np.load(Path(path), allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if meta.get("format_version") != FORMAT_VERSION:
-                raise ValueError(
-                    f"{path}: format version {meta.get('format_version')} is not supported "
-                    f"(expected {FORMAT_VERSION})"
-                )
+        exactly as from the saved model.
+
+        Every entry is checked (shapes consistent with each other, finite, variances and scales
+        positive, parameters in their ranges) before the model is built.
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: the file is truncated, corrupt, of another format or version, or holds
+                inconsistent or out-of-range state; the message starts with the path.
+        """
+        with read_npz(path) as f:
+            try:
+                meta = json.loads(str(f.array("meta", (), dtype="str")))
+            except json.JSONDecodeError as exc:
+                raise f.fail(f"entry 'meta' is not valid JSON ({exc})") from None
+            if not isinstance(meta, dict):
+                raise f.fail("entry 'meta' must be a JSON object")
+            check_version(f.path, meta.get("format_version"), FORMAT_VERSION)
+            for key, kind in (("params", dict), ("history", dict), ("rng", dict)):
+                if not isinstance(meta.get(key), kind):
+                    raise f.fail(f"meta[{key!r}] is missing or not a {kind.__name__}")
+            for key in ("has_mean_function", "squeeze"):
+                if not isinstance(meta.get(key), bool):
+                    raise f.fail(f"meta[{key!r}] must be true or false")
+            n_batches = meta.get("n_batches")
+            if isinstance(n_batches, bool) or not isinstance(n_batches, int) or n_batches < 1:
+                raise f.fail(f"meta['n_batches'] must be an integer >= 1, got {n_batches!r}")
             if meta["has_mean_function"] and mean_function is None:
                 raise ValueError(
-                    f"{path} was saved with a mean_function; pass the same one to load()"
+                    f"{f.path} was saved with a mean_function; pass the same one to load()"
                 )
-            model = cls(**meta["params"], mean_function=mean_function)
-            model.x_mean_, model.x_scale_ = data["x_mean"], data["x_scale"]
-            model.y_mean_, model.y_scale_ = data["y_mean"], data["y_scale"]
-            model._dp = DPMeans(model.cluster_size, model.distance, model.max_experts)
-            model._dp.cluster_centers_, model._dp.counts_ = data["centers"], data["counts"]
-            n = data["expert_q_mu"].shape[0]
-            model.experts_ = [
-                GPState(
-                    inducing_inputs=data["expert_inducing_inputs"][i],
-                    lengthscale=data["expert_lengthscale"][i],
-                    variance=float(data["expert_variance"][i]),
-                    noise_variance=float(data["expert_noise_variance"][i]),
-                    q_mu=data["expert_q_mu"][i],
-                    q_cov=data["expert_q_cov"][i],
-                    kzz=data["expert_kzz"][i],
-                    jitter=float(data["expert_jitter"][i]),
-                    lower_bound=float(data["expert_lower_bound"][i]),
-                    n_seen=int(data["expert_n_seen"][i]),
+            try:
+                model = cls(**meta["params"], mean_function=mean_function)
+                model._check_params()
+            except (TypeError, ValueError) as exc:
+                raise f.fail(f"meta['params'] is invalid: {exc}") from None
+
+            q_mu = f.array("expert_q_mu", (None, None, None))
+            K, M, p = q_mu.shape
+            Z = f.array("expert_inducing_inputs", (K, M, None))
+            D = Z.shape[2]
+            if K < 1 or M < 1 or p < 1 or D < 1:
+                raise f.fail(
+                    f"an OGPoE needs at least one expert, inducing input, input and "
+                    f"output; got K={K}, M={M}, D={D}, p={p}"
                 )
-                for i in range(n)
-            ]
-        model.n_features_in_ = model.experts_[0].input_dim
-        model.n_outputs_ = model.experts_[0].n_outputs
+            arrays = {
+                "x_mean": f.array("x_mean", (D,)),
+                "x_scale": f.array("x_scale", (D,), positive=True),
+                "y_mean": f.array("y_mean", (p,)),
+                "y_scale": f.array("y_scale", (p,), positive=True),
+                "centers": f.array("centers", (K, D)),
+                "counts": f.array("counts", (K,), dtype="int", nonnegative=True),
+                "lengthscale": f.array("expert_lengthscale", (K, D), positive=True),
+                "variance": f.array("expert_variance", (K,), positive=True),
+                "noise_variance": f.array("expert_noise_variance", (K,), positive=True),
+                "q_cov": f.array("expert_q_cov", (K, M, M)),
+                "kzz": f.array("expert_kzz", (K, M, M)),
+                "jitter": f.array("expert_jitter", (K,), nonnegative=True),
+                "lower_bound": f.array("expert_lower_bound", (K,), finite=False),
+                "n_seen": f.array("expert_n_seen", (K,), dtype="int", nonnegative=True),
+            }
+        for key in ("q_cov", "kzz"):
+            a = arrays[key]
+            if not np.allclose(a, np.swapaxes(a, -1, -2), rtol=1e-8, atol=1e-12):
+                raise ValueError(f"{f.path}: entry 'expert_{key}' must be symmetric")
+        model.x_mean_, model.x_scale_ = arrays["x_mean"], arrays["x_scale"]
+        model.y_mean_, model.y_scale_ = arrays["y_mean"], arrays["y_scale"]
+        model._dp = DPMeans(model.cluster_size, model.distance, model.max_experts)
+        model._dp.cluster_centers_, model._dp.counts_ = arrays["centers"], arrays["counts"]
+        model.experts_ = [
+            GPState(
+                inducing_inputs=Z[i],
+                lengthscale=arrays["lengthscale"][i],
+                variance=float(arrays["variance"][i]),
+                noise_variance=float(arrays["noise_variance"][i]),
+                q_mu=q_mu[i],
+                q_cov=arrays["q_cov"][i],
+                kzz=arrays["kzz"][i],
+                jitter=float(arrays["jitter"][i]),
+                lower_bound=float(arrays["lower_bound"][i]),
+                n_seen=int(arrays["n_seen"][i]),
+            )
+            for i in range(K)
+        ]
+        model.n_features_in_, model.n_outputs_ = D, p
         model._squeeze = meta["squeeze"]
-        model.n_batches_ = meta["n_batches"]
+        if model._squeeze and p != 1:
+            raise ValueError(f"{f.path}: meta['squeeze'] is set for a model with {p} outputs")
+        model.n_batches_ = n_batches
         model.history_ = meta["history"]
         model._rng = np.random.default_rng()
-        model._rng.bit_generator.state = meta["rng"]
+        try:
+            model._rng.bit_generator.state = meta["rng"]
+        except (TypeError, ValueError, KeyError) as exc:
+            raise ValueError(
+                f"{f.path}: meta['rng'] is not a valid generator state ({exc})"
+            ) from None
         model._stack = None
         return model
+
+
+def _mean_std(a):
+    """Column mean and standard deviation (1 where constant), exact for values near the float
+    range (the columns are divided by their peak first, so squares do not overflow)."""
+    peak = np.max(np.abs(a), axis=0)
+    if np.all(peak < 1e150):  # the plain formulas (squares cannot overflow)
+        sd = a.std(axis=0) if a.shape[0] > 1 else np.zeros(a.shape[1])
+        return a.mean(axis=0), np.where(sd > 0, sd, 1.0)
+    peak = np.where(peak > 0, peak, 1.0)
+    b = a / peak
+    mean = b.mean(axis=0)
+    sd = np.sqrt(np.mean((b - mean) ** 2, axis=0)) if a.shape[0] > 1 else np.zeros(a.shape[1])
+    return mean * peak, np.where(sd > 0, sd * peak, 1.0)
+
+
+def _identity(n):
+    return np.zeros(n), np.ones(n)
 
 
 def _json_default(o):

@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+from continuumkit._validation import as_float_array, as_int
+
 __all__ = ["OnlineLearner"]
 
 _STOP = object()
@@ -27,9 +29,25 @@ class OnlineLearner:
         model: the estimator to train (it is trained in place by the thread).
         merge_queued: merge batches that queued up during an update into one update.
         max_merge: at most this many samples per merged update.
+        on_error: ``on_error(exc, X, y)`` called (on the training thread) when an update fails,
+            with the batch that failed; the learner then carries on. Without it the error is
+            kept and raised by every later :meth:`submit`, :meth:`wait`, :meth:`predict` and
+            :meth:`close`, from any thread, until :meth:`clear_error`.
+        drain_on_exit: leaving a ``with`` block trains the queued batches first, also when the
+            block raised (False: drop them).
 
-    Use as a context manager or call :meth:`close`. An exception raised by training is re-raised
-    on the caller at the next :meth:`submit`, :meth:`wait`, :meth:`predict` or :meth:`close`.
+    Data are checked at :meth:`submit`: a batch with NaN or infinity, or with another number of
+    columns than the batches before it, raises ``ValueError`` to the caller that sent it and is
+    never queued. When an update of merged batches fails, the model is put back as it was
+    before the update (for a model with a ``snapshot``) and the batches are trained one by one,
+    so one bad batch never costs the others: only the batch whose own update fails is dropped
+    (and reported).
+
+    Thread safety: :meth:`submit`, :meth:`predict`, :meth:`wait`, :attr:`pending`,
+    :attr:`snapshot`, :attr:`error` and :meth:`clear_error` may be called from any number of
+    threads at once. :meth:`close` may be called from any thread, once or more; after it,
+    :meth:`submit` raises. The model itself must only be read through :attr:`snapshot` (or
+    :meth:`predict`) while the learner runs: the training thread writes to it.
 
     Example:
         >>> import numpy as np
@@ -44,16 +62,32 @@ class OnlineLearner:
         True
     """
 
-    def __init__(self, model, merge_queued: bool = True, max_merge: int = 1000):
+    def __init__(
+        self,
+        model,
+        merge_queued: bool = True,
+        max_merge: int = 1000,
+        on_error=None,
+        drain_on_exit: bool = True,
+    ):
+        if not callable(getattr(model, "partial_fit", None)):
+            raise TypeError("model must have a partial_fit(X, y) method")
+        if on_error is not None and not callable(on_error):
+            raise TypeError("on_error must be callable as on_error(exc, X, y) or None")
         self.model = model
-        self.merge_queued = merge_queued
-        self.max_merge = max_merge
+        self.merge_queued = bool(merge_queued)
+        self.max_merge = as_int(max_merge, "max_merge", minimum=1)
+        self.on_error = on_error
+        self.drain_on_exit = bool(drain_on_exit)
         self._queue: queue.Queue = queue.Queue()
         self._snapshot = model.snapshot() if getattr(model, "is_fitted", False) else None
         self._error: BaseException | None = None
         self._lock = threading.Lock()
+        self._submit_lock = threading.Lock()
+        self._shape = _model_shape(model)
         self.update_times: list[float] = []
         self.batch_sizes: list[int] = []
+        self.failed_batches = 0
         self._closed = False
         self._thread = threading.Thread(target=self._work, name="OnlineLearner", daemon=True)
         self._thread.start()
@@ -66,8 +100,7 @@ class OnlineLearner:
             if item is _STOP:
                 self._queue.task_done()
                 return
-            items, n_got = [item], 1
-            stop_after = False
+            items, stop_after = [item], False
             if self.merge_queued:
                 size = len(item[0])
                 while size < self.max_merge:
@@ -75,48 +108,123 @@ class OnlineLearner:
                         nxt = self._queue.get_nowait()
                     except queue.Empty:
                         break
-                    n_got += 1
                     if nxt is _STOP:
                         stop_after = True
+                        self._queue.task_done()
                         break
                     items.append(nxt)
                     size += len(nxt[0])
             try:
-                if self._error is None:
-                    X = np.concatenate([i[0] for i in items])
-                    y = np.concatenate([i[1] for i in items])
-                    t0 = time.perf_counter()
-                    self.model.partial_fit(X, y)
-                    snap = self.model.snapshot()
-                    with self._lock:
-                        self._snapshot = snap
-                        self.update_times.append(time.perf_counter() - t0)
-                        self.batch_sizes.append(len(X))
-            except BaseException as exc:  # surfaced on the caller
-                self._error = exc
+                self._train(items)
             finally:
-                for _ in range(n_got):
+                for _ in items:
                     self._queue.task_done()
             if stop_after:
                 return
 
+    def _train(self, items):
+        """One merged update; if it fails, restore the model and train the batches singly."""
+        if len(items) > 1:
+            X = np.concatenate([i[0] for i in items])
+            y = np.concatenate([i[1] for i in items])
+            backup = _backup(self.model)
+            try:
+                self._update(X, y)
+                return
+            except BaseException as exc:
+                if backup is None:  # a half-done update cannot be undone: report it as it is
+                    self._fail(exc, X, y)
+                    return
+                _restore(self.model, backup)
+        for X, y in items:
+            backup = _backup(self.model)
+            try:
+                self._update(X, y)
+            except BaseException as exc:
+                if backup is not None:
+                    _restore(self.model, backup)
+                self._fail(exc, X, y)
+
+    def _update(self, X, y):
+        t0 = time.perf_counter()
+        self.model.partial_fit(X, y)
+        snap = self.model.snapshot()
+        with self._lock:
+            self._snapshot = snap
+            self.update_times.append(time.perf_counter() - t0)
+            self.batch_sizes.append(len(X))
+
+    def _fail(self, exc, X, y):
+        with self._lock:
+            self.failed_batches += 1
+        if self.on_error is not None:
+            try:
+                self.on_error(exc, X, y)
+                return
+            except BaseException as cb_exc:  # a failing callback is itself an error to report
+                exc = cb_exc
+        with self._lock:
+            if self._error is None:  # keep the first: later ones are usually its consequence
+                self._error = exc
+
     def _raise_if_failed(self):
-        if self._error is not None:
-            err, self._error = self._error, None
-            raise RuntimeError(f"background training failed: {err!r}") from err
+        with self._lock:
+            err = self._error
+        if err is not None:
+            raise RuntimeError(
+                f"background training failed: {err!r} (call clear_error() to go on)"
+            ) from err
 
     # ------------------------------------------------------------ caller side
 
+    @property
+    def error(self) -> BaseException | None:
+        """The first training error not yet cleared (None if none)."""
+        with self._lock:
+            return self._error
+
+    def clear_error(self) -> BaseException | None:
+        """Forget the kept training error (returned), so that calls stop raising it."""
+        with self._lock:
+            err, self._error = self._error, None
+        return err
+
     def submit(self, X, y) -> None:
-        """Queue one batch for training; returns at once."""
+        """Check one batch and queue it for training; returns at once.
+
+        Raises:
+            ValueError: X is not (n, D) with n >= 1, y not (n,) or (n, p), a value is not
+                finite, or D (or p) differs from the earlier batches or the fitted model.
+            RuntimeError: the learner is closed, or a kept training error (see ``on_error``).
+        """
         self._raise_if_failed()
-        if self._closed:
-            raise RuntimeError("OnlineLearner is closed")
-        X = np.array(X, dtype=float, copy=True)
-        y = np.array(y, dtype=float, copy=True)
-        if X.ndim != 2 or len(X) != len(y):
-            raise ValueError(f"X must be (n, D) with len(y) == n, got {X.shape} and {y.shape}")
-        self._queue.put((X, y))
+        X = as_float_array(X, "X", ndim=2).copy()
+        y = as_float_array(y, "y").copy()
+        if y.ndim not in (1, 2):
+            raise ValueError(f"y must have shape (n,) or (n, p), got {y.shape}")
+        if len(X) != len(y):
+            raise ValueError(
+                f"X and y must have the same number of rows, got {len(X)} and {len(y)}"
+            )
+        if len(X) == 0:
+            raise ValueError("X must contain at least one sample")
+        shape = (X.shape[1], y.shape[1] if y.ndim == 2 else 1)
+        with self._submit_lock:
+            if self._closed:
+                raise RuntimeError("OnlineLearner is closed")
+            if self._shape is None:
+                self._shape = shape
+            elif shape[0] != self._shape[0]:
+                raise ValueError(
+                    f"X must have {self._shape[0]} column(s) like the earlier batches, "
+                    f"got {shape[0]}"
+                )
+            elif shape[1] != self._shape[1]:
+                raise ValueError(
+                    f"y must have {self._shape[1]} output column(s) like the earlier batches, "
+                    f"got {shape[1]}"
+                )
+            self._queue.put((X, y))
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until every queued batch is trained (True) or ``timeout`` passes (False)."""
@@ -160,23 +268,56 @@ class OnlineLearner:
         return snap.predict(X, **kwargs)
 
     def close(self, wait: bool = True) -> None:
-        """Stop the thread (after the queued batches with ``wait``)."""
-        if not self._closed:
+        """Stop the thread, after training the queued batches (``wait``) or dropping them."""
+        with self._submit_lock:
+            first = not self._closed
             self._closed = True
+        if first:
             if not wait:
                 while True:
                     try:
-                        self._queue.get_nowait()
-                        self._queue.task_done()
+                        item = self._queue.get_nowait()
                     except queue.Empty:
                         break
+                    self._queue.task_done()
+                    if item is _STOP:
+                        break
             self._queue.put(_STOP)
-            self._thread.join()
+        self._thread.join()
         self._raise_if_failed()
 
     def __enter__(self):
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.close(wait=exc_type is None)
+        if exc_type is None:
+            self.close(wait=self.drain_on_exit)
+            return False
+        try:  # the block's own exception goes on; a training error is attached to it
+            self.close(wait=self.drain_on_exit)
+        except RuntimeError as train_exc:
+            if hasattr(exc, "add_note"):
+                exc.add_note(f"also, while draining the OnlineLearner: {train_exc}")
         return False
+
+
+def _model_shape(model):
+    """(D, p) of a fitted model (None when unknown), so mismatched batches fail at submit."""
+    if not getattr(model, "is_fitted", False):
+        return None
+    D, p = getattr(model, "n_features_in_", None), getattr(model, "n_outputs_", None)
+    return None if D is None or p is None else (int(D), int(p))
+
+
+def _backup(model):
+    """A copy of the model to restore after a failed update (None if it cannot be copied)."""
+    snapshot = getattr(model, "snapshot", None)
+    if snapshot is None or not hasattr(model, "__dict__"):
+        return None
+    return snapshot()
+
+
+def _restore(model, backup) -> None:
+    """Put ``model`` back in the state of ``backup`` (in place: callers hold the object)."""
+    model.__dict__.clear()
+    model.__dict__.update(backup.__dict__)
