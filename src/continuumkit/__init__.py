@@ -17,6 +17,7 @@ _SUBPACKAGES = (
     "dynamics",
     "experiments",
     "geometry",
+    "io",
     "kinematics",
     "learning",
     "localization",

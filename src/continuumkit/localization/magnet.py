@@ -174,6 +174,9 @@ class MagnetLocalizer:
         estimate_background: also fit a uniform background field (3 more unknowns).
         workspace: ((xmin, ymin, zmin), (xmax, ymax, zmax)) [m] searched when no initial guess
             is given; default: the box above the default sensor array.
+        calibration: a :class:`~continuumkit.localization.MagnetometerCalibration` of the
+            array: raw readings are corrected (gains, offsets) and the Earth field removed
+            before the fit. None: readings are taken as the field itself.
     """
 
     def __init__(
@@ -182,6 +185,7 @@ class MagnetLocalizer:
         moment_magnitude,
         estimate_background: bool = False,
         workspace=((-0.1, -0.04, 0.0), (0.1, 0.1, 0.4)),
+        calibration=None,
     ):
         self.sensor_positions = as_float_array(
             sensor_positions, "sensor_positions", trailing=(3,), ndim=2
@@ -195,6 +199,16 @@ class MagnetLocalizer:
         if ws.shape != (2, 3) or np.any(ws[1] <= ws[0]):
             raise ValueError("workspace must be ((xmin, ymin, zmin), (xmax, ymax, zmax))")
         self.workspace = ws
+        if calibration is not None:
+            from continuumkit.localization.calibration import MagnetometerCalibration
+
+            if not isinstance(calibration, MagnetometerCalibration):
+                raise TypeError("calibration must be a MagnetometerCalibration or None")
+            if calibration.n_sensors != n:
+                raise ValueError(
+                    f"calibration is for {calibration.n_sensors} sensors, the array has {n}"
+                )
+        self.calibration = calibration
         s = jnp.asarray(self.sensor_positions)
         mag = self.moment_magnitude
 
@@ -253,6 +267,8 @@ class MagnetLocalizer:
             raise ValueError(
                 f"readings must have shape {self.sensor_positions.shape}, got {B.shape}"
             )
+        if self.calibration is not None:
+            B = self.calibration.apply(B)
         if initial_guess is None:
             p0, u0, b0 = self._grid_guess(B)
         else:
