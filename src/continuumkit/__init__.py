@@ -21,6 +21,7 @@ _SUBPACKAGES = (
     "kinematics",
     "learning",
     "localization",
+    "playback",
     "runtime",
     "sim",
     "vision",

@@ -257,6 +257,65 @@ def bench(
         json_path.write_text(json.dumps([r.to_dict() for r in results], indent=2))
 
 
+@app.command("record")
+def record_cmd(
+    experiment: Annotated[
+        str, typer.Argument(help="growing-reach-free (magnet) or cable-step (observer)")
+    ],
+    out: Annotated[Path, typer.Option(help="the recording to write (must not exist)")],
+    fmt: Annotated[
+        str, typer.Option("--format", help="mcap (ROS 2, default), sqlite3, ros1 or csv")
+    ] = "mcap",
+    seed: Annotated[int, typer.Option(min=0, help="random seed")] = 0,
+    full: Annotated[bool, typer.Option("--full", help="the experiment's full length")] = False,
+) -> None:
+    """Write a simulated run as a real recording (measurements plus ground-truth topics)."""
+    from continuumkit.playback import RECORDABLE, record
+
+    if experiment not in RECORDABLE:
+        raise typer.BadParameter(
+            f"recordable experiments: {', '.join(sorted(RECORDABLE))}", param_hint="EXPERIMENT"
+        )
+    try:
+        rec = record(experiment, out, seed=seed, quick=not full, format=fmt)
+    except (FileExistsError, ValueError) as exc:
+        console.print(f"[red]record failed:[/red] {exc}")
+        raise typer.Exit(1) from None
+    console.print(f"recording written to {rec.path}; replay configuration {rec.config_path}")
+    table = Table(title=f"live {rec.method} errors (a replay must give the same)")
+    table.add_column("metric")
+    table.add_column("value")
+    for k, v in rec.live_metrics.items():
+        table.add_row(k, format_value(v))
+    out_console.print(table)
+
+
+@app.command("replay")
+def replay_cmd(
+    recording: Annotated[Path, typer.Argument(help="a .bag, a ROS 2 bag folder or a .csv")],
+    method: Annotated[
+        str | None, typer.Option(help="magnet or observer (default: the configuration's)")
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="TOML configuration (default: RECORDING.toml)")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="also write a report to this folder")] = None,
+) -> None:
+    """Run an estimator over a recording and report its errors against the truth topic."""
+    from continuumkit.io import RecordingError
+    from continuumkit.playback import replay
+
+    try:
+        result = replay(recording, config=config, method=method)
+    except (FileNotFoundError, RecordingError, ValueError) as exc:
+        console.print(f"[red]replay failed:[/red] {exc}")
+        raise typer.Exit(1) from None
+    out_console.print(_result_table(result))
+    if out is not None:
+        paths = write_report([result], out, title=f"continuumkit: {result.name}")
+        console.print(f"report written to {paths['md']} and {paths['html']}")
+
+
 @app.command("warmup")
 def warmup(
     only: Annotated[

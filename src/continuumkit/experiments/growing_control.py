@@ -192,7 +192,7 @@ class _MagnetFeedback:
     The magnet's centre is the tip and its axis the tip tangent (the ring sits in the tip cap).
     """
 
-    def __init__(self, rng, sensor_error=0.5e-3, gain_error=0.01, noise=30e-9):
+    def __init__(self, rng, sensor_error=0.5e-3, gain_error=0.01, noise=30e-9, log=None):
         self.nominal = sensor_array()
         self.true_sensors = self.nominal + rng.normal(scale=sensor_error, size=self.nominal.shape)
         self.gains = 1.0 + rng.normal(scale=gain_error, size=self.nominal.shape)
@@ -201,6 +201,7 @@ class _MagnetFeedback:
         self.localizer = MagnetLocalizer(self.nominal, self.moment, estimate_background=True)
         self.rng = rng
         self.pose = None
+        self.log = log  # a list: (readings the localizer saw, true pose, its estimate) appended
 
     def __call__(self, T):
         B = simulate_readings(
@@ -212,19 +213,25 @@ class _MagnetFeedback:
             background=_EARTH_FIELD,
             rng=self.rng,
         )
-        self.pose = self.localizer.solve(self.gains * B, self.pose)
+        readings = self.gains * B
+        self.pose = self.localizer.solve(readings, self.pose)
+        if self.log is not None:
+            self.log.append((readings, T.copy(), self.pose))
         return self.pose.position, self.pose.direction
 
 
-def _reach_run(world, kind, waypoints, is_target, q0, seed, speed, dwell, actuator_noise=True):
-    """One run through the waypoints; errors at the end of each target's dwell.
+def _reach_run(
+    world, kind, waypoints, is_target, q0, seed, speed, dwell, actuator_noise=True, log=None
+):
+    """One run through the waypoints; errors at the end of each target's dwell (``log``: a
+    list that collects every localization, for recording the run).
 
     Returns per-target rows (controller, localization, total error [m], length [m], in
     contact), the actual and estimated tip paths and the final body points.
     """
     robot = world.robot
     rng = np.random.default_rng(seed)
-    feedback = _MagnetFeedback(rng)
+    feedback = _MagnetFeedback(rng, log=log)
     noise = (50.0, 0.2e-3) if actuator_noise else (0.0, 0.0)
     actuators = Actuators(robot, pressure_noise=noise[0], length_noise=noise[1])
     world.reset()
@@ -470,6 +477,31 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
         ),
         params={"n_runs": n_runs},
     )
+
+
+def reach_free_run(seed: int, n_targets: int = 5, log=None):
+    """One run of ``growing-reach-free`` (the corrected estimator, with actuator noise) through
+    its first ``n_targets`` targets; ``log`` collects every localization (readings, true pose,
+    estimate) for :mod:`continuumkit.playback`. Returns the per-target rows (controller,
+    localization, total error [m], length [m], in contact)."""
+    q0 = np.array([_BIAS_PRESSURE] * 3 + [0.15])
+    targets = list(_FREE_TARGETS[:n_targets])
+    rows = _reach_run(
+        GrowingWorld(),
+        "corrected",
+        targets,
+        [True] * len(targets),
+        q0,
+        seed,
+        _SPEED,
+        _DWELL,
+        log=log,
+    )[0]
+    return rows
+
+
+#: the growing-robot experiments' world-frame Earth field [T]
+EARTH_FIELD = _EARTH_FIELD
 
 
 def _branch_waypoints(branch, trunk_length=0.15, angle=0.61, stations=(0.09, 0.16, 0.23)):

@@ -1,0 +1,12 @@
+"""Recorded runs: simulated runs written as real recordings, estimators replayed over them.
+
+``record`` writes what a robot would publish (plus the simulator's truth on its own topics) and
+a replay configuration; ``replay`` runs an estimator over any recording, the project's or a
+real robot's, configured by a small TOML file (:mod:`continuumkit.playback.config`).
+"""
+
+from continuumkit.playback.config import METHODS, load_config
+from continuumkit.playback.record import RECORDABLE, Recording, record
+from continuumkit.playback.replay import replay, run_observer
+
+__all__ = ["METHODS", "RECORDABLE", "Recording", "load_config", "record", "replay", "run_observer"]

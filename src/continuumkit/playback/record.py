@@ -1,0 +1,175 @@
+"""Simulated runs written as real recordings: what a robot would publish, plus the truth.
+
+``record("growing-reach-free", path)`` runs the growing robot's reaching loop with magnet
+feedback and writes, per localization (20 Hz): the 8 magnetometer readings exactly as the
+localizer saw them (``/array/sensor_<i>``, sensor_msgs/MagneticField, with the sensors' placement
+and gain errors and the Earth field in them) and the true tip pose (``/truth/tip``). The live
+localizer's errors are returned beside it, so a replay can be checked against the live run.
+
+``record("cable-step", path)`` runs the cable-driven plant on the open-loop 6 N step and
+writes the motor data a controller sees at 150 Hz (``/motor/joint_states``: encoder positions and
+their backward-difference velocities; ``/motor/pull``), the EM tracker at 30 Hz
+(``/tracker/tip``) and the true tip (``/truth/tip``); the live run is the high-gain observer on
+the same samples.
+
+Each recording comes with a replay configuration (``<path>.toml``) naming its topics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from continuumkit.io import Series, write_topics
+
+__all__ = ["RECORDABLE", "Recording", "record"]
+
+#: experiment -> the estimator its recording is replayed with
+RECORDABLE = {"growing-reach-free": "magnet", "cable-step": "observer"}
+MAGNET_RATE = 20.0  # Hz, the growing robot's loop
+
+
+@dataclass
+class Recording:
+    """What :func:`record` wrote: the recording, its replay configuration, and the errors of the
+    estimator run live in the simulation (the figures a replay must reproduce)."""
+
+    path: Path
+    config_path: Path
+    method: str
+    topics: dict[str, str]
+    live_metrics: dict[str, float] = field(default_factory=dict)
+
+
+def _pose_series(t, T, frame="world"):
+    return Series(t, np.asarray(T), "pose", frame_id=frame)
+
+
+def _positions_pose(p):
+    T = np.tile(np.eye(4), (len(p), 1, 1))
+    T[:, :3, 3] = p
+    return T
+
+
+def error_metrics(errors, prefix: str) -> dict[str, float]:
+    """median, mean, 95th percentile and max of position errors [m], in mm."""
+    e = 1e3 * np.asarray(errors)
+    return {
+        f"{prefix}_error_median_mm": float(np.median(e)),
+        f"{prefix}_error_mean_mm": float(np.mean(e)),
+        f"{prefix}_error_p95_mm": float(np.percentile(e, 95)),
+        f"{prefix}_error_max_mm": float(np.max(e)),
+        "n_samples": float(e.size),
+    }
+
+
+def _record_magnet(path, seed, quick, format):
+    from continuumkit.experiments.growing_control import reach_free_run
+    from continuumkit.localization import ring_magnet_moment, sensor_array
+
+    log = []
+    reach_free_run(seed, n_targets=2 if quick else 5, log=log)
+    B = np.stack([entry[0] for entry in log])  # (N, n, 3)
+    T = np.stack([entry[1] for entry in log])
+    live = np.array([entry[2].position for entry in log])
+    t = 1.0 + np.arange(len(log)) / MAGNET_RATE
+    topics = {
+        f"/array/sensor_{i}": Series(t, B[:, i], "magnetic_field", frame_id=f"sensor_{i}")
+        for i in range(B.shape[1])
+    }
+    topics["/truth/tip"] = _pose_series(t, T)
+    write_topics(path, topics, format=format)
+    sensors = sensor_array()
+    config = "\n".join(
+        [
+            "# replay configuration written by `continuumkit record growing-reach-free`",
+            'method = "magnet"',
+            "",
+            "[magnet]",
+            "sensor_topics = ["
+            + ", ".join(f'"/array/sensor_{i}"' for i in range(B.shape[1]))
+            + "]",
+            "# the nominal sensor positions [m]: the simulated array has placement errors",
+            "# (0.5 mm sd) and gain errors (1 % sd) that the localizer does not know",
+            "sensor_positions = ["
+            + ", ".join("[" + ", ".join(repr(float(v)) for v in s) + "]" for s in sensors)
+            + "]",
+            f"moment = {ring_magnet_moment()!r}",
+            "estimate_background = true",
+            "",
+            "[truth]",
+            'tip = "/truth/tip"',
+            "",
+        ]
+    )
+    errors = np.linalg.norm(live - T[:, :3, 3], axis=1)
+    return config, error_metrics(errors, "localization"), {k: k for k in topics}
+
+
+def _record_cable(path, seed, quick, format):
+    from continuumkit.dynamics import CableDrivenModel, CableRobotParameters
+    from continuumkit.experiments.cable_step import step_pulls
+    from continuumkit.playback.replay import run_observer
+    from continuumkit.sim.cable_robot import CableRobotPlant
+
+    params = CableRobotParameters()
+    plant = CableRobotPlant(params)
+    hold, rest = (1.5, 1.0) if quick else (4.0, 4.0)
+    pulls = step_pulls(6.0, hold, rest)
+    rec = plant.simulate(pulls, seed=seed)
+    t = 1.0 + rec.time
+    names = tuple(f"cable_{i}" for i in range(params.n_cables))
+    topics = {
+        "/motor/joint_states": Series(
+            t, rec.q_measured, "joint_state", names=names, velocity=rec.q_dot_measured
+        ),
+        "/motor/pull": Series(t, rec.pull, "vector"),
+        "/tracker/tip": _pose_series(1.0 + rec.tracker_time, _positions_pose(rec.tracker_position)),
+        "/truth/tip": _pose_series(t, _positions_pose(rec.tip_position)),
+    }
+    write_topics(path, topics, format=format)
+    config = "\n".join(
+        [
+            "# replay configuration written by `continuumkit record cable-step`",
+            'method = "observer"',
+            "",
+            "[observer]",
+            'joint_states = "/motor/joint_states"',
+            'pull = "/motor/pull"',
+            "gain = 80.0",
+            "",
+            "[truth]",
+            'tip = "/truth/tip"',
+            "",
+        ]
+    )
+    est = run_observer(CableDrivenModel(params), rec.q_measured, rec.q_dot_measured, rec.pull, t)
+    errors = np.linalg.norm(est - rec.tip_position, axis=1)
+    return config, error_metrics(errors, "observer_tip"), {k: k for k in topics}
+
+
+def record(
+    experiment: str, path, seed: int = 0, quick: bool = True, format: str = "mcap"
+) -> Recording:
+    """Simulate ``experiment`` and write it as a recording at ``path`` (see the module).
+
+    Args:
+        experiment: one of :data:`RECORDABLE`.
+        path: the recording to create (a ROS 2 bag folder for ``mcap``/``sqlite3``, a ``.bag``
+            for ``ros1``, a ``.csv`` for ``csv``); it must not exist.
+        seed: the simulation's seed.
+        quick: a short run (seconds) rather than the experiment's full length.
+        format: a format of :func:`continuumkit.io.write_topics`.
+    """
+    if experiment not in RECORDABLE:
+        raise ValueError(f"experiment must be one of {sorted(RECORDABLE)}, got {experiment!r}")
+    path = Path(path)
+    config_path = path.with_name(path.name + ".toml")
+    if config_path.exists():
+        raise FileExistsError(f"{config_path} exists already")
+    maker = _record_magnet if experiment == "growing-reach-free" else _record_cable
+    config, live, topics = maker(path, seed, quick, format)
+    config_path.write_text(config)
+    return Recording(path, config_path, RECORDABLE[experiment], topics, live)
