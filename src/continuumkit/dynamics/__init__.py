@@ -7,7 +7,11 @@ from continuumkit.dynamics.cable_driven import (
     SimulationResult,
     tip_angles_from_position,
 )
-from continuumkit.dynamics.controller import QuasiStaticController, ReferenceIntegralController
+from continuumkit.dynamics.controller import (
+    ControlLoop,
+    QuasiStaticController,
+    ReferenceIntegralController,
+)
 from continuumkit.dynamics.friction import GPFriction, ViscousFriction
 from continuumkit.dynamics.identification import IdentificationResult, identify
 from continuumkit.dynamics.observer import HighGainObserver, friction_bias
@@ -15,6 +19,7 @@ from continuumkit.dynamics.observer import HighGainObserver, friction_bias
 __all__ = [
     "CableDrivenModel",
     "CableRobotParameters",
+    "ControlLoop",
     "GPFriction",
     "HighGainObserver",
     "IdentificationResult",

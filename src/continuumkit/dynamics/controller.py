@@ -22,7 +22,7 @@ for jitted closed loops, with a NumPy ``update`` for real-time use.
 
 from __future__ import annotations
 
-from functools import cached_property
+from functools import cached_property, partial
 
 import jax
 import jax.numpy as jnp
@@ -30,7 +30,7 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_scalar
 
-__all__ = ["QuasiStaticController", "ReferenceIntegralController"]
+__all__ = ["ControlLoop", "QuasiStaticController", "ReferenceIntegralController"]
 
 
 class QuasiStaticController:
@@ -180,3 +180,83 @@ class ReferenceIntegralController(QuasiStaticController):
         )
         integral, pull = self._pid(state, x_target + offset, q, q_dot)
         return {"pid": integral, "offset": offset, "x_filtered": xf}, pull
+
+
+class ControlLoop:
+    """A cable controller (with its observer) as a :mod:`continuumkit.loop` policy.
+
+    Each tick it takes the last motor measurement (``q``, ``q_dot``), advances the observer over
+    the last period with the pull that was applied, and commands the controller's pull for the
+    next target; it runs one compiled program per tick.
+
+    Args:
+        controller: :class:`QuasiStaticController` or :class:`ReferenceIntegralController`.
+        x_targets: (T, 2) target configurations, one per tick (the loop ends after them).
+        initial: the measurement at rest before the first command (e.g. a rig's ``initial``).
+        pull0: the pull applied before the first command (the rest state's pretension).
+        observer: optional :class:`~continuumkit.dynamics.HighGainObserver`.
+        dt: the loop period the observer integrates over [s] (default: the controller's).
+
+    After the loop, ``x_hat`` (T, 2), ``x_reference`` (T, 2) and ``pulls`` (T, n) hold what it
+    estimated, aimed at and commanded.
+    """
+
+    def __init__(self, controller, x_targets, initial, pull0, observer=None, dt=None):
+        self.controller, self.observer = controller, observer
+        self.dt = float(controller.dt if dt is None else dt)
+        self.x_targets = jnp.asarray(x_targets)
+        n = controller.model.n_cables
+        q0 = initial["q"]
+        self._z = observer.initial_state(q0, pull0) if observer is not None else jnp.zeros(3 * n)
+        x_hat0 = observer.estimate(self._z)[0] if observer is not None else jnp.zeros(2)
+        self._c = controller.init(x_hat0)
+        self._m, self._pull, self._k = initial, jnp.asarray(pull0), 0
+        self._out = []
+
+    def command(self):
+        if self._k >= self.x_targets.shape[0]:
+            return None
+        self._z, self._c, self._pull, x_hat, x_ref = _control_tick(
+            self.controller,
+            self.observer,
+            self._z,
+            self._c,
+            self._m["q"],
+            self._m["q_dot"],
+            self._pull,
+            self.x_targets[self._k],
+            self.dt,
+        )
+        self._out.append((x_hat, x_ref, self._pull))
+        return self._pull
+
+    def observe(self, measurement) -> None:
+        self._m = measurement
+        self._k += 1
+
+    def _stack(self, j):
+        return np.asarray(jnp.stack([o[j] for o in self._out]))
+
+    @property
+    def x_hat(self):
+        return self._stack(0)
+
+    @property
+    def x_reference(self):
+        return self._stack(1)
+
+    @property
+    def pulls(self):
+        return self._stack(2)
+
+
+@partial(jax.jit, static_argnums=(0, 1, 8))
+def _control_tick(controller, observer, z, c, q, qd, pull_prev, x_target, dt):
+    if observer is not None:
+        z = observer.step_fn(z, q, qd, pull_prev, dt)
+        x_hat = observer.estimate(z)[0]
+    else:
+        x_hat = None
+    c, pull = controller.step(c, x_target, q, qd, x_hat)
+    x_ref = x_target + c["offset"] if "offset" in c else x_target
+    return z, c, pull, jnp.zeros(2) if x_hat is None else x_hat, x_ref

@@ -35,7 +35,8 @@ from continuumkit.localization import (
     sensor_array,
     simulate_readings,
 )
-from continuumkit.sim import Actuators, Box, GrowingWorld, branching_channel
+from continuumkit.loop import run_loop
+from continuumkit.sim import Actuators, Box, GrowingRobotPlant, GrowingWorld, branching_channel
 
 # actuator step limits per control sample: pressures [Pa] and length [m]
 _STEP_LIMITS = np.array([1500.0, 1500.0, 1500.0, 0.004])
@@ -184,6 +185,7 @@ _FD_STEPS = [500.0, 500.0, 500.0, 2e-3]  # actuator increments of the initial Ja
 _NOISE_FLOOR = 0.5e-3  # [m], ~5 sd of the localizer's step-to-step noise: below it, skip
 _ESTIMATORS = ("corrected", "uncorrected", "broyden")
 _SPEED, _DWELL = 2e-3, 15  # reference speed [m per sample] and samples held at each target
+_LOOP_RATE = 20.0  # Hz, the reaching loop (one localization per sample)
 
 
 class _MagnetFeedback:
@@ -220,6 +222,65 @@ class _MagnetFeedback:
         return self.pose.position, self.pose.direction
 
 
+def _reach_policy(
+    kind, waypoints, is_target, q0, speed, dwell, robot, world, rows, actual, est_path
+):
+    """The reaching controller as a loop policy: it yields actuator commands and receives the
+    localizer's tip position and tangent; the truth in each measurement only fills the
+    evaluation lists (rows per target, actual and estimated tip paths)."""
+    q = q0.copy()
+    # initial Jacobian: one actuator increment at a time, measured by the localizer
+    h = np.asarray(_FD_STEPS, dtype=float)
+    x0 = (yield q.copy())["tip"]
+    cols = []
+    for i in range(q.size):
+        qi = q.copy()
+        qi[i] += h[i]
+        cols.append(((yield qi)["tip"] - x0) / h[i])
+    J0 = np.stack(cols, axis=1)
+    m = yield q
+    T, x, t = m.truth["pose"], m["tip"], m["tangent"]
+    if kind == "corrected":
+        est = OnlineJacobian(J0, orientation="tangent", noise_floor=_NOISE_FLOOR)
+    elif kind == "broyden":
+        est = BroydenJacobian(J0, noise_floor=_NOISE_FLOOR)
+    else:
+        est = None
+    actual.append(T[:3, 3].copy())
+    est_path.append(x.copy())
+    start = x.copy()
+    for waypoint, target in zip(waypoints, is_target, strict=True):
+        n = max(1, int(np.ceil(np.linalg.norm(waypoint - start) / speed)))
+        refs = [start + (waypoint - start) * (i + 1) / n for i in range(n)]
+        refs += [waypoint] * (dwell if target else 0)
+        for ref in refs:
+            J = J0 if est is None else est.jacobian_
+            dq = _limit(resolved_rate(J, ref - x))
+            q_new = q + dq
+            q_new[:3] = robot.clip_pressures(q_new[:3])
+            q_new[3] = np.clip(q_new[3], 0.05, robot.max_length)
+            m = yield q_new
+            T_new, x_new, t_new = m.truth["pose"], m["tip"], m["tangent"]
+            if est is not None:
+                est.update(q_new - q, x_new - x, t, t_new)
+            q, T, x, t = q_new, T_new, x_new, t_new
+            actual.append(T[:3, 3].copy())
+            est_path.append(x.copy())
+        if target:
+            achieved = m.truth["q"]
+            contact = world.max_penetration(*_split(achieved)) > 0
+            rows.append(
+                (
+                    np.linalg.norm(waypoint - x),
+                    np.linalg.norm(x - T[:3, 3]),
+                    np.linalg.norm(waypoint - T[:3, 3]),
+                    achieved[3],
+                    contact,
+                )
+            )
+        start = waypoint
+
+
 def _reach_run(
     world, kind, waypoints, is_target, q0, seed, speed, dwell, actuator_noise=True, log=None
 ):
@@ -237,51 +298,12 @@ def _reach_run(
     world.reset()
     actuators.reset(q0)
 
-    def move(command):
-        q = actuators(command, rng)
-        T = world.tip_pose(q[:3], q[3])
-        x, t = feedback(T)
-        return T, x, t
-
-    q = q0.copy()
-    J0 = finite_difference_jacobian(lambda u: move(u)[1], q, _FD_STEPS)
-    T, x, t = move(q)
-    if kind == "corrected":
-        est = OnlineJacobian(J0, orientation="tangent", noise_floor=_NOISE_FLOOR)
-    elif kind == "broyden":
-        est = BroydenJacobian(J0, noise_floor=_NOISE_FLOOR)
-    else:
-        est = None
-    rows, actual, estimated = [], [T[:3, 3].copy()], [x.copy()]
-    start = x.copy()
-    for waypoint, target in zip(waypoints, is_target, strict=True):
-        n = max(1, int(np.ceil(np.linalg.norm(waypoint - start) / speed)))
-        refs = [start + (waypoint - start) * (i + 1) / n for i in range(n)]
-        refs += [waypoint] * (dwell if target else 0)
-        for ref in refs:
-            J = J0 if est is None else est.jacobian_
-            dq = _limit(resolved_rate(J, ref - x))
-            q_new = q + dq
-            q_new[:3] = robot.clip_pressures(q_new[:3])
-            q_new[3] = np.clip(q_new[3], 0.05, robot.max_length)
-            T_new, x_new, t_new = move(q_new)
-            if est is not None:
-                est.update(q_new - q, x_new - x, t, t_new)
-            q, T, x, t = q_new, T_new, x_new, t_new
-            actual.append(T[:3, 3].copy())
-            estimated.append(x.copy())
-        if target:
-            contact = world.max_penetration(*_split(actuators.achieved_)) > 0
-            rows.append(
-                (
-                    np.linalg.norm(waypoint - x),
-                    np.linalg.norm(x - T[:3, 3]),
-                    np.linalg.norm(waypoint - T[:3, 3]),
-                    actuators.achieved_[3],
-                    contact,
-                )
-            )
-        start = waypoint
+    plant = GrowingRobotPlant(world, actuators, feedback, rng, rate=_LOOP_RATE)
+    rows, actual, estimated = [], [], []
+    policy = _reach_policy(
+        kind, waypoints, is_target, q0, speed, dwell, robot, world, rows, actual, estimated
+    )
+    run_loop(plant, policy)
     _, body = world.shape(*_split(actuators.achieved_))
     return np.array(rows, dtype=float), np.array(actual), np.array(estimated), body
 

@@ -37,7 +37,8 @@ from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.learning import OGPoE, OnlineLearner
-from continuumkit.sim.ctr import CTRWorld, PlaneObstacle, mismatched_robot
+from continuumkit.loop import WallClock, run_loop
+from continuumkit.sim.ctr import CTRPlant, CTRWorld, PlaneObstacle, mismatched_robot
 
 _HOME_BETA = np.array([-0.12, -0.10, -0.08])
 _CURVATURE_SCALE = (0.91, 0.94, 0.95)
@@ -221,6 +222,52 @@ def _synchronous(models, X_traj, meas, n_traj, every=_SYNC_EVERY):
     return preds
 
 
+class _LearningLoop:
+    """The online loop's policy: each tick predicts the tip for the next joints (analytic,
+    learned, hybrid), commands them, and queues the tracker's measurement for both learners."""
+
+    def __init__(self, joints, X_traj, analytic, L_learned, L_hybrid, steps, n_traj, progress):
+        self.tb, self.ta = joints
+        self.X, self.analytic, self.steps, self.n_traj = X_traj, analytic, steps, n_traj
+        self.L = {"learned": L_learned, "hybrid": L_hybrid}
+        self.progress = progress
+        self.k = 0
+        self.meas, self.true_tips = np.empty((steps, 3)), np.empty((steps, 3))
+        self.preds = {k: np.empty((steps, 3)) for k in ("analytic", "learned", "hybrid")}
+        self.contact = np.zeros(steps, dtype=bool)
+        self.experts = {"learned": np.empty(steps, int), "hybrid": np.empty(steps, int)}
+        self.predict_s = []
+
+    def command(self):
+        k = self.k
+        if k >= self.steps:
+            return None
+        i = k % self.n_traj
+        x = self.X[i : i + 1]
+        self.preds["analytic"][k] = self.analytic[i]
+        self.preds["learned"][k] = self.L["learned"].predict(x)[0] / _MM
+        t0 = time.perf_counter()
+        self.preds["hybrid"][k] = self.L["hybrid"].predict(x)[0] / _MM
+        self.predict_s.append(time.perf_counter() - t0)
+        return self.tb[i], self.ta[i]
+
+    def observe(self, m):
+        k, i = self.k, self.k % self.n_traj
+        self.meas[k], self.true_tips[k], self.contact[k] = (
+            m["tip"],
+            m.truth["tip"],
+            m.truth["in_contact"],
+        )
+        for name, learner in self.L.items():
+            self.experts[name][k] = learner.snapshot.n_experts
+        x = self.X[i : i + 1]
+        for learner in self.L.values():
+            learner.submit(x, _MM * self.meas[k : k + 1])
+        if k % 20 == 0:
+            self.progress(2 + k / self.steps, 4, f"sample {k}/{self.steps}")
+        self.k += 1
+
+
 def _run(name, obstacle, quick, seed, progress):
     rng = np.random.default_rng(seed)
     nominal = ConcentricTubeRobot.reference()
@@ -259,39 +306,20 @@ def _run(name, obstacle, quick, seed, progress):
 
     progress(2, 4, "online loop")
     steps = 2 * n_traj
-    meas, true_tips = np.empty((steps, 3)), np.empty((steps, 3))
-    preds = {k: np.empty((steps, 3)) for k in ("analytic", "learned", "hybrid")}
-    contact = np.zeros(steps, dtype=bool)
-    experts = {"learned": np.empty(steps, int), "hybrid": np.empty(steps, int)}
-    predict_s = []
+    plant = CTRPlant(world, 1.0 / _SAMPLE_PERIOD_S, obstacle_steps=n_traj if obstacle else 0)
     with (
         OnlineLearner(learned, max_merge=_MAX_BATCH) as L_learned,
         OnlineLearner(hybrid, max_merge=_MAX_BATCH) as L_hybrid,
     ):
-        t_start = time.perf_counter()
-        for k in range(steps):
-            i = k % n_traj
-            x = X_traj[i : i + 1]
-            preds["analytic"][k] = analytic_traj[i]
-            preds["learned"][k] = L_learned.predict(x)[0] / _MM
-            t0 = time.perf_counter()
-            preds["hybrid"][k] = L_hybrid.predict(x)[0] / _MM
-            predict_s.append(time.perf_counter() - t0)
-            world.obstacle_active = obstacle and k < n_traj  # removed for the second pass
-            s = world.sample(tb[i], ta[i])
-            meas[k], true_tips[k], contact[k] = s.measured, s.true, s.in_contact
-            experts["learned"][k] = L_learned.snapshot.n_experts
-            experts["hybrid"][k] = L_hybrid.snapshot.n_experts
-            L_learned.submit(x, _MM * meas[k : k + 1])
-            L_hybrid.submit(x, _MM * meas[k : k + 1])
-            if k % 20 == 0:
-                progress(2 + k / steps, 4, f"sample {k}/{steps}")
-            # keep the tracker's rate: the learners train in the time that is left
-            wait = t_start + (k + 1) * _SAMPLE_PERIOD_S - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
+        policy = _LearningLoop(
+            (tb, ta), X_traj, analytic_traj, L_learned, L_hybrid, steps, n_traj, progress
+        )
+        # the tracker's rate on the wall clock: the learners train in the time that is left
+        loop = run_loop(plant, policy, clock=WallClock())
         L_learned.wait()
         L_hybrid.wait()
+    meas, true_tips, contact = policy.meas, policy.true_tips, policy.contact
+    preds, experts, predict_s = policy.preds, policy.experts, policy.predict_s
     updates = np.asarray(L_learned.update_times + L_hybrid.update_times)
     batch_sizes = np.asarray(L_learned.batch_sizes + L_hybrid.batch_sizes)
 
@@ -392,7 +420,8 @@ def _run(name, obstacle, quick, seed, progress):
             "there is about the tracker noise). Training runs in "
             "background threads while the loop predicts at 20 Hz, so the batch sizes (median "
             f"{metrics['update_batch_median']:.0f} samples) and the numbers depend on the "
-            "machine. The deterministic twin replays the same measured samples with an update "
+            f"machine (the loop overran {loop.overruns} of its {loop.n_steps} ticks). The "
+            "deterministic twin replays the same measured samples with an update "
             f"in the loop every {_SYNC_EVERY} samples (0.3 s at 20 Hz, the published update "
             "time): the same numbers on any machine, for a given seed. The last table replays "
             f"them once more with forgetting = {_FORGETTING} (OGPoE's old data down-weighted "

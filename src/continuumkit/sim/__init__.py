@@ -1,13 +1,22 @@
 """Ground-truth worlds with deliberate model mismatch. Algorithms never import this package."""
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
-from continuumkit.sim.ctr import CTRWorld, PlaneObstacle, TipSample, mismatched_robot
-from continuumkit.sim.growing import Actuators, Box, GrowingWorld, Prism, branching_channel
+from continuumkit.sim.ctr import CTRPlant, CTRWorld, PlaneObstacle, TipSample, mismatched_robot
+from continuumkit.sim.growing import (
+    Actuators,
+    Box,
+    GrowingRobotPlant,
+    GrowingWorld,
+    Prism,
+    branching_channel,
+)
 
 __all__ = [
     "Actuators",
     "Box",
+    "CTRPlant",
     "CTRWorld",
+    "GrowingRobotPlant",
     "GrowingWorld",
     "PlaneObstacle",
     "Prism",

@@ -40,7 +40,7 @@ from continuumkit.dynamics import CableRobotParameters, tip_angles_from_position
 from continuumkit.dynamics.integrate import ros2_hold
 from continuumkit.geometry.kernels import so3_exp
 
-__all__ = ["CableRobotPlant", "ClosedLoopRecord", "PlantRecord", "closed_loop"]
+__all__ = ["CableRobotPlant", "CableRobotRig", "ClosedLoopRecord", "PlantRecord", "closed_loop"]
 
 CONTROL_RATE = 150.0  # Hz
 TRACKER_RATE = 30.0  # Hz
@@ -355,13 +355,61 @@ class ClosedLoopRecord:
     tracker_position: np.ndarray
 
 
+class CableRobotRig:
+    """A :class:`CableRobotPlant` as a :class:`~continuumkit.loop.Plant` at 150 Hz: the command
+    is the pull (n,) [N] held over one period, the measurement what the motor drivers report,
+    the quantised encoder positions ``q`` and their backward differences ``q_dot``.
+
+    The truth of each measurement holds the ``tip`` (3,) and ``x_cables`` (2,), the angles the
+    true cable lengths imply under the arc law. :attr:`initial` is the measurement at rest,
+    before the first command.
+
+    Args:
+        plant: the truth plant.
+        pretension: the equal cable tension of the rest state it starts from [N].
+    """
+
+    def __init__(self, plant: CableRobotPlant, pretension: float = 0.0):
+        from continuumkit.loop import Measurement
+
+        self.plant, self.rate = plant, CONTROL_RATE
+        n, N = plant.n_cables, plant.n_links
+        self.state = jnp.asarray(plant.rest_state(pretension))
+        self._q = plant.encoder(self.state[4 * N : 4 * N + n])
+        self._k = 0
+        self.initial = Measurement(0.0, {"q": self._q, "q_dot": jnp.zeros(n)})
+
+    def step(self, pull):
+        from continuumkit.loop import Measurement
+
+        self.state, q, qd, tip, x_cables = _rig_step(self.plant, self.state, self._q, pull)
+        self._q = q
+        self._k += 1
+        return Measurement(
+            self._k / self.rate, {"q": q, "q_dot": qd}, truth={"tip": tip, "x_cables": x_cables}
+        )
+
+
+@partial(jax.jit, static_argnums=0)
+def _rig_step(plant, s, q_prev, pull):
+    n, N = plant.n_cables, plant.n_links
+    s = plant.step(s, pull)
+    q = plant.encoder(s[4 * N : 4 * N + n])
+    Jp = np.linalg.pinv(plant.params.cable_jacobian)
+    lengths = plant._cable_lengths(s[: 2 * N].reshape(N, 2))
+    x_cables = Jp @ (lengths - plant.params.length)
+    return s, q, (q - q_prev) / plant.dt, plant.tip_position_of(s), x_cables
+
+
 def closed_loop(
     plant: CableRobotPlant, controller, x_targets, observer=None, seed=0, pretension=None
 ):
     """Run a controller (and observer) against the plant at 150 Hz.
 
     Each period: read the encoders (quantised), difference them for q', advance the observer over
-    the last period with the pull that was applied, compute the new pull, step the plant.
+    the last period with the pull that was applied, compute the new pull, step the plant: the
+    :class:`~continuumkit.dynamics.ControlLoop` policy on a :class:`CableRobotRig`, run by
+    :func:`continuumkit.loop.run_loop` (the same loop a real robot's adapter would run).
 
     Args:
         plant: the truth plant.
@@ -372,20 +420,19 @@ def closed_loop(
         seed: tracker noise seed.
         pretension: initial equal cable tension [N] (default: the controller's pretension).
     """
+    from continuumkit.dynamics import ControlLoop
+    from continuumkit.loop import run_loop
+
     x_targets = as_float_array(x_targets, "x_targets", trailing=(2,), ndim=2)
     n, dt = plant.n_cables, plant.dt
     pre = controller.pretension if pretension is None else pretension
-    s0 = jnp.asarray(plant.rest_state(pre))
-    pull0 = jnp.full(n, pre)
-    q0 = plant.encoder(s0[4 * plant.n_links : 4 * plant.n_links + n])
-    z0 = observer.initial_state(q0, pull0) if observer is not None else jnp.zeros(3 * n)
-    x_hat0 = observer.estimate(z0)[0] if observer is not None else jnp.zeros(2)
-    c0 = controller.init(x_hat0)
-
-    outputs = _closed_loop_scan(
-        plant, controller, observer, (s0, z0, c0, q0, pull0), jnp.asarray(x_targets)
-    )
-    tips, x_hat, x_ref, pulls, x_cables = (np.asarray(a) for a in outputs)
+    rig = CableRobotRig(plant, pre)
+    policy = ControlLoop(controller, x_targets, rig.initial, jnp.full(n, pre), observer, dt=dt)
+    truth = []
+    run_loop(_Recorded(rig, truth), policy)
+    tips = np.stack([np.asarray(m["tip"]) for m in truth])
+    x_cables = np.stack([np.asarray(m["x_cables"]) for m in truth])
+    x_hat, x_ref, pulls = policy.x_hat, policy.x_reference, policy.pulls
     if not np.all(np.isfinite(tips)):
         raise FloatingPointError("the closed-loop simulation diverged (non-finite state)")
     t = dt * np.arange(1, x_targets.shape[0] + 1)
@@ -405,28 +452,13 @@ def closed_loop(
     )
 
 
-@partial(jax.jit, static_argnums=(0, 1, 2))
-def _closed_loop_scan(plant, controller, observer, carry0, x_targets):
-    # compiled once per (plant, controller, observer) objects; targets are data
-    n, dt, N = plant.n_cables, plant.dt, plant.n_links
-    Jp = np.linalg.pinv(plant.params.cable_jacobian)
+class _Recorded:
+    """A plant whose measurements' truth is kept (for the closed-loop record)."""
 
-    def body(carry, xt):
-        s, z, c, q_prev, pull_prev = carry
-        q = plant.encoder(s[4 * N : 4 * N + n])
-        qd = (q - q_prev) / dt
-        if observer is not None:
-            z = observer.step_fn(z, q, qd, pull_prev, dt)
-            x_hat = observer.estimate(z)[0]
-        else:
-            x_hat = None
-        c, pull = controller.step(c, xt, q, qd, x_hat)
-        s = plant.step(s, pull)
-        x_ref = xt + c["offset"] if "offset" in c else xt
-        lengths = plant._cable_lengths(s[: 2 * N].reshape(N, 2))
-        x_cables = Jp @ (lengths - plant.params.length)
-        x_hat = jnp.zeros(2) if x_hat is None else x_hat
-        out = (plant.tip_position_of(s), x_hat, x_ref, pull, x_cables)
-        return (s, z, c, q, pull), out
+    def __init__(self, plant, truth: list):
+        self.plant, self.truth, self.rate = plant, truth, plant.rate
 
-    return jax.lax.scan(body, carry0, x_targets)[1]
+    def step(self, command):
+        m = self.plant.step(command)
+        self.truth.append(m.truth)
+        return m

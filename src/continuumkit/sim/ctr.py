@@ -21,7 +21,7 @@ from continuumkit._validation import as_float_array, as_scalar
 from continuumkit.errors import ConvergenceError
 from continuumkit.kinematics import ConcentricTubeRobot
 
-__all__ = ["CTRWorld", "PlaneObstacle", "TipSample", "mismatched_robot"]
+__all__ = ["CTRPlant", "CTRWorld", "PlaneObstacle", "TipSample", "mismatched_robot"]
 
 
 def mismatched_robot(
@@ -173,3 +173,34 @@ class CTRWorld:
         tip, force = self.true_tip(beta, alpha)
         measured = tip + self.tracker_noise * self._rng.standard_normal(3)
         return TipSample(measured, tip, force, bool(np.any(force != 0)))
+
+
+class CTRPlant:
+    """A :class:`CTRWorld` as a :class:`~continuumkit.loop.Plant`: the command is the joints
+    ``(beta (N,), alpha (N,))``, the measurement the tracker's ``tip`` (3,); the truth holds the
+    true ``tip`` and ``in_contact``.
+
+    Args:
+        world: the world.
+        rate: the tracker's rate [Hz].
+        obstacle_steps: the obstacle is present for the first this many steps and removed
+            after (None: left as the world has it).
+    """
+
+    def __init__(self, world: CTRWorld, rate: float, obstacle_steps: int | None = None):
+        self.world, self.rate, self.obstacle_steps = world, float(rate), obstacle_steps
+        self._k = 0
+
+    def step(self, command):
+        from continuumkit.loop import Measurement
+
+        beta, alpha = command
+        if self.obstacle_steps is not None:
+            self.world.obstacle_active = self._k < self.obstacle_steps
+        s = self.world.sample(beta, alpha)
+        self._k += 1
+        return Measurement(
+            t=self._k / self.rate,
+            values={"tip": s.measured},
+            truth={"tip": s.true, "in_contact": s.in_contact},
+        )

@@ -32,7 +32,14 @@ from continuumkit import geometry
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.kinematics.vine import VineRobot
 
-__all__ = ["Actuators", "Box", "GrowingWorld", "Prism", "branching_channel"]
+__all__ = [
+    "Actuators",
+    "Box",
+    "GrowingRobotPlant",
+    "GrowingWorld",
+    "Prism",
+    "branching_channel",
+]
 
 
 @dataclass(frozen=True)
@@ -386,3 +393,38 @@ class Actuators:
         p = self.robot.clip_pressures(p)
         self.achieved_ = np.append(p, np.clip(h, 1e-3, self.robot.max_length))
         return self.achieved_.copy()
+
+
+class GrowingRobotPlant:
+    """A growing robot in its world as a :class:`~continuumkit.loop.Plant`.
+
+    ``step(command)`` drives the actuators (with their noise and limits), lets the world settle
+    the body, and measures the tip with ``sensor`` (true tip pose (4, 4) -> (position, unit
+    tangent), e.g. a magnet localizer on simulated readings).
+
+    Args:
+        world: the :class:`GrowingWorld`.
+        actuators: its :class:`Actuators` (reset by the caller).
+        sensor: the tip sensor.
+        rng: the actuators' noise source.
+        rate: the loop rate [Hz].
+
+    The measurement holds ``tip`` and ``tangent``; its ``truth`` the true tip ``pose`` and the
+    achieved actuator values ``q`` (for evaluation only).
+    """
+
+    def __init__(self, world, actuators, sensor, rng, rate: float = 20.0):
+        self.world, self.actuators, self.sensor, self.rng = world, actuators, sensor, rng
+        self.rate = float(rate)
+        self._k = 0
+
+    def step(self, command):
+        from continuumkit.loop import Measurement
+
+        q = self.actuators(command, self.rng)
+        T = self.world.tip_pose(q[:3], q[3])
+        x, t = self.sensor(T)
+        self._k += 1
+        return Measurement(
+            t=self._k / self.rate, values={"tip": x, "tangent": t}, truth={"pose": T, "q": q.copy()}
+        )
