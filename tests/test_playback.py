@@ -38,6 +38,15 @@ def test_observer_replay_reproduces_the_live_errors(tmp_path):
     assert "replay" in result.figures
 
 
+def test_ogpoe_ctr_replay_reproduces_the_deterministic_learning(tmp_path):
+    rec = record("ogpoe-ctr-free", tmp_path / "ctr", seed=0)
+    result = replay(rec.path)
+    for k, v in rec.live_metrics.items():
+        np.testing.assert_allclose(result.metrics[k], v, rtol=1e-12, err_msg=k)
+    # the published claim's direction holds on the recording: hybrid below analytic
+    assert result.metrics["hybrid_error_mean_mm"] < 0.5 * result.metrics["analytic_error_mean_mm"]
+
+
 def test_cli_record_and_replay(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["record", "cable-step", "--out", str(out)]) == 0

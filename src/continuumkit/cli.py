@@ -260,7 +260,10 @@ def bench(
 @app.command("record")
 def record_cmd(
     experiment: Annotated[
-        str, typer.Argument(help="growing-reach-free (magnet) or cable-step (observer)")
+        str,
+        typer.Argument(
+            help="growing-reach-free (magnet), cable-step (observer) or ogpoe-ctr-free (ogpoe-ctr)"
+        ),
     ],
     out: Annotated[Path, typer.Option(help="the recording to write (must not exist)")],
     fmt: Annotated[
@@ -294,7 +297,8 @@ def record_cmd(
 def replay_cmd(
     recording: Annotated[Path, typer.Argument(help="a .bag, a ROS 2 bag folder or a .csv")],
     method: Annotated[
-        str | None, typer.Option(help="magnet or observer (default: the configuration's)")
+        str | None,
+        typer.Option(help="magnet, observer or ogpoe-ctr (default: the configuration's)"),
     ] = None,
     config: Annotated[
         Path | None, typer.Option(help="TOML configuration (default: RECORDING.toml)")

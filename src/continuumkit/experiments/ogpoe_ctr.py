@@ -222,6 +222,51 @@ def _synchronous(models, X_traj, meas, n_traj, every=_SYNC_EVERY):
     return preds
 
 
+def simulate_free_stream(seed: int, quick: bool = True) -> dict:
+    """The sample stream of ``ogpoe-ctr-free`` (the same world, seeds and order as the
+    experiment): 50 initialisation samples, then the trajectory twice. Returns ``betas``,
+    ``alphas`` (N, 3), ``measured`` and ``true`` tips (N, 3) [m] and ``n_init``."""
+    rng = np.random.default_rng(seed)
+    true = mismatched_robot(ConcentricTubeRobot.reference(), _CURVATURE_SCALE)
+    n_traj = 60 if quick else 600
+    tb, ta = trajectory(n_traj)
+    ib, ia = _init_samples(50, rng)
+    world = CTRWorld(true, _BETA_OFFSET, _ALPHA_OFFSET, 0.3e-3, None, seed=seed)
+    idx = np.arange(2 * n_traj) % n_traj
+    betas, alphas = np.concatenate([ib, tb[idx]]), np.concatenate([ia, ta[idx]])
+    samples = [world.sample(b, a) for b, a in zip(betas, alphas, strict=True)]
+    return {
+        "betas": betas,
+        "alphas": alphas,
+        "measured": np.array([s.measured for s in samples]),
+        "true": np.array([s.true for s in samples]),
+        "n_init": 50,
+    }
+
+
+def learn_stream(betas, alphas, measured, n_init: int, seed: int = 0, every: int = _SYNC_EVERY):
+    """The deterministic online learning of a recorded or simulated stream: learned and hybrid
+    OGPoE (the experiment's settings) initialised on the first ``n_init`` samples, then each
+    sample predicted before it is learned, with an update every ``every`` samples; the analytic
+    model is the nominal reference robot. Returns the predictions (N - n_init, 3) [m] by model."""
+    nominal = ConcentricTubeRobot.reference()
+    X = _features(np.asarray(betas), np.asarray(alphas))
+    analytic = np.concatenate(
+        [
+            _solve_path(nominal, betas[:n_init], alphas[:n_init]),
+            _solve_path(nominal, betas[n_init:], alphas[n_init:]),
+        ]
+    )
+    # a joint configuration seen again (the second pass) keeps its first solve's tip, as in
+    # the experiment (the two agree to ~1e-13 m, but the hybrid's optimiser is that sensitive)
+    _, first = np.unique(X, axis=0, return_index=True)
+    model_fn = _CachedModel(nominal, X[first], analytic[first])
+    learned, hybrid = _initial_models(seed, model_fn, X[:n_init], measured[:n_init])
+    X_s, meas_s = X[n_init:], np.asarray(measured[n_init:])
+    preds = _synchronous({"learned": learned, "hybrid": hybrid}, X_s, meas_s, len(X_s), every)
+    return {"analytic": analytic[n_init:], **preds}
+
+
 class _LearningLoop:
     """The online loop's policy: each tick predicts the tip for the next joints (analytic,
     learned, hybrid), commands them, and queues the tracker's measurement for both learners."""

@@ -29,6 +29,20 @@ and for the cable-driven robot's high-gain observer::
     [truth]
     tip = "/truth/tip"                    # PoseStamped of the tip (or an EM tracker's topic)
 
+and for online learning of a concentric tube robot's kinematics (OGPoE, learned and hybrid
+with the reference robot as the mean function)::
+
+    method = "ogpoe-ctr"
+
+    ["ogpoe-ctr"]
+    joints = "/ctr/joints"   # sensor_msgs/JointState: beta_1..3 [m], then alpha_1..3 [rad]
+    tip = "/tracker/tip"     # PoseStamped: the measured tip the models learn
+    n_init = 50              # the first n_init samples initialise the models
+    update_every = 6         # samples per model update (each is predicted before it is learned)
+
+    [truth]
+    tip = "/truth/tip"
+
 Relative file names are relative to the configuration file.
 """
 
@@ -39,10 +53,11 @@ from pathlib import Path
 
 __all__ = ["METHODS", "load_config"]
 
-METHODS = ("magnet", "observer")
+METHODS = ("magnet", "observer", "ogpoe-ctr")
 _REQUIRED = {
     "magnet": ("sensor_topics", "sensor_positions"),
     "observer": ("joint_states", "pull"),
+    "ogpoe-ctr": ("joints", "tip"),
 }
 
 

@@ -6,6 +6,11 @@ localizer saw them (``/array/sensor_<i>``, sensor_msgs/MagneticField, with the s
 and gain errors and the Earth field in them) and the true tip pose (``/truth/tip``). The live
 localizer's errors are returned beside it, so a replay can be checked against the live run.
 
+``record("ogpoe-ctr-free", path)`` simulates the CTR learning run's samples (the same world and
+seeds as the experiment): joints (``/ctr/joints``, JointState: the three betas then the three
+alphas), the tracker's tip (``/tracker/tip``) and the true tip; the live run is the deterministic
+online learning (learned and hybrid OGPoE, each sample predicted before it is learned).
+
 ``record("cable-step", path)`` runs the cable-driven plant on the open-loop 6 N step and
 writes the motor data a controller sees at 150 Hz (``/motor/joint_states``: encoder positions and
 their backward-difference velocities; ``/motor/pull``), the EM tracker at 30 Hz
@@ -27,7 +32,11 @@ from continuumkit.io import Series, write_topics
 __all__ = ["RECORDABLE", "Recording", "record"]
 
 #: experiment -> the estimator its recording is replayed with
-RECORDABLE = {"growing-reach-free": "magnet", "cable-step": "observer"}
+RECORDABLE = {
+    "growing-reach-free": "magnet",
+    "cable-step": "observer",
+    "ogpoe-ctr-free": "ogpoe-ctr",
+}
 MAGNET_RATE = 20.0  # Hz, the growing robot's loop
 
 
@@ -150,6 +159,42 @@ def _record_cable(path, seed, quick, format):
     return config, error_metrics(errors, "observer_tip"), {k: k for k in topics}
 
 
+def _record_ctr(path, seed, quick, format):
+    from continuumkit.experiments.ogpoe_ctr import learn_stream, simulate_free_stream
+    from continuumkit.playback.replay import ctr_error_metrics
+
+    s = simulate_free_stream(seed, quick)
+    t = 1.0 + np.arange(len(s["betas"])) / 20.0  # the 20 Hz tracker
+    names = ("beta_1", "beta_2", "beta_3", "alpha_1", "alpha_2", "alpha_3")
+    topics = {
+        "/ctr/joints": Series(t, np.hstack([s["betas"], s["alphas"]]), "joint_state", names=names),
+        "/tracker/tip": _pose_series(t, _positions_pose(s["measured"])),
+        "/truth/tip": _pose_series(t, _positions_pose(s["true"])),
+    }
+    write_topics(path, topics, format=format)
+    config = "\n".join(
+        [
+            "# replay configuration written by `continuumkit record ogpoe-ctr-free`",
+            'method = "ogpoe-ctr"',
+            "",
+            '["ogpoe-ctr"]',
+            'joints = "/ctr/joints"',
+            'tip = "/tracker/tip"',
+            f"n_init = {s['n_init']}",
+            "update_every = 6",
+            f"seed = {seed}",
+            "",
+            "[truth]",
+            'tip = "/truth/tip"',
+            "",
+        ]
+    )
+    n = s["n_init"]
+    preds = learn_stream(s["betas"], s["alphas"], s["measured"], n, seed=seed, every=6)
+    live = ctr_error_metrics(preds, s["measured"][n:], s["true"][n:])
+    return config, live, {k: k for k in topics}
+
+
 def record(
     experiment: str, path, seed: int = 0, quick: bool = True, format: str = "mcap"
 ) -> Recording:
@@ -169,7 +214,11 @@ def record(
     config_path = path.with_name(path.name + ".toml")
     if config_path.exists():
         raise FileExistsError(f"{config_path} exists already")
-    maker = _record_magnet if experiment == "growing-reach-free" else _record_cable
+    maker = {
+        "growing-reach-free": _record_magnet,
+        "cable-step": _record_cable,
+        "ogpoe-ctr-free": _record_ctr,
+    }[experiment]
     config, live, topics = maker(path, seed, quick, format)
     config_path.write_text(config)
     return Recording(path, config_path, RECORDABLE[experiment], topics, live)

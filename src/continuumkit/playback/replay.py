@@ -161,6 +161,57 @@ def _replay_observer(path, cfg):
     return t, est, ref, errors, metrics
 
 
+def ctr_error_metrics(preds, measured, true=None) -> dict[str, float]:
+    """Mean and max tip errors [mm] of each model's predictions against the tracker (and the
+    truth when given), the figures of the ``ogpoe-ctr`` experiments."""
+    out = {}
+    for name, p in preds.items():
+        e = 1e3 * np.linalg.norm(p - measured, axis=1)
+        out[f"{name}_error_mean_mm"] = float(e.mean())
+        out[f"{name}_error_max_mm"] = float(e.max())
+        if true is not None:
+            e_true = 1e3 * np.linalg.norm(p - true, axis=1)
+            out[f"{name}_true_error_mean_mm"] = float(e_true.mean())
+    out["n_samples"] = float(len(measured))
+    return out
+
+
+def _replay_ctr(path, cfg):
+    from continuumkit.experiments.ogpoe_ctr import learn_stream
+
+    o = cfg["ogpoe-ctr"]
+    series = read_topics(path, {"joints": o["joints"], "tip": o["tip"]})
+    joints = series["joints"]
+    _check_kinds(path, [joints], ("joint_state", "vector"), 6, "6 joints (3 betas, 3 alphas)")
+    t, (tip,) = align(series["tip"], reference=joints)
+    if len(t) != len(joints):
+        raise ValueError(f"{path}: the tip topic {o['tip']!r} does not cover every joint sample")
+    measured = _positions(path, o["tip"], tip)
+    q = joints.values
+    n = int(o.get("n_init", 50))
+    if not 1 <= n < len(t):
+        raise ValueError(f"n_init must be in 1..{len(t) - 1} (samples in the recording), got {n}")
+    t0 = time.perf_counter()
+    preds = learn_stream(
+        q[:, :3],
+        q[:, 3:],
+        measured,
+        n,
+        seed=int(o.get("seed", 0)),
+        every=int(o.get("update_every", 6)),
+    )
+    wall = time.perf_counter() - t0
+    truth = None
+    if cfg["truth"].get("tip"):
+        truth_s = read_topics(path, {"tip": cfg["truth"]["tip"]})["tip"]
+        truth = _positions(path, cfg["truth"]["tip"], truth_s.at(t[n:]))
+    metrics = ctr_error_metrics(preds, measured[n:], truth)
+    metrics["learning_wall_s"] = wall
+    ref = truth if truth is not None else measured[n:]
+    errors = np.linalg.norm(preds["hybrid"] - ref, axis=1)
+    return t[n:], preds["hybrid"], ref, errors, metrics
+
+
 def _figure(t, est, ref, errors, method):
     import matplotlib.figure
 
@@ -187,7 +238,7 @@ def replay(path, config=None, method: str | None = None, config_text: str | None
     Args:
         path: the recording (see :func:`continuumkit.io.read_topics`).
         config: a TOML file (default: ``<path>.toml``, which ``continuumkit record`` writes).
-        method: ``"magnet"`` or ``"observer"``; overrides the configuration's.
+        method: ``"magnet"``, ``"observer"`` or ``"ogpoe-ctr"``; overrides the configuration's.
         config_text: the configuration as a string instead of a file.
 
     Returns:
@@ -201,7 +252,8 @@ def replay(path, config=None, method: str | None = None, config_text: str | None
     cfg = load_config(config, text=config_text, method=method)
     method = cfg["method"]
     wall = time.perf_counter()
-    runner = _replay_magnet if method == "magnet" else _replay_observer
+    runners = {"magnet": _replay_magnet, "observer": _replay_observer, "ogpoe-ctr": _replay_ctr}
+    runner = runners[method]
     t, est, ref, errors, metrics = runner(path, cfg)
     wall = time.perf_counter() - wall
     notes = (
