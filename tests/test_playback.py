@@ -47,6 +47,14 @@ def test_ogpoe_ctr_replay_reproduces_the_deterministic_learning(tmp_path):
     assert result.metrics["hybrid_error_mean_mm"] < 0.5 * result.metrics["analytic_error_mean_mm"]
 
 
+def test_segmentation_replay_reproduces_the_live_iou(tmp_path):
+    rec = record("segmentation-ctr", tmp_path / "seg", seed=0, format="sqlite3")
+    result = replay(rec.path)
+    for k in ("iou_unoptimised_mean", "iou_optimised_mean", "iou_optimised_min"):
+        assert result.metrics[k] == rec.live_metrics[k]  # the same pixels: the same answer
+    assert result.metrics["iou_optimised_mean"] > result.metrics["iou_unoptimised_mean"] + 0.2
+
+
 def test_cli_record_and_replay(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["record", "cable-step", "--out", str(out)]) == 0

@@ -262,7 +262,8 @@ def record_cmd(
     experiment: Annotated[
         str,
         typer.Argument(
-            help="growing-reach-free (magnet), cable-step (observer) or ogpoe-ctr-free (ogpoe-ctr)"
+            help="growing-reach-free (magnet), cable-step (observer), ogpoe-ctr-free "
+            "(ogpoe-ctr) or segmentation-ctr (segmentation)"
         ),
     ],
     out: Annotated[Path, typer.Option(help="the recording to write (must not exist)")],
@@ -298,7 +299,9 @@ def replay_cmd(
     recording: Annotated[Path, typer.Argument(help="a .bag, a ROS 2 bag folder or a .csv")],
     method: Annotated[
         str | None,
-        typer.Option(help="magnet, observer or ogpoe-ctr (default: the configuration's)"),
+        typer.Option(
+            help="magnet, observer, ogpoe-ctr or segmentation (default: the configuration's)"
+        ),
     ] = None,
     config: Annotated[
         Path | None, typer.Option(help="TOML configuration (default: RECORDING.toml)")

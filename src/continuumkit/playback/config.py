@@ -43,6 +43,20 @@ with the reference robot as the mean function)::
     [truth]
     tip = "/truth/tip"
 
+and for segmenting a concentric tube robot in camera images from its kinematic prior::
+
+    method = "segmentation"
+
+    [segmentation]
+    image = "/camera/image"          # sensor_msgs/Image (rgb8, bgr8, mono8)
+    camera_info = "/camera/info"     # sensor_msgs/CameraInfo: the intrinsics
+    joints = "/ctr/joints"           # JointState: beta_1..3 [m], alpha_1..3 [rad]
+    camera_R = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]  # world (robot base) -> camera rotation
+    camera_t = [0.0, 0.0, 0.3]       # world -> camera translation [m]
+
+    [truth]
+    mask = "/truth/mask"             # optional: Image, the robot's pixels non-zero
+
 Relative file names are relative to the configuration file.
 """
 
@@ -53,11 +67,12 @@ from pathlib import Path
 
 __all__ = ["METHODS", "load_config"]
 
-METHODS = ("magnet", "observer", "ogpoe-ctr")
+METHODS = ("magnet", "observer", "ogpoe-ctr", "segmentation")
 _REQUIRED = {
     "magnet": ("sensor_topics", "sensor_positions"),
     "observer": ("joint_states", "pull"),
     "ogpoe-ctr": ("joints", "tip"),
+    "segmentation": ("image", "camera_info", "joints", "camera_R", "camera_t"),
 }
 
 

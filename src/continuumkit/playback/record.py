@@ -11,6 +11,11 @@ seeds as the experiment): joints (``/ctr/joints``, JointState: the three betas t
 alphas), the tracker's tip (``/tracker/tip``) and the true tip; the live run is the deterministic
 online learning (learned and hybrid OGPoE, each sample predicted before it is learned).
 
+``record("segmentation-ctr", path)`` renders the orthogonal dataset of the segmentation
+experiment and writes the camera images (``/camera/image``), the nominal intrinsics
+(``/camera/info``), the joints and the true visible mask (``/truth/mask``); the live run is the
+cold ``segment_robot`` of every frame.
+
 ``record("cable-step", path)`` runs the cable-driven plant on the open-loop 6 N step and
 writes the motor data a controller sees at 150 Hz (``/motor/joint_states``: encoder positions and
 their backward-difference velocities; ``/motor/pull``), the EM tracker at 30 Hz
@@ -36,6 +41,7 @@ RECORDABLE = {
     "growing-reach-free": "magnet",
     "cable-step": "observer",
     "ogpoe-ctr-free": "ogpoe-ctr",
+    "segmentation-ctr": "segmentation",
 }
 MAGNET_RATE = 20.0  # Hz, the growing robot's loop
 
@@ -195,6 +201,48 @@ def _record_ctr(path, seed, quick, format):
     return config, live, {k: k for k in topics}
 
 
+def _record_segmentation(path, seed, quick, format):
+    from continuumkit.playback.replay import segment_frames
+    from continuumkit.sim import scenes
+
+    ds = scenes.make_dataset("orthogonal", n_images=2 if quick else 20, seed=seed)
+    t = 1.0 + np.arange(len(ds.frames)) / 10.0
+    images = np.stack([f.image for f in ds.frames])
+    masks = np.stack(
+        [np.repeat(255 * f.visible_mask[..., None].astype(np.uint8), 3, 2) for f in ds.frames]
+    )
+    joints = np.stack([np.concatenate([f.beta, f.alpha]) for f in ds.frames])
+    names = ("beta_1", "beta_2", "beta_3", "alpha_1", "alpha_2", "alpha_3")
+    topics = {
+        "/camera/image": Series(t, images, "image", frame_id="camera"),
+        "/camera/info": Series(t[:1], [ds.camera], "camera_info", frame_id="camera"),
+        "/ctr/joints": Series(t, joints, "joint_state", names=names),
+        "/truth/mask": Series(t, masks, "image", frame_id="camera"),
+    }
+    write_topics(path, topics, format=format)
+    fmt = lambda a: "[" + ", ".join(repr(float(v)) for v in a) + "]"  # noqa: E731
+    config = "\n".join(
+        [
+            "# replay configuration written by `continuumkit record segmentation-ctr`",
+            'method = "segmentation"',
+            "",
+            "[segmentation]",
+            'image = "/camera/image"',
+            'camera_info = "/camera/info"',
+            'joints = "/ctr/joints"',
+            "# the nominal extrinsics: the rendering camera differs by a calibration error",
+            "camera_R = [" + ", ".join(fmt(r) for r in ds.camera.R) + "]",
+            f"camera_t = {fmt(ds.camera.t)}",
+            "",
+            "[truth]",
+            'mask = "/truth/mask"',
+            "",
+        ]
+    )
+    live = segment_frames(images, joints, ds.camera, [f.visible_mask for f in ds.frames])
+    return config, live, {k: k for k in topics}
+
+
 def record(
     experiment: str, path, seed: int = 0, quick: bool = True, format: str = "mcap"
 ) -> Recording:
@@ -218,6 +266,7 @@ def record(
         "growing-reach-free": _record_magnet,
         "cable-step": _record_cable,
         "ogpoe-ctr-free": _record_ctr,
+        "segmentation-ctr": _record_segmentation,
     }[experiment]
     config, live, topics = maker(path, seed, quick, format)
     config_path.write_text(config)

@@ -212,6 +212,58 @@ def _replay_ctr(path, cfg):
     return t[n:], preds["hybrid"], ref, errors, metrics
 
 
+def segment_frames(images, joints, camera, truth_masks=None) -> dict[str, float]:
+    """Segment each frame from the reference CTR's prior at its joints (cold, colour-range
+    background) and score the prior's and the result's IoU against the truth masks."""
+    from continuumkit.kinematics import ConcentricTubeRobot
+    from continuumkit.vision import ColorRangeBackground, ShapePrior, iou, segment_robot
+
+    robot, background = ConcentricTubeRobot.reference(), ColorRangeBackground()
+    before, after, times = [], [], []
+    for k, image in enumerate(images):
+        beta, alpha = joints[k, :3], joints[k, 3:]
+        shape = robot.solve(beta, alpha)
+        prior = ShapePrior.from_ctr(robot, shape, beta)
+        res = segment_robot(image, prior, camera, background=background.mask(image))
+        times.append(res.time_s)
+        if truth_masks is not None:
+            before.append(iou(res.initial_mask, truth_masks[k]))
+            after.append(iou(res.mask, truth_masks[k]))
+    out = {"n_samples": float(len(images)), "segment_time_median_s": float(np.median(times))}
+    if truth_masks is not None:
+        out["iou_unoptimised_mean"] = float(np.mean(before))
+        out["iou_optimised_mean"] = float(np.mean(after))
+        out["iou_optimised_min"] = float(np.min(after))
+    return out
+
+
+def _replay_segmentation(path, cfg):
+    o = cfg["segmentation"]
+    series = read_topics(
+        path, {"image": o["image"], "info": o["camera_info"], "joints": o["joints"]}
+    )
+    _check_kinds(path, [series["image"]], ("image",), None, "images (sensor_msgs/Image)")
+    _check_kinds(path, [series["info"]], ("camera_info",), None, "sensor_msgs/CameraInfo")
+    joints = series["joints"]
+    _check_kinds(path, [joints], ("joint_state", "vector"), 6, "6 joints (3 betas, 3 alphas)")
+    camera = series["info"].camera.replace(
+        R=np.asarray(o["camera_R"], dtype=float), t=np.asarray(o["camera_t"], dtype=float)
+    )
+    frames = series["image"]
+    # each frame with the joints at its stamp (linear between joint samples)
+    t, (q,) = align(joints, reference=frames)
+    keep = np.searchsorted(frames.t, t)
+    images = frames.values[keep]
+    masks = None
+    if cfg["truth"].get("mask"):
+        truth = read_topics(path, {"mask": cfg["truth"]["mask"]})["mask"]
+        from continuumkit.io import nearest_indices
+
+        masks = truth.values[nearest_indices(truth, t)][..., 0] > 0
+    metrics = segment_frames(images, q.values, camera, masks)
+    return t, None, None, None, metrics
+
+
 def _figure(t, est, ref, errors, method):
     import matplotlib.figure
 
@@ -238,7 +290,8 @@ def replay(path, config=None, method: str | None = None, config_text: str | None
     Args:
         path: the recording (see :func:`continuumkit.io.read_topics`).
         config: a TOML file (default: ``<path>.toml``, which ``continuumkit record`` writes).
-        method: ``"magnet"``, ``"observer"`` or ``"ogpoe-ctr"``; overrides the configuration's.
+        method: ``"magnet"``, ``"observer"``, ``"ogpoe-ctr"`` or ``"segmentation"``; overrides
+            the configuration's.
         config_text: the configuration as a string instead of a file.
 
     Returns:
@@ -252,25 +305,39 @@ def replay(path, config=None, method: str | None = None, config_text: str | None
     cfg = load_config(config, text=config_text, method=method)
     method = cfg["method"]
     wall = time.perf_counter()
-    runners = {"magnet": _replay_magnet, "observer": _replay_observer, "ogpoe-ctr": _replay_ctr}
+    runners = {
+        "magnet": _replay_magnet,
+        "observer": _replay_observer,
+        "ogpoe-ctr": _replay_ctr,
+        "segmentation": _replay_segmentation,
+    }
     runner = runners[method]
     t, est, ref, errors, metrics = runner(path, cfg)
     wall = time.perf_counter() - wall
-    notes = (
-        f"{method} estimator replayed over {path.name}: {len(t)} samples over "
-        f"{t[-1] - t[0]:.2f} s of recording, in recording order with warm starts as a live loop. "
-        + (
+    if method == "segmentation":
+        truth = (
+            f"IoU against {cfg['truth']['mask']!r} (the frame nearest each image)"
+            if cfg["truth"].get("mask")
+            else "No [truth] mask: no IoU reported."
+        )
+    elif errors is not None:
+        truth = (
             f"Errors against {cfg['truth']['tip']!r} at the estimate stamps (linear "
             "interpolation of the truth, no extrapolation)."
-            if errors is not None
-            else "No [truth] topic: no errors reported."
         )
+    else:
+        truth = "No [truth] topic: no errors reported."
+    span = t[-1] - t[0] if len(t) else 0.0
+    notes = (
+        f"{method} replayed over {path.name}: {len(t)} samples over {span:.2f} s of "
+        f"recording, in recording order as a live loop runs it. {truth}"
     )
+    figures = {} if est is None else {"replay": _figure(t, est, ref, errors, method)}
     return Result(
         name=f"replay-{method}",
         description=f"{method} estimator over a recording",
         metrics=metrics,
-        figures={"replay": _figure(t, est, ref, errors, method)},
+        figures=figures,
         notes=notes,
         params={"recording": str(path), "config": str(config) if config_text is None else "text"},
         wall_time_s=wall,
