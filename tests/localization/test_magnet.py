@@ -100,7 +100,7 @@ def test_warm_start_and_background_field():
     assert np.linalg.norm(second.position - p2) < 1e-6
     assert second.n_evaluations < 30
     # ignoring a background that is there biases the pose
-    plain = MagnetLocalizer(SENSORS, MOMENT).solve(B2)
+    plain = MagnetLocalizer(SENSORS, MOMENT, estimate_background=False).solve(B2)
     assert np.linalg.norm(plain.position - p2) > 1e-4
 
 
@@ -123,3 +123,85 @@ def test_bad_input():
     assert isinstance(
         loc.solve(simulate_readings([0, 0, 0.2], [1, 0, 0], MOMENT, SENSORS)), MagnetPose
     )
+
+
+def test_1000_cold_solves_find_the_right_minimum():
+    """Cold solves (no initial guess) over the whole default workspace, any axis, 30 nT noise,
+    an unknown uniform field of ~50 uT: never a wrong local minimum."""
+    loc = MagnetLocalizer(SENSORS, MOMENT)
+    lo, hi = loc.workspace
+    rng = np.random.default_rng(11)
+    errors, verdicts = [], []
+    for _ in range(1000):
+        p = lo + rng.uniform(size=3) * (hi - lo)
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        earth = rng.normal(scale=30e-6, size=3)
+        B = simulate_readings(p, u, MOMENT, SENSORS, noise=30e-9, background=earth, rng=rng)
+        pose = loc.solve(B)
+        errors.append(np.linalg.norm(pose.position - p))
+        verdicts.append(pose.converged)
+    errors = np.array(errors)
+    assert np.sum(errors > 5e-3) == 0  # before multi-start: 3-5 per 200
+    assert errors.max() < 2e-3
+    assert np.mean(verdicts) > 0.99  # false rejections at about the significance level
+
+
+def test_readings_of_noise_alone_fail_the_verdict():
+    loc = MagnetLocalizer(SENSORS, MOMENT)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        B = rng.normal(scale=30e-9, size=SENSORS.shape) + np.array([20e-6, -40e-6, 15e-6])
+        pose = loc.solve(B)
+        assert not pose.converged and pose.verdict != "ok"
+
+
+def test_a_wrong_magnet_model_fails_the_chi_square_test():
+    p, u = np.array([0.01, 0.02, 0.2]), np.array([0.0, 0.6, 0.8])
+    B = simulate_readings(p, u, MOMENT, SENSORS, noise=30e-9, rng=0)
+    right = MagnetLocalizer(SENSORS, MOMENT).solve(B)
+    assert right.converged and right.verdict == "ok" and right.p_value > 1e-3
+    wrong = MagnetLocalizer(SENSORS, 1.5 * MOMENT, model_error=0.0).solve(B)
+    assert not wrong.converged and wrong.verdict == "residual too large for the noise"
+
+
+def _ring_field(p, u):
+    magpy = pytest.importorskip("magpylib")
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.align_vectors([u], [[0.0, 0.0, 1.0]])[0]
+    ring = magpy.magnet.CylinderSegment(
+        polarization=(0.0, 0.0, 1.45),  # N52, the ring_magnet_moment defaults
+        dimension=(3.2e-3, 6.35e-3, 9.5e-3, 0.0, 360.0),
+        position=p,
+        orientation=rot,
+    )
+    return ring.getB(SENSORS)
+
+
+def test_the_dipole_assumption_against_a_finite_ring_magnet():
+    """At the workspace's nearest distance (4 cm from a sensor) the dipole field of the ring
+    differs from its finite-size field by at most the localizer's default model error; over the
+    workspace the dipole localizer finds the ring to under a millimetre."""
+    rng = np.random.default_rng(5)
+    rel = []
+    for _ in range(100):
+        i = rng.integers(len(SENSORS))
+        u, d = rng.normal(size=3), rng.normal(size=3)
+        u, d = u / np.linalg.norm(u), d / np.linalg.norm(d)
+        p = SENSORS[i] + 0.04 * d
+        Bd = dipole_field(p, MOMENT * u, SENSORS[i : i + 1])[0]
+        rel.append(np.linalg.norm(_ring_field(p, u)[i] - Bd) / np.linalg.norm(Bd))
+    loc = MagnetLocalizer(SENSORS, MOMENT)
+    assert max(rel) < loc.model_error
+    lo, hi = loc.workspace
+    errors = []
+    for _ in range(50):
+        p = lo + rng.uniform(size=3) * (hi - lo)
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        B = _ring_field(p, u) + rng.normal(scale=30e-9, size=SENSORS.shape)
+        pose = loc.solve(B + np.array([20e-6, -40e-6, 15e-6]))
+        errors.append(np.linalg.norm(pose.position - p))
+        assert pose.converged
+    assert max(errors) < 1e-3

@@ -14,7 +14,7 @@ with the pose.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import jax
@@ -133,7 +133,14 @@ class MagnetPose:
         residual: RMS of the field residual [T]; covariance: (5, 5) covariance of
         (position [m], two small rotations of the axis [rad]) from the Gauss-Newton
         approximation with the residual variance;
-        converged: whether least squares reported success; n_evaluations.
+        converged: the fit verdict passed (see ``verdict``): the answer is consistent with
+            the readings, not merely where the optimiser stopped; n_evaluations (all starts);
+        verdict: ``"ok"`` or why not: ``"solver did not converge"``, ``"residual too large for
+            the noise"`` (chi-square test), ``"outside the workspace"``, ``"covariance not
+            finite"``;
+        chi2: sum of squared residuals in units of each reading's standard deviation;
+        p_value: the chi-square probability of a residual at least this large if the model
+            holds; n_starts: how many starts a cold solve tried.
     """
 
     position: np.ndarray
@@ -143,6 +150,10 @@ class MagnetPose:
     covariance: np.ndarray
     converged: bool
     n_evaluations: int
+    verdict: str = "ok"
+    chi2: float = float("nan")
+    p_value: float = float("nan")
+    n_starts: int = 1
 
 
 def _axis(ab, frame):
@@ -166,14 +177,31 @@ def _frame(u0) -> np.ndarray:
 
 
 class MagnetLocalizer:
-    """5-DoF dipole localization by Levenberg-Marquardt.
+    """5-DoF dipole localization by Levenberg-Marquardt, with a verdict on every answer.
 
     Args:
         sensor_positions: (n, 3) sensor positions [m], n >= 2 (>= 3 with a background field).
         moment_magnitude: |m| of the magnet [A m^2], e.g. :func:`ring_magnet_moment`.
-        estimate_background: also fit a uniform background field (3 more unknowns).
+        estimate_background: also fit a uniform background field (3 more unknowns). On by
+            default: the Earth's ~50 uT is always there, and ignoring it costs centimetres.
         workspace: ((xmin, ymin, zmin), (xmax, ymax, zmax)) [m] searched when no initial guess
-            is given; default: the box above the default sensor array.
+            is given, and where an answer must lie to pass the verdict; default: the box above
+            the default sensor array.
+        noise: standard deviation of each reading component [T] (the sensors' noise).
+        model_error: relative error of the field model per reading (the dipole assumption, gain
+            errors): reading i has variance noise^2 + (model_error |B_i|)^2 in the chi-square.
+            The default covers the dipole assumption for the default ring magnet down to 4 cm
+            from a sensor (at most 2.0 % there, against a finite-size model).
+        n_starts: grid candidates a cold solve starts Levenberg-Marquardt from (best first; it
+            stops at the first answer whose verdict passes).
+        significance: the chi-square test rejects a fit whose p-value is below this.
+
+    Guarantees: ``converged`` is True only if least squares converged, the chi-square test
+    passes for the stated noise and model error, the position is inside the workspace, and the
+    covariance is finite and positive definite. Cold solves over the default workspace, with
+    the magnet at least 4 cm above the default array and 30 nT noise, found the right minimum
+    in 1,000 of 1,000 random poses (``tests/localization``); readings of noise alone fail. A
+    correct fit fails the chi-square test with probability ``significance`` (by design).
         calibration: a :class:`~continuumkit.localization.MagnetometerCalibration` of the
             array: raw readings are corrected (gains, offsets) and the Earth field removed
             before the fit. None: readings are taken as the field itself.
@@ -183,9 +211,13 @@ class MagnetLocalizer:
         self,
         sensor_positions,
         moment_magnitude,
-        estimate_background: bool = False,
+        estimate_background: bool = True,
         workspace=((-0.1, -0.04, 0.0), (0.1, 0.1, 0.4)),
         calibration=None,
+        noise: float = 30e-9,
+        model_error: float = 0.025,
+        n_starts: int = 8,
+        significance: float = 1e-3,
     ):
         self.sensor_positions = as_float_array(
             sensor_positions, "sensor_positions", trailing=(3,), ndim=2
@@ -209,6 +241,12 @@ class MagnetLocalizer:
                     f"calibration is for {calibration.n_sensors} sensors, the array has {n}"
                 )
         self.calibration = calibration
+        self.noise = as_scalar(noise, "noise", positive=True)
+        self.model_error = as_scalar(model_error, "model_error", nonnegative=True)
+        self.n_starts = as_int(n_starts, "n_starts", minimum=1)
+        self.significance = as_scalar(significance, "significance", nonnegative=True)
+        if self.significance >= 1:
+            raise ValueError(f"significance must be in [0, 1), got {self.significance}")
         s = jnp.asarray(self.sensor_positions)
         mag = self.moment_magnitude
 
@@ -240,27 +278,40 @@ class MagnetLocalizer:
         PP, UU = PP[keep], UU[keep]
         return PP, UU, np.asarray(self._batch_field(PP, UU))
 
-    def _grid_guess(self, readings):
-        """(position, axis, background) of the best grid candidate for the readings."""
+    def _grid_starts(self, readings, k: int):
+        """The k best grid candidates (position, axis, background), best first, no two within
+        one grid step of each other (so the starts are different basins, not neighbours)."""
         PP, UU, pred = self._candidates
         y = readings.ravel()
+        diff = (y - pred).reshape(len(pred), -1, 3)
         if self.estimate_background:
             # the best uniform offset for each candidate is the mean residual per axis
-            diff = (y - pred).reshape(len(pred), -1, 3)
             diff = diff - diff.mean(axis=1, keepdims=True)
-            cost = np.sum(diff**2, axis=(1, 2))
-        else:
-            cost = np.sum((y - pred) ** 2, axis=1)
-        best = int(np.argmin(cost))
-        background = (y - pred[best]).reshape(-1, 3).mean(axis=0)
-        return PP[best], UU[best], background
+        cost = np.sum(diff**2, axis=(1, 2))
+        lo, hi = self.workspace
+        step = np.linalg.norm((hi - lo) / 6.0)
+        starts = []
+        for idx in np.argsort(cost):
+            p = PP[idx]
+            if all(np.linalg.norm(p - q[0]) > step for q in starts):
+                background = (y - pred[idx]).reshape(-1, 3).mean(axis=0)
+                starts.append((p, UU[idx], background))
+                if len(starts) == k:
+                    break
+        return starts
 
     def solve(self, readings, initial_guess: MagnetPose | None = None) -> MagnetPose:
         """Fit the pose to readings (n, 3) [T].
 
         Args:
             readings: one 3-axis reading per sensor.
-            initial_guess: the last :class:`MagnetPose` (warm start); None for a grid search.
+            initial_guess: the last :class:`MagnetPose` (warm start: one Levenberg-Marquardt
+                run from it); None for a cold solve from up to ``n_starts`` grid candidates.
+
+        Returns:
+            the :class:`MagnetPose` with the lowest residual found, with its verdict
+            (``converged`` only when the verdict passes; see the class docstring). After a
+            failed warm solve, a cold one (``initial_guess=None``) may recover the track.
         """
         B = as_float_array(readings, "readings", trailing=(3,), ndim=2)
         if B.shape != self.sensor_positions.shape:
@@ -269,12 +320,24 @@ class MagnetLocalizer:
             )
         if self.calibration is not None:
             B = self.calibration.apply(B)
-        if initial_guess is None:
-            p0, u0, b0 = self._grid_guess(B)
-        else:
+        if initial_guess is not None:
             if not isinstance(initial_guess, MagnetPose):
                 raise TypeError("initial_guess must be a MagnetPose (or None)")
-            p0, u0, b0 = initial_guess.position, initial_guess.direction, initial_guess.background
+            g = initial_guess
+            return self._fit(B, g.position, g.direction, g.background)
+        best, evaluations, tried = None, 0, 0
+        for p0, u0, b0 in self._grid_starts(B, self.n_starts):
+            pose = self._fit(B, p0, u0, b0)
+            evaluations += pose.n_evaluations
+            tried += 1
+            if best is None or pose.residual < best.residual:
+                best = pose
+            if pose.converged:
+                break
+        return replace(best, n_evaluations=evaluations, n_starts=tried)
+
+    def _fit(self, B, p0, u0, b0) -> MagnetPose:
+        """One Levenberg-Marquardt run from (p0, u0, b0) and the verdict on its answer."""
         frame = _frame(u0)
         x0 = np.concatenate([p0, np.zeros(2)] + ([b0] if self.estimate_background else []))
         # fields of 1e-5 T: scale residuals to uT so the solver's tolerances mean something
@@ -298,12 +361,38 @@ class MagnetLocalizer:
         except np.linalg.LinAlgError:
             cov = np.full((x.size, x.size), np.inf)
         background = x[5:8] if self.estimate_background else np.zeros(3)
+        # the chi-square of the residual for the stated noise and model error
+        magnet_field = np.asarray(self._model(x, frame)).reshape(-1, 3) - background
+        var = self.noise**2 + (self.model_error * np.linalg.norm(magnet_field, axis=1)) ** 2
+        chi2 = float(np.sum(r.reshape(-1, 3) ** 2 / var[:, None]))
+        p_value = float(_chi2_sf(chi2, dof))
+        position = x[:3].copy()
+        lo, hi = self.workspace
+        if not sol.success:
+            verdict = "solver did not converge"
+        elif p_value < self.significance:
+            verdict = "residual too large for the noise"
+        elif np.any(position < lo) or np.any(position > hi):
+            verdict = "outside the workspace"
+        elif not np.all(np.isfinite(cov)) or np.any(np.linalg.eigvalsh(cov[:5, :5]) <= 0):
+            verdict = "covariance not finite"
+        else:
+            verdict = "ok"
         return MagnetPose(
-            position=x[:3].copy(),
+            position=position,
             direction=np.asarray(_axis(x[3:5], frame)),
             background=np.array(background),
             residual=float(np.sqrt(np.mean(r**2))),
             covariance=cov[:5, :5],
-            converged=bool(sol.success),
+            converged=verdict == "ok",
             n_evaluations=int(sol.nfev),
+            verdict=verdict,
+            chi2=chi2,
+            p_value=p_value,
         )
+
+
+def _chi2_sf(x, dof):
+    from scipy.stats import chi2
+
+    return chi2.sf(x, dof)
