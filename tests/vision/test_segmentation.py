@@ -117,3 +117,27 @@ def test_bad_inputs_raise_clear_errors(prior):
         segment_robot(bad, prior, CAM)
     with pytest.raises(ValueError, match="smoothness"):
         SegmentationWeights(smoothness=-1.0)
+
+
+def test_the_verdict_rests_on_evidence_not_on_the_optimiser(prior):
+    # a good frame (IoU > 0.75) is a success even when L-BFGS stops at its iteration limit
+    image, truth = _scene(_bent(prior), seed=1)
+    res = segment_robot(image, prior, CAM, background=ColorRangeBackground(), max_iterations=2)
+    assert iou(res.mask, truth) > 0.5
+    assert not res.optimizer_converged  # it hit the limit
+    assert res.converged and res.verdict == "segmented" and res.separation > 0.08
+    # blank, uniform, noise and robot-less tissue images give no evidence
+    rng = np.random.default_rng(0)
+    h, w = CAM.image_size[1], CAM.image_size[0]
+    images = [
+        np.zeros((h, w, 3), np.uint8),
+        np.full((h, w, 3), 128, np.uint8),
+        rng.integers(0, 256, (h, w, 3)).astype(np.uint8),
+    ]
+    images += [np.round(255 * tissue_texture(CAM.image_size, s)).astype(np.uint8) for s in range(6)]
+    for img in images:
+        res = segment_robot(img, prior, CAM, background=ColorRangeBackground())
+        assert not res.converged and res.verdict == "no evidence", res.separation
+    # without a background model the test is the colour contrast
+    res = segment_robot(images[1], prior, CAM)
+    assert res.verdict == "no evidence" and res.contrast < 1e-6

@@ -110,7 +110,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         ds = scenes.make_dataset(name, n_images=n_images, seed=seed)
         scores = {k: [] for k in ("background", "unoptimised", "optimised", "warm")}
         adjusted = {k: [] for k in ("background", "unoptimised", "optimised", "warm")}
-        dices, lines = [], []
+        dices, lines, verdicts = [], [], []
         previous = None
         for k, frame in enumerate(ds.frames):
             progress(done, total, f"{name} frame {k + 1}/{n_images}")
@@ -140,6 +140,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
                 scores[key].append(iou(mask, truth))
                 adjusted[key].append(iou(mask, truth, ignore=hidden))
             dices.append(dice(cold.mask, truth))
+            verdicts.append(cold.converged)
             true_px = ds.true_camera.project(frame.true_centerline)
             est_px = ds.camera.project(cold.centerline)
             prior_px = ds.camera.project(frame.prior.centerline())
@@ -165,6 +166,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             if ds.occluder:
                 metrics[f"iou_{key}_adjusted_{name}"] = ma
         row["Dice (optimised)"] = f"{np.mean(dices):.3f}"
+        row["verdict: segmented"] = f"{sum(verdicts)}/{len(verdicts)}"
+        metrics[f"segmented_fraction_{name}"] = float(np.mean(verdicts))
         lines = np.array(lines)
         row["centerline distance prior / optimised [px]"] = (
             f"{lines[:, 0].mean():.1f} / {lines[:, 1].mean():.1f}"

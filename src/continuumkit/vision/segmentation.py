@@ -90,8 +90,22 @@ class SegmentationResult:
             resolution, so compare values within a level, ``energy_levels``).
         energy_levels: pyramid level of each energy entry (0 = full resolution).
         iterations: L-BFGS iterations over all levels and rounds.
-        converged: whether the last L-BFGS run met its tolerance.
+        converged: the verdict on the answer (``verdict == "segmented"``): the image gives
+            evidence of an object at the result's contour. With a background model, just
+            inside the contour must hold clearly more non-background pixels than just outside
+            (``separation`` >= :data:`MIN_SEPARATION`); without one, the colours must differ
+            across it (``contrast`` >= :data:`MIN_CONTRAST`, a weaker test). It does not say
+            the contour is exactly the robot's (see the IoU in the experiments), only that the
+            optimiser had something to fit; blank, uniform, noise and robot-less images fail.
         time_s: wall time of the call [s].
+        verdict: ``"segmented"``, ``"no evidence"`` (no colour boundary at the contour, or too
+            few non-background pixels on one side) or ``"prior outside the image"``.
+        contrast: |mu_in - mu_out| / sigma of the non-background pixels within ``band`` pixels
+            inside and outside the final contour (sigma the pooled within-side spread).
+        separation: share of non-background pixels within ``band`` inside the contour minus
+            the share outside.
+        optimizer_converged: whether the last L-BFGS run met its tolerance (it often stops at
+            its iteration limit on a good frame; that is not a failure).
     """
 
     mask: np.ndarray
@@ -105,6 +119,10 @@ class SegmentationResult:
     time_s: float
     message: str = ""
     band_pixels: list[int] = field(default_factory=list)
+    verdict: str = "segmented"
+    contrast: float = float("nan")
+    separation: float = float("nan")
+    optimizer_converged: bool = True
 
 
 def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, width) -> jax.Array:
@@ -141,6 +159,39 @@ def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, w
 
 
 _energy_and_grad = jax.jit(jax.value_and_grad(_energy))
+
+#: evidence with a background model: the share of non-background pixels must be at least this
+#: much larger just inside the contour than just outside it. Measured on the synthetic scenes
+#: (4 datasets x 4 frames, seed 2): segmented frames 0.09-0.60 (the endoscopic-occluded ones,
+#: IoU ~0.4, lowest); robot-less tissue images (8 seeds) -0.04-0.05; blank, uniform and noise
+#: images ~0.
+MIN_SEPARATION = 0.08
+#: evidence without a background model: the least colour contrast at the contour (weaker: a
+#: textured image without a robot can reach 0.75)
+MIN_CONTRAST = 0.15
+#: the fewest pixels each side of the contour must have for a verdict
+MIN_SIDE_PIXELS = 20
+
+
+def contour_evidence(rgb, B, d, band: float):
+    """(separation, contrast) of the pixels within ``band`` pixels inside (-band <= d <= 0) and
+    outside (0 < d <= band) the contour: separation = share of non-background pixels inside
+    minus outside; contrast = |mu_in - mu_out| / sigma of the non-background pixels (sigma^2 the
+    mean of the two sides' colour variances, at least one 8-bit grey level). None where a side
+    has too few pixels."""
+    inside = (d <= 0) & (d >= -band)
+    outside = (d > 0) & (d <= band)
+    if inside.sum() < MIN_SIDE_PIXELS or outside.sum() < MIN_SIDE_PIXELS:
+        return None, None
+    separation = float(np.mean(~B[inside]) - np.mean(~B[outside]))
+    a, b = rgb[inside & ~B], rgb[outside & ~B]
+    if len(a) < MIN_SIDE_PIXELS or len(b) < MIN_SIDE_PIXELS:
+        return separation, None
+    diff = float(np.linalg.norm(a.mean(axis=0) - b.mean(axis=0)))
+    sd = float(np.sqrt(0.5 * (a.var(axis=0).sum() + b.var(axis=0).sum())))
+    # one grey level of an 8-bit image as the least spread: a uniform image's rounding noise
+    # (1e-17) would otherwise turn a 1e-16 difference into a contrast of 1
+    return separation, diff / max(sd, 1.0 / 255.0)
 
 
 @jax.jit
@@ -409,6 +460,19 @@ def segment_robot(
             d, seg, _ = silhouette(level.cam, level.camera, c, margin)
 
     d_final, _, frames = silhouette(full_cam, camera, c, 1.0)
+    optimizer_converged = converged
+    if message.startswith("the prior's silhouette is outside"):
+        verdict, contrast, separation = "prior outside the image", float("nan"), float("nan")
+    else:
+        d_band, _, _ = silhouette(full_cam, camera, c, band)
+        separation, contrast = contour_evidence(rgb, B, d_band, band)
+        if B.any():  # the background model says what is not the robot: the strong test
+            evidence = separation is not None and separation >= MIN_SEPARATION
+        else:
+            evidence = contrast is not None and contrast >= MIN_CONTRAST
+        verdict = "segmented" if evidence else "no evidence"
+        separation = float("nan") if separation is None else separation
+        contrast = float("nan") if contrast is None else contrast
     return SegmentationResult(
         mask=d_final <= 0.0,
         curvature_correction=c,
@@ -417,10 +481,14 @@ def segment_robot(
         energy=np.asarray(energies),
         energy_levels=np.asarray(energy_levels, dtype=int),
         iterations=iterations,
-        converged=converged,
+        converged=verdict == "segmented",
         time_s=time.perf_counter() - t0,
         message=message,
         band_pixels=band_sizes,
+        verdict=verdict,
+        contrast=float(contrast),
+        separation=float(separation),
+        optimizer_converged=optimizer_converged,
     )
 
 
