@@ -398,3 +398,47 @@ def test_tube_properties():
     assert t.torsional_stiffness == pytest.approx(65e9 / 2.64 * 2 * I)
     assert t.length == pytest.approx(0.25)
     assert t.shear_modulus == pytest.approx(65e9 / 2.64)
+
+
+def test_integration_error_is_estimated_and_certified(robot):
+    """A 1 N m tip moment on the 64-step grid: the shooting converges but the tip is ~1 mm off
+    the fine-grid solution; the estimate sees it, converged says so, and the default solve
+    refines the grid until the estimate meets tip_tolerance."""
+    beta, alpha, M = [-0.12, -0.10, -0.08], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]
+    fine = ConcentricTubeRobot(robot.tubes, n_steps=1024).solve(beta, alpha, tip_moment=M)
+    coarse = robot.solve(beta, alpha, tip_moment=M, refine=False)
+    true_error = np.linalg.norm(coarse.tip_position - fine.tip_position)
+    assert true_error > 5e-4  # the probe: the 64-step tip is ~1 mm off
+    assert coarse.root_converged and not coarse.converged
+    assert coarse.integration_error > 1e-4  # the estimate sees it
+    refined = robot.solve(beta, alpha, tip_moment=M)
+    assert refined.converged and refined.n_steps > 64
+    assert refined.integration_error <= robot.tip_tolerance
+    assert np.linalg.norm(refined.tip_position - fine.tip_position) < 2e-6
+
+
+def test_the_estimate_tracks_the_true_integration_error(robot):
+    rng = np.random.default_rng(4)
+    betas, alphas = robot.sample_joints(6, rng)
+    fine = ConcentricTubeRobot(robot.tubes, n_steps=512)
+    for b, a in zip(betas, alphas, strict=True):
+        s = robot.solve(b, a)
+        t = fine.solve(b, a, initial_guess=s.shooting)
+        true = np.linalg.norm(s.tip_position - t.tip_position)
+        assert s.converged and s.n_steps == 64  # typical configurations need no refinement
+        assert 0.5 * true <= s.integration_error <= 5.0 * true + 1e-12
+
+
+def test_the_start_of_a_cold_solve_can_be_chosen(robot):
+    beta, alpha = np.array([-0.12, -0.10, -0.08]), np.array([0.0, 2.4, -2.0])
+    lumped = robot.solve(beta, alpha, start="lumped")
+    np.testing.assert_array_equal(lumped.tip_position, robot.solve(beta, alpha).tip_position)
+    zero = robot.solve(beta, alpha, start="zero")
+    np.testing.assert_array_equal(
+        zero.tip_position, robot.solve(beta, alpha, initial_guess=np.zeros(5)).tip_position
+    )
+    assert lumped.converged and zero.converged
+    with pytest.raises(ValueError, match="start must be"):
+        robot.solve(beta, alpha, start="random")
+    with pytest.raises(ValueError, match="not both"):
+        robot.solve(beta, alpha, start="zero", initial_guess=lumped)

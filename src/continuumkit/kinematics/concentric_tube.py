@@ -149,7 +149,8 @@ class CTRShape:
         torsion: (n, N) torsional curvatures u_iz [1/m].
         moment: (n, 3) internal moment m in the world frame [N m].
         tip_position: (3,), tip_rotation: (3, 3) at s = L.
-        converged: whether Newton met the tolerance.
+        converged: the answer is right to its tolerances: the shooting residual met ``tol``
+            and the tip's integration error estimate met ``tip_tolerance``.
         residual: infinity norm of the final shooting residual [1/m].
         iterations: Newton iterations used.
         shooting: (N + 2,) the solved unknowns [u_z(0), m_xy(0) / sum k]; pass the shape (or this
@@ -162,6 +163,11 @@ class CTRShape:
         previous: (joints, wrench, shooting) of the shape this one was warm-started from, or
             None; the next warm start extrapolates along the last two solutions (secant
             predictor) before its Broyden iterations.
+        integration_error: estimated error of ``tip_position`` from the RK4 grid [m] (step
+            doubling: the solution on twice the steps, to first order, against this one).
+        n_steps: the RK4 steps of the grid it was solved on (more than the robot's when the
+            solve refined the grid to meet ``tip_tolerance``).
+        root_converged: whether the shooting residual alone met ``tol`` on that grid.
     """
 
     arclength: np.ndarray
@@ -180,6 +186,9 @@ class CTRShape:
     joints: np.ndarray | None = None
     wrench: np.ndarray | None = None
     previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    integration_error: float = float("nan")
+    n_steps: int = 0
+    root_converged: bool = True
 
     @property
     def tip_pose(self) -> np.ndarray:
@@ -198,6 +207,9 @@ class ConcentricTubeRobot:
             finish on this one; every returned solution meets ``tol`` on this grid.
         tol: Newton tolerance on the infinity norm of the residual [1/m].
         max_iterations: Newton iterations before giving up (``converged=False``).
+        tip_tolerance: the largest accepted integration error estimate of the tip [m] (step
+            doubling); a solve above it refines the grid (see :meth:`solve`).
+        max_steps: the finest grid a refining solve may use.
         n_restarts: fallback initial guesses tried in turn when Newton from the given guess
             fails (a fixed, deterministic list on the scale of the precurvatures), each with at
             most ``min(max_iterations, 8)`` iterations.
@@ -221,6 +233,8 @@ class ConcentricTubeRobot:
         tol: float = 1e-10,
         max_iterations: int = 20,
         n_restarts: int = 16,
+        tip_tolerance: float = 1e-6,
+        max_steps: int = 1024,
     ):
         tubes = tuple(tubes)
         if not tubes:
@@ -239,6 +253,8 @@ class ConcentricTubeRobot:
         self.tol = as_scalar(tol, "tol", positive=True)
         self.max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
         self.n_restarts = as_int(n_restarts, "n_restarts", minimum=0)
+        self.tip_tolerance = as_scalar(tip_tolerance, "tip_tolerance", positive=True)
+        self.max_steps = as_int(max_steps, "max_steps", minimum=self.n_steps)
         self._k = np.array([t.bending_stiffness for t in tubes])
         self._c = np.array([t.torsional_stiffness for t in tubes])
         self._kappa = np.array([t.curvature for t in tubes])
@@ -362,6 +378,8 @@ class ConcentricTubeRobot:
         tip_moment=None,
         initial_guess=None,
         raise_on_failure: bool = False,
+        refine: bool = True,
+        start=None,
     ) -> CTRShape:
         """Solve the boundary-value problem for one configuration.
 
@@ -377,10 +395,34 @@ class ConcentricTubeRobot:
                 BVP has several (large relative rotations).
             raise_on_failure: raise :class:`~continuumkit.errors.ConvergenceError` instead of
                 returning ``converged=False``.
+            start: where a solve without ``initial_guess`` starts: ``"lumped"`` (the default,
+                the lumped torsion model above), ``"zero"`` (zero torsion and moment: Newton from
+                the untwisted tubes, which can end in another equilibrium where there are
+                several), or a :class:`CTRShape` / shooting vector (the same as
+                ``initial_guess``).
+            refine: when the shooting converged but the tip's integration error estimate is
+                above ``tip_tolerance``, solve again on doubled grids (up to ``max_steps``; each
+                new grid compiles once); False returns the shape as it is (``converged=False``).
+                A solve whose shooting fails is reported as failed, not refined (a robot with a
+                larger ``n_steps`` may find the root where a coarse grid did not, e.g. under a
+                large axial load).
+
+        Returns:
+            the :class:`CTRShape`; ``converged`` certifies both the shooting residual (``tol``)
+            and the tip's integration error (``integration_error <= tip_tolerance``).
         """
         b, a = self._joints(beta, alpha, batched=False)
         F = self._wrench(tip_force, "tip_force", (3,))
         M = self._wrench(tip_moment, "tip_moment", (3,))
+        if start is not None:
+            if initial_guess is not None:
+                raise ValueError("give start or initial_guess, not both")
+            if isinstance(start, str):
+                if start not in ("lumped", "zero"):
+                    raise ValueError(f"start must be 'lumped', 'zero' or a shape, got {start!r}")
+                initial_guess = np.zeros(self.n_tubes + 2) if start == "zero" else None
+            else:
+                initial_guess = start
         x0 = self._guess(initial_guess, (self.n_tubes + 2,))
         J0 = getattr(initial_guess, "jacobian", None)
         warm = J0 is not None
@@ -398,7 +440,7 @@ class ConcentricTubeRobot:
             extra = int(out[2])
             out = self._solve_jit(b, a, F, M, np.asarray(out[0]), J0, True, warm=False)
         # one np.asarray per output: several times cheaper than jax.device_get of the tuple
-        x, conv, iters, rnorm, J, states, s_nodes, n_used, rotations = map(np.asarray, out)
+        x, conv, iters, rnorm, J, states, s_nodes, n_used, rotations, tip_err = map(np.asarray, out)
         n_used, iters = int(n_used), int(iters) + extra
         states, s_nodes = states[: n_used + 1], s_nodes[: n_used + 1]
         rotations = rotations[: n_used + 1]  # projected back to SO(3) in the solve
@@ -412,7 +454,7 @@ class ConcentricTubeRobot:
             moment=states[:, 12 + 2 * n : 15 + 2 * n],
             tip_position=states[-1, 0:3].copy(),
             tip_rotation=rotations[-1].copy(),
-            converged=bool(conv),
+            converged=bool(conv) and float(tip_err) <= self.tip_tolerance,
             residual=float(rnorm),
             iterations=iters,
             shooting=x,
@@ -421,13 +463,49 @@ class ConcentricTubeRobot:
             joints=joints,
             wrench=wrench,
             previous=previous,
+            integration_error=float(tip_err),
+            n_steps=self.n_steps,
+            root_converged=bool(conv),
         )
+        if shape.root_converged and not shape.converged:  # a root, but too coarse a grid
+            shape = self._refined(shape, b, a, F, M, refine)
         if raise_on_failure and not shape.converged:
             raise ConvergenceError(
                 f"CTR solve did not converge in {shape.iterations} iterations "
                 f"(residual {shape.residual:.3e} 1/m, tol {self.tol:.1e})"
             )
         return shape
+
+    def _refined(self, shape: CTRShape, b, a, F, M, refine: bool) -> CTRShape:
+        """The shape on doubled grids until its integration error meets ``tip_tolerance`` (up to
+        ``max_steps``), each solve Newton from the last one's shooting unknowns; the last shape
+        tried (``converged=False``) when the budget runs out or ``refine`` is off."""
+        steps = self.n_steps
+        while refine and steps * 2 <= self.max_steps:
+            steps *= 2
+            finer = self._with_steps(steps)
+            nxt = finer.solve(b, a, F, M, initial_guess=shape.shooting, refine=False)
+            if not nxt.root_converged:
+                break
+            shape = nxt
+            if shape.converged:
+                break
+        return shape
+
+    def _with_steps(self, n_steps: int) -> ConcentricTubeRobot:
+        """This robot on a grid of ``n_steps`` (cached: each grid compiles its own programs)."""
+        cache = self.__dict__.setdefault("_finer", {})
+        if n_steps not in cache:
+            cache[n_steps] = ConcentricTubeRobot(
+                self.tubes,
+                n_steps=n_steps,
+                tol=self.tol,
+                max_iterations=self.max_iterations,
+                n_restarts=self.n_restarts,
+                tip_tolerance=self.tip_tolerance,
+                max_steps=self.max_steps,
+            )
+        return cache[n_steps]
 
     def _secant_predictor(self, guess: CTRShape, joints, wrench, x0):
         """Continuation along a trajectory: x_k + t (x_k - x_{k-1}), with t the projection of
@@ -902,13 +980,27 @@ class _CosseratModel:
         it = jnp.asarray(it, jnp.int32)
         _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
         states = jnp.concatenate([y0[None], ys], axis=0)
+        tip_error = self._tip_error(x, J, beta, alpha, F, M, ys[-1, 0:3])
         # classical RK4 on the nine entries of R leaves them ~1e-9 off SO(3): two Newton
         # (Bjorck) steps of the polar decomposition, X <- X (3 I - X^T X) / 2, give the
         # closest rotation to rounding error at that distance, with static shapes
         X = states[:, 3:12].reshape(-1, 3, 3)
         for _ in range(2):
             X = 0.5 * X @ (3.0 * jnp.eye(3) - jnp.swapaxes(X, 1, 2) @ X)
-        return x, conv, it, rnorm, J, states, s_nodes, n_used, X
+        return x, conv, it, rnorm, J, states, s_nodes, n_used, X, tip_error
+
+    def _tip_error(self, x, J, beta, alpha, F, M, tip):
+        """Integration error estimate of the tip by step halving (Richardson): the solution on a
+        grid of half the steps, to first order one Newton step from x with this grid's Jacobian
+        (x_h = x - J^-1 r_h(x)), differs from this grid's tip by (2^4 - 1) times this grid's
+        error for RK4, so the estimate is |tip_h - tip| / 15. Half the steps keeps it cheap (one
+        integration's cost in all); a singular J falls back to the coarse tip at x itself."""
+        nh = max(self.n_steps // 2, 2 * self.n_tubes)
+        r_h = self._residual(x, beta, alpha, F, M, n_steps=nh)
+        dx = jnp.linalg.solve(J, r_h)
+        dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, jnp.zeros_like(dx))
+        _, tip_h = self._residual(x - dx, beta, alpha, F, M, n_steps=nh, with_tip=True)
+        return jnp.linalg.norm(tip_h - tip) / 15.0
 
     def _batch_one(self, beta, alpha, F, M, x0, has_guess, robust: bool):
         """One member of a vmapped batch: the tip position and the solver's verdict."""
