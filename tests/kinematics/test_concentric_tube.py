@@ -442,3 +442,19 @@ def test_the_start_of_a_cold_solve_can_be_chosen(robot):
         robot.solve(beta, alpha, start="random")
     with pytest.raises(ValueError, match="not both"):
         robot.solve(beta, alpha, start="zero", initial_guess=lumped)
+
+
+def test_the_conjugate_point_test_tells_the_equilibria_apart(robot):
+    """At large relative rotations Newton from zero torsion reaches another equilibrium than the
+    default start: the test calls the default one stable and the other unstable."""
+    beta, alpha = np.array([-0.12, -0.10, -0.08]), np.array([0.0, -np.pi, -1.57])
+    default = robot.solve(beta, alpha, check_stability=True)
+    zero = robot.solve(beta, alpha, start="zero", check_stability=True)
+    assert default.converged and zero.converged
+    assert np.linalg.norm(default.tip_position - zero.tip_position) > 1e-3
+    assert default.stable is True and zero.stable is False
+    st = robot.stability(zero)
+    assert st.min_determinant < 0 and 0 < st.conjugate_arclength <= zero.arclength[-1]
+    home = robot.stability(robot.solve(beta, np.zeros(3)))
+    assert home.stable and home.conjugate_arclength is None
+    assert robot.solve(beta, np.zeros(3)).stable is None  # not checked unless asked

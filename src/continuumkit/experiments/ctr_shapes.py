@@ -67,6 +67,41 @@ def _figure(robot, shapes):
     return fig
 
 
+def stability_map(robot, n: int, beta=_HOME_BETA):
+    """Over a grid of relative rotations (alpha_2, alpha_3) with alpha_1 = 0 at ``beta``: the
+    conjugate-point test's smallest determinant of the default (lumped-start) equilibrium and
+    of the equilibrium Newton reaches from zero torsion, with their stability verdicts."""
+    grid = np.linspace(-np.pi, np.pi, n)
+    det = {"lumped": np.full((n, n), np.nan), "zero": np.full((n, n), np.nan)}
+    for i, a2 in enumerate(grid):
+        for j, a3 in enumerate(grid):
+            alpha = np.array([0.0, a2, a3])
+            for start in det:
+                shape = robot.solve(beta, alpha, start=start)
+                if shape.converged:
+                    det[start][i, j] = robot.stability(shape).min_determinant
+    return grid, det
+
+
+def _stability_figure(grid, det):
+    import matplotlib.figure
+
+    fig = matplotlib.figure.Figure(figsize=(11, 4.6))
+    axes = fig.subplots(1, 2)
+    deg = np.degrees(grid)
+    for ax, (start, d) in zip(axes, det.items(), strict=True):
+        im = ax.pcolormesh(deg, deg, d.T, cmap="RdBu", vmin=-1.0, vmax=1.0, shading="nearest")
+        ax.contour(deg, deg, d.T, levels=[0.0], colors="k", linewidths=1.0)
+        ax.set_xlabel("alpha_2 - alpha_1 [deg]")
+        ax.set_ylabel("alpha_3 - alpha_1 [deg]")
+        unstable = int(np.sum(d <= 0))
+        ax.set_title(f"start {start!r}: {unstable} of {d.size} equilibria unstable", fontsize=10)
+        fig.colorbar(im, ax=ax, label="min det of the conjugate-point test")
+    fig.suptitle("Stability map of the reference robot at home insertion (det <= 0: unstable)")
+    fig.tight_layout()
+    return fig
+
+
 @register("ctr-shapes")
 def run(quick: bool, seed: int, progress: Progress) -> Result:
     robot = ConcentricTubeRobot.reference()
@@ -93,6 +128,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     )
     both = conv[:n_check] & conv_fine
     step_change = float(np.max(np.linalg.norm(tips_fine[both] - tips[:n_check][both], axis=1)))
+    progress(total, total, "stability map")
+    grid, det = stability_map(robot, 9 if quick else 25)
     progress(total, total, "done")
 
     metrics = {
@@ -106,6 +143,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         "max_residual_per_m": float(np.max(resid)),
         "newton_iterations_mean": float(np.mean([sh.iterations for sh in shapes])),
         "tip_change_when_steps_double_max_m": step_change,
+        "unstable_fraction_lumped_start": float(np.mean(det["lumped"] <= 0)),
+        "unstable_fraction_zero_start": float(np.mean(det["zero"] <= 0)),
+        "integration_error_estimate_max_m": float(max(s.integration_error for s in shapes)),
     }
     published = {"home_tip_y_m": -0.0557090412, "home_tip_z_m": 0.1030038017}
     rows = [
@@ -129,14 +169,25 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         # the reference is quoted to 1e-10 m; the default grid is converged to ~3e-8 m
         tolerances={k: 1e-6 for k in published},
         higher_is_better=frozenset({"converged_fraction"}),
-        figures={"centerlines": _figure(robot, shapes)},
+        figures={
+            "centerlines": _figure(robot, shapes),
+            "stability_map": _stability_figure(grid, det),
+        },
         tables={"configurations": rows},
         notes=(
             f"Reference robot, default grid of {robot.n_steps} RK4 steps aligned to "
             f"the transition points. {n_random} random configurations inside the joint limits "
             f"(seed {seed}); the step-count check compares {n_check} of them with a "
             f"{fine.n_steps}-step grid. Newton iterations (restarts included) are the mean "
-            "over the figure's configurations."
+            "over the figure's configurations. Stability map: the conjugate-point test "
+            "(det of the tip conditions' Jacobian along the arc; a sign change is a conjugate "
+            f"point) on a {len(grid)} x {len(grid)} grid of relative rotations, for the "
+            "default start (lumped torsion model) and for Newton from zero torsion, which "
+            "reaches other equilibria at large relative rotations. Measured (quick, 9 x 9): the "
+            "zero start lands on unstable equilibria in a band around 180 deg of tube 2; the "
+            "default start is stable everywhere except exactly at +-180 deg of tube 2 (with tube "
+            "3 at 0 or +-180 deg), where by symmetry it reaches the symmetric equilibrium, the "
+            "unstable one between two stable, asymmetric ones (a bifurcation point)."
         ),
         params={"n_random": n_random, "n_steps": robot.n_steps},
     )

@@ -1,7 +1,12 @@
 """Models of shape: deterministic maps from actuation to backbone shape (no time, no noise)."""
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
-from continuumkit.kinematics.concentric_tube import ConcentricTubeRobot, CTRShape, Tube
+from continuumkit.kinematics.concentric_tube import (
+    ConcentricTubeRobot,
+    CTRShape,
+    CTRStability,
+    Tube,
+)
 from continuumkit.kinematics.constant_curvature import (
     ConstantCurvatureSegment,
     PiecewiseConstantCurvatureRobot,
@@ -12,6 +17,7 @@ from continuumkit.kinematics.vine import VineRobot
 
 __all__ = [
     "CTRShape",
+    "CTRStability",
     "ConcentricTubeRobot",
     "ConstantCurvatureSegment",
     "PiecewiseConstantCurvatureRobot",

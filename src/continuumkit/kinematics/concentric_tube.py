@@ -39,7 +39,7 @@ import functools
 import math
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import NamedTuple
 
@@ -51,7 +51,7 @@ from continuumkit import geometry
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
 
-__all__ = ["CTRShape", "ConcentricTubeRobot", "Tube"]
+__all__ = ["CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
 
 _BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to Newton
 _RESTART_BUDGET = 8  # Newton iterations per restart
@@ -168,6 +168,8 @@ class CTRShape:
         n_steps: the RK4 steps of the grid it was solved on (more than the robot's when the
             solve refined the grid to meet ``tip_tolerance``).
         root_converged: whether the shooting residual alone met ``tol`` on that grid.
+        stable: the conjugate-point test's verdict (:meth:`ConcentricTubeRobot.stability`)
+            when the solve was asked to check it, else None.
     """
 
     arclength: np.ndarray
@@ -189,12 +191,29 @@ class CTRShape:
     integration_error: float = float("nan")
     n_steps: int = 0
     root_converged: bool = True
+    stable: bool | None = None
 
     @property
     def tip_pose(self) -> np.ndarray:
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = self.tip_rotation, self.tip_position
         return T
+
+
+@dataclass(frozen=True)
+class CTRStability:
+    """The conjugate-point test of an equilibrium (:meth:`ConcentricTubeRobot.stability`).
+
+    Attributes:
+        stable: no conjugate point in (0, L] (and the shape converged).
+        min_determinant: the smallest determinant of the tip-condition Jacobian along the arc
+            (1 at the base; near 0: near a snap).
+        conjugate_arclength: the first arclength where the determinant is <= 0, or None.
+    """
+
+    stable: bool
+    min_determinant: float
+    conjugate_arclength: float | None
 
 
 class ConcentricTubeRobot:
@@ -380,6 +399,7 @@ class ConcentricTubeRobot:
         raise_on_failure: bool = False,
         refine: bool = True,
         start=None,
+        check_stability: bool = False,
     ) -> CTRShape:
         """Solve the boundary-value problem for one configuration.
 
@@ -400,6 +420,8 @@ class ConcentricTubeRobot:
                 the untwisted tubes, which can end in another equilibrium where there are
                 several), or a :class:`CTRShape` / shooting vector (the same as
                 ``initial_guess``).
+            check_stability: also run the conjugate-point test (:meth:`stability`, about 1 ms)
+                and set ``shape.stable``.
             refine: when the shooting converged but the tip's integration error estimate is
                 above ``tip_tolerance``, solve again on doubled grids (up to ``max_steps``; each
                 new grid compiles once); False returns the shape as it is (``converged=False``).
@@ -469,12 +491,50 @@ class ConcentricTubeRobot:
         )
         if shape.root_converged and not shape.converged:  # a root, but too coarse a grid
             shape = self._refined(shape, b, a, F, M, refine)
+        if check_stability:
+            shape = replace(shape, stable=self.stability(shape).stable)
         if raise_on_failure and not shape.converged:
             raise ConvergenceError(
                 f"CTR solve did not converge in {shape.iterations} iterations "
                 f"(residual {shape.residual:.3e} 1/m, tol {self.tol:.1e})"
             )
         return shape
+
+    def stability(self, shape: CTRShape) -> CTRStability:
+        """Elastic stability of a solved equilibrium by the conjugate-point test.
+
+        The shape is an equilibrium of the elastic energy (dead tip loads); it is a stable one
+        (a strict local minimum) when no conjugate point lies in (0, L]: the Jacobian of the tip
+        boundary conditions, evaluated along the arc as if the robot ended at s, with respect
+        to the shooting unknowns at s = 0 stays non-singular. Its determinant is 1 at s = 0; a
+        sign change along the arc marks a conjugate point and an unstable equilibrium, one
+        near zero a configuration near a snap (the stability literature of concentric tube
+        robots: Gilbert, Hendrick and Webster 2016; Ha, Park and Dupont 2015).
+
+        Returns:
+            :class:`CTRStability` (``stable``, the smallest determinant along the arc, where a
+            conjugate point lies).
+        """
+        if not isinstance(shape, CTRShape) or shape.joints is None:
+            raise TypeError("shape must be a CTRShape returned by solve()")
+        robot = self if shape.n_steps in (0, self.n_steps) else self._with_steps(shape.n_steps)
+        b, a = shape.joints
+        F, M = shape.wrench
+        dets, s = _compiled(robot._static).stability(
+            robot._params,
+            jnp.asarray(shape.shooting),
+            jnp.asarray(b),
+            jnp.asarray(a),
+            jnp.asarray(F),
+            jnp.asarray(M),
+        )
+        dets, s = np.asarray(dets), np.asarray(s)
+        bad = np.flatnonzero(dets <= 0)
+        return CTRStability(
+            stable=bool(bad.size == 0 and shape.converged),
+            min_determinant=float(np.min(dets)),
+            conjugate_arclength=float(s[bad[0]]) if bad.size else None,
+        )
 
     def _refined(self, shape: CTRShape, b, a, F, M, refine: bool) -> CTRShape:
         """The shape on doubled grids until its integration error meets ``tip_tolerance`` (up to
@@ -1002,6 +1062,24 @@ class _CosseratModel:
         _, tip_h = self._residual(x - dx, beta, alpha, F, M, n_steps=nh, with_tip=True)
         return jnp.linalg.norm(tip_h - tip) / 15.0
 
+    def _tip_conditions_along(self, x, beta, alpha, F, M):
+        """The tip boundary conditions evaluated at every grid node as if the robot ended
+        there: [u_z(s), (R^T (m - M))_xy / sum k], (steps, N + 2)."""
+        n = self.n_tubes
+        _, _, ys, s_nodes, _ = self._integrate(x, beta, alpha, F, keep_states=True)
+        R = ys[:, 3:12].reshape(-1, 3, 3)
+        uz = ys[:, 12 + n : 12 + 2 * n]
+        m = ys[:, 12 + 2 * n : 15 + 2 * n]
+        mb = jnp.einsum("kji,kj->ki", R, m - M)
+        return jnp.concatenate([uz, mb[:, :2] / jnp.sum(self._k)], axis=1), s_nodes
+
+    def _stability(self, x, beta, alpha, F, M):
+        """Conjugate-point test: det of d(tip conditions at s)/d(shooting unknowns) at every
+        node s > 0 (1 at s = 0: the conditions there are the unknowns themselves)."""
+        jac = jax.jacfwd(lambda xx: self._tip_conditions_along(xx, beta, alpha, F, M)[0])(x)
+        _, s_nodes = self._tip_conditions_along(x, beta, alpha, F, M)
+        return jnp.linalg.det(jac), s_nodes[1:]
+
     def _batch_one(self, beta, alpha, F, M, x0, has_guess, robust: bool):
         """One member of a vmapped batch: the tip position and the solver's verdict."""
         x0 = self._start(beta, alpha, x0, has_guess)
@@ -1023,6 +1101,7 @@ class _Programs(NamedTuple):
     solve_warm: Callable
     batch: Callable
     batch_robust: Callable
+    stability: Callable
 
 
 @functools.lru_cache(maxsize=16)
@@ -1041,8 +1120,12 @@ def _compiled(static) -> _Programs:
     def batch_robust(params, *args):
         return _CosseratModel(static, params)._batch_one(*args, robust=True)
 
+    def stability(params, *args):
+        return _CosseratModel(static, params)._stability(*args)
+
     axes = (None, 0, 0, 0, 0, 0, 0)
     return _Programs(
+        stability=jax.jit(stability),
         solve=jax.jit(solve),
         solve_warm=jax.jit(solve_warm),
         batch=jax.jit(jax.vmap(batch_one, in_axes=axes)),
