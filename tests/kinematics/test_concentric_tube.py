@@ -458,3 +458,20 @@ def test_the_conjugate_point_test_tells_the_equilibria_apart(robot):
     home = robot.stability(robot.solve(beta, np.zeros(3)))
     assert home.stable and home.conjugate_arclength is None
     assert robot.solve(beta, np.zeros(3)).stable is None  # not checked unless asked
+
+
+def test_continuation_reports_the_snap_instead_of_following_it(robot):
+    beta = np.array([-0.12, -0.10, -0.08])
+    angles = np.linspace(0.0, 2 * np.pi, 61)
+    prev, flags, tips = None, [], []
+    for a2 in angles:
+        prev = robot.solve(beta, [0.0, a2, 0.0], initial_guess=prev)
+        flags.append(prev.snapped)
+        tips.append(prev.tip_position)
+    assert flags[0] is None and flags[1] is None  # no history yet
+    snaps = [k for k, f in enumerate(flags) if f]
+    jumps = np.linalg.norm(np.diff(tips, axis=0), axis=1)
+    assert len(snaps) == 1  # exactly one snap in a full turn of tube 2
+    k = snaps[0]
+    assert jumps[k - 1] > 10 * np.median(jumps)  # it is the step where the tip jumps
+    assert 180 < np.degrees(angles[k]) < 250

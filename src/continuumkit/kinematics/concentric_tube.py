@@ -51,8 +51,13 @@ from continuumkit import geometry
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
 
-__all__ = ["CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
+__all__ = ["SNAP_RATIO", "CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
 
+#: a continuation step whose shooting unknowns move this many times faster per unit joint step
+#: than on the step before is a snap (a jump between equilibria). Along a sweep of tube 2's
+#: rotation through the reference robot's snap, smooth steps give ratios <= 1.9 and the snap
+#: 24-38 (31 to 121 samples per turn).
+SNAP_RATIO = 8.0
 _BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to Newton
 _RESTART_BUDGET = 8  # Newton iterations per restart
 # the vmapped batch's first pass on the coarse grid: a few Newton iterations (damped, few
@@ -170,6 +175,9 @@ class CTRShape:
         root_converged: whether the shooting residual alone met ``tol`` on that grid.
         stable: the conjugate-point test's verdict (:meth:`ConcentricTubeRobot.stability`)
             when the solve was asked to check it, else None.
+        snapped: for a solve continued from a shape along a trajectory: whether it jumped to
+            another equilibrium (a snap; the robot would move suddenly there) instead of
+            following the branch; None without two steps of history.
     """
 
     arclength: np.ndarray
@@ -192,6 +200,7 @@ class CTRShape:
     n_steps: int = 0
     root_converged: bool = True
     stable: bool | None = None
+    snapped: bool | None = None
 
     @property
     def tip_pose(self) -> np.ndarray:
@@ -491,6 +500,8 @@ class ConcentricTubeRobot:
         )
         if shape.root_converged and not shape.converged:  # a root, but too coarse a grid
             shape = self._refined(shape, b, a, F, M, refine)
+        if isinstance(initial_guess, CTRShape):
+            shape = replace(shape, snapped=self._snapped(initial_guess, shape))
         if check_stability:
             shape = replace(shape, stable=self.stability(shape).stable)
         if raise_on_failure and not shape.converged:
@@ -535,6 +546,29 @@ class ConcentricTubeRobot:
             min_determinant=float(np.min(dets)),
             conjugate_arclength=float(s[bad[0]]) if bad.size else None,
         )
+
+    def _snapped(self, guess: CTRShape, shape: CTRShape) -> bool | None:
+        """Whether the step from ``guess`` to ``shape`` jumped between equilibria: the shooting
+        unknowns moved more than :data:`SNAP_RATIO` times as far per unit joint step as on the
+        step before (joint steps scaled as in the secant predictor). None without the history
+        of two steps (the first step of a trajectory, another wrench)."""
+        if guess.previous is None or guess.joints is None or not guess.converged:
+            return None
+        q_prev, w_prev, x_prev = guess.previous
+        if not (
+            np.array_equal(w_prev, guess.wrench) and np.array_equal(shape.wrench, guess.wrench)
+        ):
+            return None
+        scale = np.array([[1.0 / float(np.max(self._lengths))], [1.0]])
+        dq_old = np.linalg.norm((guess.joints - q_prev) * scale)
+        dq_new = np.linalg.norm((shape.joints - guess.joints) * scale)
+        if dq_old == 0.0 or dq_new == 0.0:
+            return None
+        rate_old = np.linalg.norm(guess.shooting - x_prev) / dq_old
+        rate_new = np.linalg.norm(shape.shooting - guess.shooting) / dq_new
+        # a floor on the old rate: a branch that hardly moved would make any motion a "snap"
+        floor = 1e-3 * (np.linalg.norm(guess.shooting) + 1.0)
+        return bool(rate_new > SNAP_RATIO * max(rate_old, floor))
 
     def _refined(self, shape: CTRShape, b, a, F, M, refine: bool) -> CTRShape:
         """The shape on doubled grids until its integration error meets ``tip_tolerance`` (up to
