@@ -65,6 +65,34 @@ def test_ctr_solves_and_batches_of_any_size():
     assert (cold, warm, batch) == (0, 0, 0)
 
 
+def test_ctr_stability_checks():
+    robot = ck.kinematics.ConcentricTubeRobot.reference()
+    b, a = robot.sample_joints(6, rng=2)
+    shapes = [robot.solve(b[i], a[i]) for i in range(6)]
+    robot.stability(shapes[0])
+    assert _programs(robot.stability, shapes[1:]) == 0
+
+
+def test_cable_control_loop_ticks():
+    from continuumkit.dynamics import ControlLoop
+    from continuumkit.loop import run_loop
+    from continuumkit.sim.cable_robot import CableRobotPlant, CableRobotRig
+
+    model = ck.dynamics.CableDrivenModel()
+    plant = CableRobotPlant()
+    ctrl = ck.dynamics.ReferenceIntegralController(model)
+    obs = ck.dynamics.HighGainObserver(model)
+
+    def run(n):
+        rig = CableRobotRig(plant, ctrl.pretension)
+        targets = np.tile([0.05 * n, 0.0], (n, 1))
+        policy = ControlLoop(ctrl, targets, rig.initial, np.full(3, ctrl.pretension), obs, plant.dt)
+        run_loop(rig, policy)
+
+    run(2)
+    assert _programs(run, [3, 7, 20]) == 0  # any loop length
+
+
 def test_magnet_localizer_solve():
     sensors, moment = sensor_array(), ring_magnet_moment()
     loc = MagnetLocalizer(sensors, moment)

@@ -39,6 +39,7 @@ def _ctr() -> None:
         [-0.12, -0.10, -0.08], [0.0, 0.5, -0.5], tip_force=[0, 0.05, 0], initial_guess=shape
     )
     robot.tip_positions(*robot.sample_joints(8, rng=0))
+    robot.stability(shape)
 
 
 def _online_jacobian() -> None:
@@ -64,6 +65,29 @@ def _cable_dynamics() -> None:
     ctrl = ReferenceIntegralController(model, integral_gain=50.0, windup_limit=0.1)
     ctrl.reset()
     ctrl.update([0.1, 0.0], np.full(3, 0.295), np.zeros(3), x_hat=[x_hat[0], x_hat[1]])
+
+
+def _cable_loop() -> None:
+    from continuumkit.dynamics import (
+        CableDrivenModel,
+        ControlLoop,
+        HighGainObserver,
+        QuasiStaticController,
+        ReferenceIntegralController,
+    )
+    from continuumkit.loop import run_loop
+    from continuumkit.sim.cable_robot import CableRobotPlant, CableRobotRig
+
+    model = CableDrivenModel()
+    plant = CableRobotPlant()
+    targets = np.tile([0.1, 0.0], (3, 1))
+    for ctrl, obs in (
+        (QuasiStaticController(model), None),
+        (ReferenceIntegralController(model), HighGainObserver(model)),
+    ):
+        rig = CableRobotRig(plant, ctrl.pretension)
+        pull0 = np.full(3, ctrl.pretension)
+        run_loop(rig, ControlLoop(ctrl, targets, rig.initial, pull0, obs, dt=plant.dt))
 
 
 def _magnet() -> None:
@@ -109,6 +133,7 @@ _LIBRARY: dict[str, Callable[[], None]] = {
     "lib:ctr": _ctr,
     "lib:online-jacobian": _online_jacobian,
     "lib:cable-dynamics": _cable_dynamics,
+    "lib:cable-loop": _cable_loop,
     "lib:magnet-localizer": _magnet,
     "lib:ogpoe": _ogpoe,
     "lib:segmentation": _segmentation,

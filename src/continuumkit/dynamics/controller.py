@@ -204,7 +204,9 @@ class ControlLoop:
     def __init__(self, controller, x_targets, initial, pull0, observer=None, dt=None):
         self.controller, self.observer = controller, observer
         self.dt = float(controller.dt if dt is None else dt)
-        self.x_targets = jnp.asarray(x_targets)
+        # NumPy on the host: a row of it is the same (2,) argument at every tick, whatever the
+        # number of targets (indexing a device array would compile per length)
+        self.x_targets = np.asarray(x_targets, dtype=float)
         n = controller.model.n_cables
         q0 = initial["q"]
         self._z = observer.initial_state(q0, pull0) if observer is not None else jnp.zeros(3 * n)
@@ -235,7 +237,7 @@ class ControlLoop:
         self._k += 1
 
     def _stack(self, j):
-        return np.asarray(jnp.stack([o[j] for o in self._out]))
+        return np.stack([np.asarray(o[j]) for o in self._out])
 
     @property
     def x_hat(self):

@@ -263,6 +263,11 @@ class CableRobotPlant:
         noise = rng.normal(0.0, self.tracker_noise / np.sqrt(3), (idx.size, 3))
         return idx, tips[idx] + noise
 
+    @cached_property
+    def _straight_lengths(self) -> np.ndarray:
+        """Cable lengths of the straight chain (once per plant: an eager scan compiles)."""
+        return np.asarray(self._cable_lengths(jnp.zeros((self.n_links, 2))))
+
     def rest_state(self, pretension: float = 0.0) -> np.ndarray:
         """The straight rest state with every cable at the same tension [N] (>= 0).
 
@@ -271,8 +276,7 @@ class CableRobotPlant:
         """
         pretension = as_scalar(pretension, "pretension", nonnegative=True)
         N, n = self.n_links, self.n_cables
-        l0 = np.asarray(self._cable_lengths(jnp.zeros((N, 2))))
-        q0 = l0 - pretension / self.params.cable_stiffness
+        q0 = self._straight_lengths - pretension / self.params.cable_stiffness
         return np.concatenate([np.zeros(4 * N), q0, np.zeros(n)])
 
     # -- open-loop runs ------------------------------------------------------------------------
