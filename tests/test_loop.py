@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from continuumkit.dynamics import CableRobotParameters
-from continuumkit.loop import LoopStats, Measurement, Plant, SimulatedClock, WallClock, run_loop
+from continuumkit.loop import (
+    LoopStats,
+    Measurement,
+    Plant,
+    Recorder,
+    SimulatedClock,
+    WallClock,
+    run_loop,
+)
 from continuumkit.sim.cable_robot import CableRobotPlant, CableRobotRig
 
 
@@ -94,18 +102,10 @@ def test_the_simulators_are_plants():
         for u in pulls:
             _ = yield u
 
-    tips = []
     plant = rig.plant
-
-    class Recorded:
-        rate = rig.rate
-
-        def step(self, u):
-            m = rig.step(u)
-            tips.append(np.asarray(m.truth["tip"]))
-            return m
-
-    run_loop(Recorded(), open_loop())
+    recorder = Recorder(rig)
+    run_loop(recorder, open_loop())
+    tips = [np.asarray(m.truth["tip"]) for m in recorder.measurements]
     ref = plant.simulate(pulls, initial_state=plant.rest_state(1.0))
     np.testing.assert_allclose(np.array(tips), ref.tip_position[1:], atol=1e-12)
     assert isinstance(SimulatedClock().wait_until(3.0), float)

@@ -43,6 +43,7 @@ __all__ = [
     "LoopStats",
     "Measurement",
     "Plant",
+    "Recorder",
     "SimulatedClock",
     "WallClock",
     "as_policy",
@@ -171,6 +172,19 @@ def as_policy(policy):
         "policy must have command() and observe(measurement), or be a generator that yields "
         "commands and receives measurements"
     )
+
+
+class Recorder:
+    """A plant that keeps every measurement it returns (``measurements``): for evaluating a run
+    against the simulator's truth afterwards, without the policy seeing it."""
+
+    def __init__(self, plant):
+        self.plant, self.rate, self.measurements = plant, plant.rate, []
+
+    def step(self, command) -> Measurement:
+        m = self.plant.step(command)
+        self.measurements.append(m)
+        return m
 
 
 def run_loop(

@@ -107,15 +107,20 @@ class ImageFrames:
         return np.stack(out) if out else np.zeros((0, 0, 0, 3), np.uint8)
 
     def __iter__(self):
-        for _, frame in self._decode(self._index):
-            yield frame
+        if np.all(np.diff(self._index) >= 0):  # in recording order: one pass
+            for _, frame in self._decode(self._index):
+                yield frame
+        else:
+            for i in range(len(self)):
+                yield self[i]
 
     def chunks(self, size: int = 32):
-        """Yield (indices, frames (k, H, W, 3)) of at most ``size`` frames, in order."""
+        """Yield (indices, frames (k, H, W, 3)) of at most ``size`` frames, in recording order
+        (indices into these frames)."""
         buf, idx = [], []
-        for i, (_, frame) in enumerate(self._decode(self._index)):
+        for pos, frame in self._decode(self._index):
             buf.append(frame)
-            idx.append(i)
+            idx.append(pos)
             if len(buf) == size:
                 yield np.array(idx), np.stack(buf)
                 buf, idx = [], []
@@ -208,7 +213,7 @@ def _read_bag(path: Path, topics: Mapping[str, str]) -> dict:
                     f"{path}: topic {topic!r} ({name}) has type {mt}, which is not read; the "
                     f"types read are: {', '.join(msgs.KIND_OF)}"
                 )
-        wanted = {t for t in topics.values()}
+        wanted = set(topics.values())
         conn = [c for c in conns if c.topic in wanted]
         acc = {
             t: {"ns": [], "v": [], "vel": [], "eff": [], "names": None, "frame": None}
@@ -220,22 +225,20 @@ def _read_bag(path: Path, topics: Mapping[str, str]) -> dict:
                 mt = msgs.normalise_msgtype(c.msgtype)
                 kind = msgs.KIND_OF[mt]
                 a = acc[c.topic]
+                m = reader.deserialize(raw, c.msgtype)
                 if kind == "image":  # only the stamp now; frames are decoded on demand
-                    m = reader.deserialize(raw, c.msgtype)
                     a["v"].append(counters[c.topic])
                     counters[c.topic] += 1
+                elif kind == "joint_state":
+                    a["v"].append(np.asarray(m.position, float))
+                    a["vel"].append(np.asarray(m.velocity, float))
+                    a["eff"].append(np.asarray(m.effort, float))
+                    if a["names"] is None:
+                        a["names"] = tuple(m.name)
+                elif kind == "camera_info":
+                    a["v"].append(msgs.camera_from_info(m))
                 else:
-                    m = reader.deserialize(raw, c.msgtype)
-                    if kind == "joint_state":
-                        a["v"].append(np.asarray(m.position, float))
-                        a["vel"].append(np.asarray(m.velocity, float))
-                        a["eff"].append(np.asarray(m.effort, float))
-                        if a["names"] is None:
-                            a["names"] = tuple(m.name)
-                    elif kind == "camera_info":
-                        a["v"].append(msgs.camera_from_info(m))
-                    else:
-                        a["v"].append(msgs.values_of(kind, mt, m))
+                    a["v"].append(msgs.values_of(kind, mt, m))
                 ns = msgs.stamp_ns(m)
                 a["ns"].append(recv_ns if ns is None else ns)
                 if a["frame"] is None and getattr(m, "header", None) is not None:
@@ -254,7 +257,6 @@ def _read_bag(path: Path, topics: Mapping[str, str]) -> dict:
         mt = msgs.normalise_msgtype(by_topic[topic].msgtype)
         kind = msgs.KIND_OF[mt]
         ns = np.asarray(a["ns"], dtype=np.int64)
-        extra = {}
         if kind == "image":
             values = ImageFrames(path, topic, np.asarray(a["v"]))
         elif kind == "camera_info":
@@ -282,7 +284,6 @@ def _read_bag(path: Path, topics: Mapping[str, str]) -> dict:
             frame_id=a["frame"] or "",
             topic=topic,
             msgtype=mt,
-            extra=extra,
         )
         out[name] = s.sorted()
     return out

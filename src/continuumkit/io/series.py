@@ -20,7 +20,7 @@ Alignment never extrapolates: the common times lie inside every series' time spa
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -68,7 +68,6 @@ class Series:
     frame_id: str = ""
     topic: str = ""
     msgtype: str = ""
-    extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.kind not in KINDS:

@@ -1110,8 +1110,8 @@ class _CosseratModel:
     def _stability(self, x, beta, alpha, F, M):
         """Conjugate-point test: det of d(tip conditions at s)/d(shooting unknowns) at every
         node s > 0 (1 at s = 0: the conditions there are the unknowns themselves)."""
-        jac = jax.jacfwd(lambda xx: self._tip_conditions_along(xx, beta, alpha, F, M)[0])(x)
-        _, s_nodes = self._tip_conditions_along(x, beta, alpha, F, M)
+        conditions = lambda xx: self._tip_conditions_along(xx, beta, alpha, F, M)  # noqa: E731
+        jac, s_nodes = jax.jacfwd(conditions, has_aux=True)(x)
         return jnp.linalg.det(jac), s_nodes[1:]
 
     def _batch_one(self, beta, alpha, F, M, x0, has_guess, robust: bool):

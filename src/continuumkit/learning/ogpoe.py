@@ -516,6 +516,7 @@ class OGPoE:
     # ------------------------------------------------------------ persistence
 
     def _params(self):
+        scale = self._given_input_scale(None)
         return {
             "num_inducing": self.num_inducing,
             "cluster_size": self.cluster_size,
@@ -530,9 +531,7 @@ class OGPoE:
             "inducing_refresh": np.atleast_1d(self.inducing_refresh).tolist(),
             "seed": self.seed,
             "forgetting": self.forgetting,
-            "input_scale": None
-            if self._given_input_scale(None) is None
-            else [a.tolist() for a in self._given_input_scale(None)],
+            "input_scale": None if scale is None else [a.tolist() for a in scale],
         }
 
     def save(self, path) -> Path:

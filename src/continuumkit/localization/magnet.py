@@ -362,7 +362,7 @@ class MagnetLocalizer:
             cov = np.full((x.size, x.size), np.inf)
         background = x[5:8] if self.estimate_background else np.zeros(3)
         # the chi-square of the residual for the stated noise and model error
-        magnet_field = np.asarray(self._model(x, frame)).reshape(-1, 3) - background
+        magnet_field = (y + r).reshape(-1, 3) - background  # the model's field at x
         var = self.noise**2 + (self.model_error * np.linalg.norm(magnet_field, axis=1)) ** 2
         chi2 = float(np.sum(r.reshape(-1, 3) ** 2 / var[:, None]))
         p_value = float(_chi2_sf(chi2, dof))

@@ -33,6 +33,12 @@ from pathlib import Path
 import numpy as np
 
 from continuumkit.io import Series, write_topics
+from continuumkit.playback.replay import (
+    ctr_error_metrics,
+    error_metrics,
+    run_observer,
+    segment_frames,
+)
 
 __all__ = ["RECORDABLE", "Recording", "record"]
 
@@ -58,6 +64,30 @@ class Recording:
     live_metrics: dict[str, float] = field(default_factory=dict)
 
 
+#: the joint order of the CTR recordings: the three betas [m], then the three alphas [rad]
+CTR_JOINTS = ("beta_1", "beta_2", "beta_3", "alpha_1", "alpha_2", "alpha_3")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v.item() if isinstance(v, np.generic) else v)
+
+
+def _config(experiment: str, method: str, settings: dict, truth: dict, notes=()) -> str:
+    """The replay configuration of a recording, as TOML (the format of
+    :mod:`continuumkit.playback.config`); ``notes`` become comments above the settings."""
+    lines = [f"# replay configuration written by `continuumkit record {experiment}`"]
+    lines += [f'method = "{method}"', "", f'["{method}"]', *(f"# {n}" for n in notes)]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in settings.items()]
+    lines += ["", "[truth]", *(f"{k} = {_toml_value(v)}" for k, v in truth.items()), ""]
+    return "\n".join(lines)
+
+
 def _pose_series(t, T, frame="world"):
     return Series(t, np.asarray(T), "pose", frame_id=frame)
 
@@ -66,18 +96,6 @@ def _positions_pose(p):
     T = np.tile(np.eye(4), (len(p), 1, 1))
     T[:, :3, 3] = p
     return T
-
-
-def error_metrics(errors, prefix: str) -> dict[str, float]:
-    """median, mean, 95th percentile and max of position errors [m], in mm."""
-    e = 1e3 * np.asarray(errors)
-    return {
-        f"{prefix}_error_median_mm": float(np.median(e)),
-        f"{prefix}_error_mean_mm": float(np.mean(e)),
-        f"{prefix}_error_p95_mm": float(np.percentile(e, 95)),
-        f"{prefix}_error_max_mm": float(np.max(e)),
-        "n_samples": float(e.size),
-    }
 
 
 def _record_magnet(path, seed, quick, format):
@@ -96,28 +114,20 @@ def _record_magnet(path, seed, quick, format):
     }
     topics["/truth/tip"] = _pose_series(t, T)
     write_topics(path, topics, format=format)
-    sensors = sensor_array()
-    config = "\n".join(
-        [
-            "# replay configuration written by `continuumkit record growing-reach-free`",
-            'method = "magnet"',
-            "",
-            "[magnet]",
-            "sensor_topics = ["
-            + ", ".join(f'"/array/sensor_{i}"' for i in range(B.shape[1]))
-            + "]",
-            "# the nominal sensor positions [m]: the simulated array has placement errors",
-            "# (0.5 mm sd) and gain errors (1 % sd) that the localizer does not know",
-            "sensor_positions = ["
-            + ", ".join("[" + ", ".join(repr(float(v)) for v in s) + "]" for s in sensors)
-            + "]",
-            f"moment = {ring_magnet_moment()!r}",
-            "estimate_background = true",
-            "",
-            "[truth]",
-            'tip = "/truth/tip"',
-            "",
-        ]
+    config = _config(
+        "growing-reach-free",
+        "magnet",
+        {
+            "sensor_topics": [f"/array/sensor_{i}" for i in range(B.shape[1])],
+            "sensor_positions": sensor_array(),
+            "moment": ring_magnet_moment(),
+            "estimate_background": True,
+        },
+        {"tip": "/truth/tip"},
+        notes=(
+            "sensor_positions: the nominal ones [m]; the simulated array has placement errors",
+            "(0.5 mm sd) and gain errors (1 % sd) that the localizer does not know",
+        ),
     )
     errors = np.linalg.norm(live - T[:, :3, 3], axis=1)
     return config, error_metrics(errors, "localization"), {k: k for k in topics}
@@ -126,7 +136,6 @@ def _record_magnet(path, seed, quick, format):
 def _record_cable(path, seed, quick, format):
     from continuumkit.dynamics import CableDrivenModel, CableRobotParameters
     from continuumkit.experiments.cable_step import step_pulls
-    from continuumkit.playback.replay import run_observer
     from continuumkit.sim.cable_robot import CableRobotPlant
 
     params = CableRobotParameters()
@@ -145,20 +154,11 @@ def _record_cable(path, seed, quick, format):
         "/truth/tip": _pose_series(t, _positions_pose(rec.tip_position)),
     }
     write_topics(path, topics, format=format)
-    config = "\n".join(
-        [
-            "# replay configuration written by `continuumkit record cable-step`",
-            'method = "observer"',
-            "",
-            "[observer]",
-            'joint_states = "/motor/joint_states"',
-            'pull = "/motor/pull"',
-            "gain = 80.0",
-            "",
-            "[truth]",
-            'tip = "/truth/tip"',
-            "",
-        ]
+    config = _config(
+        "cable-step",
+        "observer",
+        {"joint_states": "/motor/joint_states", "pull": "/motor/pull", "gain": 80.0},
+        {"tip": "/truth/tip"},
     )
     est = run_observer(CableDrivenModel(params), rec.q_measured, rec.q_dot_measured, rec.pull, t)
     errors = np.linalg.norm(est - rec.tip_position, axis=1)
@@ -167,33 +167,28 @@ def _record_cable(path, seed, quick, format):
 
 def _record_ctr(path, seed, quick, format):
     from continuumkit.experiments.ogpoe_ctr import learn_stream, simulate_free_stream
-    from continuumkit.playback.replay import ctr_error_metrics
 
     s = simulate_free_stream(seed, quick)
     t = 1.0 + np.arange(len(s["betas"])) / 20.0  # the 20 Hz tracker
-    names = ("beta_1", "beta_2", "beta_3", "alpha_1", "alpha_2", "alpha_3")
     topics = {
-        "/ctr/joints": Series(t, np.hstack([s["betas"], s["alphas"]]), "joint_state", names=names),
+        "/ctr/joints": Series(
+            t, np.hstack([s["betas"], s["alphas"]]), "joint_state", names=CTR_JOINTS
+        ),
         "/tracker/tip": _pose_series(t, _positions_pose(s["measured"])),
         "/truth/tip": _pose_series(t, _positions_pose(s["true"])),
     }
     write_topics(path, topics, format=format)
-    config = "\n".join(
-        [
-            "# replay configuration written by `continuumkit record ogpoe-ctr-free`",
-            'method = "ogpoe-ctr"',
-            "",
-            '["ogpoe-ctr"]',
-            'joints = "/ctr/joints"',
-            'tip = "/tracker/tip"',
-            f"n_init = {s['n_init']}",
-            "update_every = 6",
-            f"seed = {seed}",
-            "",
-            "[truth]",
-            'tip = "/truth/tip"',
-            "",
-        ]
+    config = _config(
+        "ogpoe-ctr-free",
+        "ogpoe-ctr",
+        {
+            "joints": "/ctr/joints",
+            "tip": "/tracker/tip",
+            "n_init": s["n_init"],
+            "update_every": 6,
+            "seed": seed,
+        },
+        {"tip": "/truth/tip"},
     )
     n = s["n_init"]
     preds = learn_stream(s["betas"], s["alphas"], s["measured"], n, seed=seed, every=6)
@@ -202,7 +197,6 @@ def _record_ctr(path, seed, quick, format):
 
 
 def _record_segmentation(path, seed, quick, format):
-    from continuumkit.playback.replay import segment_frames
     from continuumkit.sim import scenes
 
     ds = scenes.make_dataset("orthogonal", n_images=2 if quick else 20, seed=seed)
@@ -212,32 +206,25 @@ def _record_segmentation(path, seed, quick, format):
         [np.repeat(255 * f.visible_mask[..., None].astype(np.uint8), 3, 2) for f in ds.frames]
     )
     joints = np.stack([np.concatenate([f.beta, f.alpha]) for f in ds.frames])
-    names = ("beta_1", "beta_2", "beta_3", "alpha_1", "alpha_2", "alpha_3")
     topics = {
         "/camera/image": Series(t, images, "image", frame_id="camera"),
         "/camera/info": Series(t[:1], [ds.camera], "camera_info", frame_id="camera"),
-        "/ctr/joints": Series(t, joints, "joint_state", names=names),
+        "/ctr/joints": Series(t, joints, "joint_state", names=CTR_JOINTS),
         "/truth/mask": Series(t, masks, "image", frame_id="camera"),
     }
     write_topics(path, topics, format=format)
-    fmt = lambda a: "[" + ", ".join(repr(float(v)) for v in a) + "]"  # noqa: E731
-    config = "\n".join(
-        [
-            "# replay configuration written by `continuumkit record segmentation-ctr`",
-            'method = "segmentation"',
-            "",
-            "[segmentation]",
-            'image = "/camera/image"',
-            'camera_info = "/camera/info"',
-            'joints = "/ctr/joints"',
-            "# the nominal extrinsics: the rendering camera differs by a calibration error",
-            "camera_R = [" + ", ".join(fmt(r) for r in ds.camera.R) + "]",
-            f"camera_t = {fmt(ds.camera.t)}",
-            "",
-            "[truth]",
-            'mask = "/truth/mask"',
-            "",
-        ]
+    config = _config(
+        "segmentation-ctr",
+        "segmentation",
+        {
+            "image": "/camera/image",
+            "camera_info": "/camera/info",
+            "joints": "/ctr/joints",
+            "camera_R": ds.camera.R,
+            "camera_t": ds.camera.t,
+        },
+        {"mask": "/truth/mask"},
+        notes=("the nominal extrinsics: the rendering camera differs by a calibration error",),
     )
     live = segment_frames(images, joints, ds.camera, [f.visible_mask for f in ds.frames])
     return config, live, {k: k for k in topics}

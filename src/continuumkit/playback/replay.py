@@ -14,11 +14,22 @@ from pathlib import Path
 
 import numpy as np
 
-from continuumkit.io import align, read_topics
+from continuumkit.io import align, nearest_indices, read_topics
 from continuumkit.playback.config import load_config
-from continuumkit.playback.record import error_metrics
 
-__all__ = ["replay", "run_observer"]
+__all__ = ["ctr_error_metrics", "error_metrics", "replay", "run_observer", "segment_frames"]
+
+
+def error_metrics(errors, prefix: str) -> dict[str, float]:
+    """median, mean, 95th percentile and max of position errors [m], in mm."""
+    e = 1e3 * np.asarray(errors)
+    return {
+        f"{prefix}_error_median_mm": float(np.median(e)),
+        f"{prefix}_error_mean_mm": float(np.mean(e)),
+        f"{prefix}_error_p95_mm": float(np.percentile(e, 95)),
+        f"{prefix}_error_max_mm": float(np.max(e)),
+        "n_samples": float(e.size),
+    }
 
 
 def run_observer(
@@ -41,8 +52,9 @@ def run_observer(
     return model.tip_position(np.stack(x))
 
 
-def _truth_errors(path, cfg, t, estimate):
-    """Errors [m] of estimated positions against the truth topic at the times inside its span."""
+def _truth_positions(path, cfg, t):
+    """(inside, positions): the truth tip (M, 3) at the times ``t[inside]`` inside its span
+    (linear interpolation); (None, None) without a ``[truth] tip`` topic."""
     topic = cfg["truth"].get("tip")
     if topic is None:
         return None, None
@@ -50,7 +62,14 @@ def _truth_errors(path, cfg, t, estimate):
     inside = (t >= truth.t[0]) & (t <= truth.t[-1])
     if not np.any(inside):
         raise ValueError(f"{path}: the truth topic {topic!r} does not overlap the estimates")
-    ref = _positions(path, topic, truth.at(t[inside]))
+    return inside, _positions(path, topic, truth.at(t[inside]))
+
+
+def _truth_errors(path, cfg, t, estimate):
+    """Errors [m] of estimated positions against the truth topic at the times inside its span."""
+    inside, ref = _truth_positions(path, cfg, t)
+    if inside is None:
+        return None, None
     return np.linalg.norm(estimate[inside] - ref, axis=1), ref
 
 
@@ -201,10 +220,9 @@ def _replay_ctr(path, cfg):
         every=int(o.get("update_every", 6)),
     )
     wall = time.perf_counter() - t0
-    truth = None
-    if cfg["truth"].get("tip"):
-        truth_s = read_topics(path, {"tip": cfg["truth"]["tip"]})["tip"]
-        truth = _positions(path, cfg["truth"]["tip"], truth_s.at(t[n:]))
+    inside, truth = _truth_positions(path, cfg, t[n:])
+    if inside is not None and not inside.all():
+        raise ValueError(f"{path}: the truth topic does not cover every learned sample")
     metrics = ctr_error_metrics(preds, measured[n:], truth)
     metrics["learning_wall_s"] = wall
     ref = truth if truth is not None else measured[n:]
@@ -214,22 +232,25 @@ def _replay_ctr(path, cfg):
 
 def segment_frames(images, joints, camera, truth_masks=None) -> dict[str, float]:
     """Segment each frame from the reference CTR's prior at its joints (cold, colour-range
-    background) and score the prior's and the result's IoU against the truth masks."""
+    background) and score the prior's and the result's IoU against the truth masks. ``images``
+    and ``truth_masks`` are iterated once, in order (lazy frames stream)."""
     from continuumkit.kinematics import ConcentricTubeRobot
     from continuumkit.vision import ColorRangeBackground, ShapePrior, iou, segment_robot
 
     robot, background = ConcentricTubeRobot.reference(), ColorRangeBackground()
     before, after, times = [], [], []
+    masks = iter(truth_masks) if truth_masks is not None else None
     for k, image in enumerate(images):
         beta, alpha = joints[k, :3], joints[k, 3:]
         shape = robot.solve(beta, alpha)
         prior = ShapePrior.from_ctr(robot, shape, beta)
         res = segment_robot(image, prior, camera, background=background.mask(image))
         times.append(res.time_s)
-        if truth_masks is not None:
-            before.append(iou(res.initial_mask, truth_masks[k]))
-            after.append(iou(res.mask, truth_masks[k]))
-    out = {"n_samples": float(len(images)), "segment_time_median_s": float(np.median(times))}
+        if masks is not None:
+            truth = next(masks)
+            before.append(iou(res.initial_mask, truth))
+            after.append(iou(res.mask, truth))
+    out = {"n_samples": float(len(times)), "segment_time_median_s": float(np.median(times))}
     if truth_masks is not None:
         out["iou_unoptimised_mean"] = float(np.mean(before))
         out["iou_optimised_mean"] = float(np.mean(after))
@@ -252,14 +273,12 @@ def _replay_segmentation(path, cfg):
     frames = series["image"]
     # each frame with the joints at its stamp (linear between joint samples)
     t, (q,) = align(joints, reference=frames)
-    keep = np.searchsorted(frames.t, t)
-    images = frames.values[keep]
+    images = frames.values.subset(np.searchsorted(frames.t, t))  # decoded one at a time
     masks = None
     if cfg["truth"].get("mask"):
         truth = read_topics(path, {"mask": cfg["truth"]["mask"]})["mask"]
-        from continuumkit.io import nearest_indices
-
-        masks = truth.values[nearest_indices(truth, t)][..., 0] > 0
+        nearest = truth.values.subset(nearest_indices(truth, t))
+        masks = (m[..., 0] > 0 for m in nearest)
     metrics = segment_frames(images, q.values, camera, masks)
     return t, None, None, None, metrics
 

@@ -39,6 +39,7 @@ from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics import CableRobotParameters, tip_angles_from_position
 from continuumkit.dynamics.integrate import ros2_hold
 from continuumkit.geometry.kernels import so3_exp
+from continuumkit.loop import Measurement
 
 __all__ = ["CableRobotPlant", "CableRobotRig", "ClosedLoopRecord", "PlantRecord", "closed_loop"]
 
@@ -374,8 +375,6 @@ class CableRobotRig:
     """
 
     def __init__(self, plant: CableRobotPlant, pretension: float = 0.0):
-        from continuumkit.loop import Measurement
-
         self.plant, self.rate = plant, CONTROL_RATE
         n, N = plant.n_cables, plant.n_links
         self.state = jnp.asarray(plant.rest_state(pretension))
@@ -384,8 +383,6 @@ class CableRobotRig:
         self.initial = Measurement(0.0, {"q": self._q, "q_dot": jnp.zeros(n)})
 
     def step(self, pull):
-        from continuumkit.loop import Measurement
-
         self.state, q, qd, tip, x_cables = _rig_step(self.plant, self.state, self._q, pull)
         self._q = q
         self._k += 1
@@ -425,15 +422,16 @@ def closed_loop(
         pretension: initial equal cable tension [N] (default: the controller's pretension).
     """
     from continuumkit.dynamics import ControlLoop
-    from continuumkit.loop import run_loop
+    from continuumkit.loop import Recorder, run_loop
 
     x_targets = as_float_array(x_targets, "x_targets", trailing=(2,), ndim=2)
     n, dt = plant.n_cables, plant.dt
     pre = controller.pretension if pretension is None else pretension
     rig = CableRobotRig(plant, pre)
     policy = ControlLoop(controller, x_targets, rig.initial, jnp.full(n, pre), observer, dt=dt)
-    truth = []
-    run_loop(_Recorded(rig, truth), policy)
+    recorder = Recorder(rig)
+    run_loop(recorder, policy)
+    truth = [m.truth for m in recorder.measurements]
     tips = np.stack([np.asarray(m["tip"]) for m in truth])
     x_cables = np.stack([np.asarray(m["x_cables"]) for m in truth])
     x_hat, x_ref, pulls = policy.x_hat, policy.x_reference, policy.pulls
@@ -454,15 +452,3 @@ def closed_loop(
         tracker_time=t[idx],
         tracker_position=tracker,
     )
-
-
-class _Recorded:
-    """A plant whose measurements' truth is kept (for the closed-loop record)."""
-
-    def __init__(self, plant, truth: list):
-        self.plant, self.truth, self.rate = plant, truth, plant.rate
-
-    def step(self, command):
-        m = self.plant.step(command)
-        self.truth.append(m.truth)
-        return m

@@ -20,6 +20,7 @@ import numpy as np
 from continuumkit._validation import as_float_array, as_scalar
 from continuumkit.errors import ConvergenceError
 from continuumkit.kinematics import ConcentricTubeRobot
+from continuumkit.loop import Measurement
 
 __all__ = ["CTRPlant", "CTRWorld", "PlaneObstacle", "TipSample", "mismatched_robot"]
 
@@ -192,8 +193,6 @@ class CTRPlant:
         self._k = 0
 
     def step(self, command):
-        from continuumkit.loop import Measurement
-
         beta, alpha = command
         if self.obstacle_steps is not None:
             self.world.obstacle_active = self._k < self.obstacle_steps

@@ -31,6 +31,7 @@ from scipy.optimize import minimize
 from continuumkit import geometry
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.kinematics.vine import VineRobot
+from continuumkit.loop import Measurement
 
 __all__ = [
     "Actuators",
@@ -419,8 +420,6 @@ class GrowingRobotPlant:
         self._k = 0
 
     def step(self, command):
-        from continuumkit.loop import Measurement
-
         q = self.actuators(command, self.rng)
         T = self.world.tip_pose(q[:3], q[3])
         x, t = self.sensor(T)

@@ -459,13 +459,14 @@ def segment_robot(
                 break
             d, seg, _ = silhouette(level.cam, level.camera, c, margin)
 
-    d_final, _, frames = silhouette(full_cam, camera, c, 1.0)
+    # one distance image serves the mask (d <= 0 does not depend on the margin: a pixel inside
+    # a capsule is always in its box) and the evidence within ``band`` of the contour
+    d_final, _, frames = silhouette(full_cam, camera, c, band)
     optimizer_converged = converged
     if message.startswith("the prior's silhouette is outside"):
         verdict, contrast, separation = "prior outside the image", float("nan"), float("nan")
     else:
-        d_band, _, _ = silhouette(full_cam, camera, c, band)
-        separation, contrast = contour_evidence(rgb, B, d_band, band)
+        separation, contrast = contour_evidence(rgb, B, d_final, band)
         if B.any():  # the background model says what is not the robot: the strong test
             evidence = separation is not None and separation >= MIN_SEPARATION
         else:
