@@ -5,12 +5,11 @@
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.learning.aggregation import AGGREGATIONS, aggregate
 from continuumkit.learning.dpmeans import DPMeans, suggest_lambda
+from continuumkit.learning.estimators import OSGPR, SGPR
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.ogpoe import OGPoE
 from continuumkit.learning.online import OnlineLearner
 from continuumkit.learning.sparse_gp import (
-    OSGPR,
-    SGPR,
     CholeskyError,
     GPState,
     fit_sgpr,

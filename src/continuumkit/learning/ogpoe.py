@@ -36,6 +36,7 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.learning.aggregation import AGGREGATIONS, aggregate
+from continuumkit.learning.bounds import predict_many, predict_pairs
 from continuumkit.learning.dpmeans import DISTANCES, DPMeans
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import (
@@ -46,8 +47,6 @@ from continuumkit.learning.sparse_gp import (
     initial_inducing_inputs,
     mix_inducing_inputs,
     osgpr_update,
-    predict_many,
-    predict_pairs,
 )
 from continuumkit.padding import bucket_size, padded_chunks
 from continuumkit.savefile import check_version, read_npz

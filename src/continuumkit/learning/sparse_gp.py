@@ -37,34 +37,38 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 import numpy as np
 from scipy.optimize import minimize
 
-from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit._validation import as_float_array, as_scalar
 from continuumkit.errors import ConvergenceError
+from continuumkit.learning.bounds import (
+    old_terms_jit,
+    osgpr_terms_jit,
+    osgpr_value_and_grad,
+    predict_jit,
+    sgpr_terms_jit,
+    sgpr_value_and_grad,
+    unpack_params,
+)
 from continuumkit.learning.kernels import SquaredExponential, se_ard
 from continuumkit.padding import bucket_size
 
 __all__ = [
-    "OSGPR",
-    "SGPR",
     "CholeskyError",
     "GPState",
     "check_xy",
     "fit_sgpr",
+    "initial_inducing_inputs",
+    "mix_inducing_inputs",
     "osgpr_update",
-    "predict_many",
-    "predict_pairs",
     "predict_state",
     "prior_state",
 ]
 
 JITTER_START = 1e-8
 JITTER_MAX = 1e-2
-_LOG2PI = math.log(2.0 * math.pi)
 
 
 class CholeskyError(ConvergenceError):
@@ -115,145 +119,6 @@ class GPState:
     @property
     def kernel(self) -> SquaredExponential:
         return SquaredExponential(self.lengthscale, self.variance)
-
-
-# ---------------------------------------------------------------- traceable pieces
-
-
-def _chol(K, jitter):
-    n = K.shape[0]
-    scale = jnp.mean(jnp.diag(K))
-    return jnp.linalg.cholesky(K + (jitter * scale) * jnp.eye(n, dtype=K.dtype))
-
-
-def _tri(L, B):
-    return jsl.solve_triangular(L, B, lower=True)
-
-
-def _unpack(theta, M, D):
-    Z = theta[: M * D].reshape(M, D)
-    ell = jnp.exp(theta[M * D : M * D + D])
-    sf2 = jnp.exp(theta[M * D + D])
-    noise = jnp.exp(theta[M * D + D + 1])
-    return Z, ell, sf2, noise
-
-
-def _sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter):
-    """Titsias' collapsed bound and the optimal q(u) (masked rows have w = 0)."""
-    M = Z.shape[0]
-    p = Y.shape[1]
-    N = jnp.sum(w)
-    sigma = jnp.sqrt(noise)
-    Kuu = se_ard(Z, Z, ell, sf2)
-    L = _chol(Kuu, jitter)
-    Kuf = se_ard(Z, X, ell, sf2) * w[None, :]
-    Yw = Y * w[:, None]
-    A = _tri(L, Kuf) / sigma
-    AAT = A @ A.T
-    LB = jnp.linalg.cholesky(jnp.eye(M) + AAT)
-    c = _tri(LB, A @ Yw) / sigma
-    bound = (
-        -0.5 * N * p * (_LOG2PI + jnp.log(noise))
-        - p * jnp.sum(jnp.log(jnp.diag(LB)))
-        - 0.5 * jnp.sum(Yw * Yw) / noise
-        + 0.5 * jnp.sum(c * c)
-        - 0.5 * p * (sf2 * N / noise - jnp.trace(AAT))
-    )
-    T = _tri(LB, L.T)  # LB^-1 L^T: q_cov = T^T T, q_mu = T^T c
-    kzz = Kuu + (jitter * jnp.mean(jnp.diag(Kuu))) * jnp.eye(M)
-    return bound, T.T @ c, T.T @ T, kzz
-
-
-def _old_terms(Za, ma, Sa, Kaa_old, jitter):
-    """What the online bound needs from the old posterior; independent of the new parameters,
-    so it is computed once per update rather than at every optimiser step:
-    S_a^-1 m_a, P = S_a^-1 - K'_aa^-1 = D_a^-1, and the constant
-    -m_a' S_a^-1 m_a / 2 + p (log|K'_aa| - log|S_a|) / 2."""
-    p = ma.shape[1]
-    LSa = _chol(Sa, jitter)
-    La = _chol(Kaa_old, jitter)
-    Sainv_ma = jsl.cho_solve((LSa, True), ma)
-    eye = jnp.eye(Sa.shape[0])
-    P = jsl.cho_solve((LSa, True), eye) - jsl.cho_solve((La, True), eye)
-    P = 0.5 * (P + P.T)
-    const = -0.5 * jnp.sum(ma * Sainv_ma) + p * (
-        jnp.sum(jnp.log(jnp.diag(La))) - jnp.sum(jnp.log(jnp.diag(LSa)))
-    )
-    return Za, Sainv_ma, P, const
-
-
-def _osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
-    """Online VFE bound of Bui et al. (2017) in Cholesky form, and the new q(b).
-
-    With W = Lb^-1 K_ba: D = I + Lb^-1 K_bf K_fb Lb^-T / sigma^2 + W P W', c = K_bf y / sigma^2 +
-    K_ba S_a^-1 m_a, and the trace term tr[P (K_aa - Q_aa)].
-    """
-    M = Z.shape[0]
-    p = Y.shape[1]
-    N = jnp.sum(w)
-    sigma = jnp.sqrt(noise)
-    Kbb = se_ard(Z, Z, ell, sf2)
-    Lb = _chol(Kbb, jitter)
-    Kbf = se_ard(Z, X, ell, sf2) * w[None, :]
-    Kba = se_ard(Z, Za, ell, sf2)
-    Kaa_cur = se_ard(Za, Za, ell, sf2)
-    Yw = Y * w[:, None]
-
-    c = Kbf @ Yw / noise + Kba @ Sainv_ma
-    Lbinv_c = _tri(Lb, c)
-    W = _tri(Lb, Kba)  # (M, Ma)
-    Lbinv_Kbf = _tri(Lb, Kbf) / sigma
-    d1 = Lbinv_Kbf @ Lbinv_Kbf.T
-    D = jnp.eye(M) + d1 + W @ P @ W.T
-    LD = _chol(D, jitter)
-    v = _tri(LD, Lbinv_c)
-
-    tr = jnp.sum(P * Kaa_cur) - jnp.sum(P * (W.T @ W))
-    bound = (
-        -0.5 * N * p * (_LOG2PI + jnp.log(noise))
-        - 0.5 * jnp.sum(Yw * Yw) / noise
-        + 0.5 * jnp.sum(v * v)
-        - p * jnp.sum(jnp.log(jnp.diag(LD)))
-        - 0.5 * p * (sf2 * N / noise - jnp.trace(d1))
-        - 0.5 * p * tr
-        + const
-    )
-    T = _tri(LD, Lb.T)  # LD^-1 Lb^T: q_cov = T^T T, q_mu = T^T v
-    kzz = Kbb + (jitter * jnp.mean(jnp.diag(Kbb))) * jnp.eye(M)
-    return bound, T.T @ v, T.T @ T, kzz
-
-
-def _sgpr_objective(theta, X, Y, w, jitter, M, D):
-    Z, ell, sf2, noise = _unpack(theta, M, D)
-    return -_sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter)[0]
-
-
-def _osgpr_objective(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, D):
-    Z, ell, sf2, noise = _unpack(theta, M, D)
-    return -_osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter)[0]
-
-
-_sgpr_vg = jax.jit(jax.value_and_grad(_sgpr_objective), static_argnums=(5, 6))
-_osgpr_vg = jax.jit(jax.value_and_grad(_osgpr_objective), static_argnums=(9, 10))
-_sgpr_terms_jit = jax.jit(_sgpr_terms)
-_osgpr_terms_jit = jax.jit(_osgpr_terms)
-_old_terms_jit = jax.jit(_old_terms)
-
-
-def _predict(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
-    Ksz = se_ard(Xs, Z, ell, sf2)
-    Lz = jnp.linalg.cholesky(kzz)
-    A = jsl.cho_solve((Lz, True), Ksz.T)  # Kzz^-1 Kzs, (M, n)
-    mean = A.T @ q_mu
-    var = sf2 - jnp.sum(Ksz.T * A, 0) + jnp.sum(A * (q_cov @ A), 0)
-    return mean, jnp.maximum(var, 0.0)
-
-
-_predict_jit = jax.jit(_predict)
-#: every expert at once: leading axis over experts, shared test inputs
-predict_many = jax.jit(jax.vmap(_predict, in_axes=(0, 0, 0, 0, 0, 0, None)))
-#: one (expert, test input) pair per leading index: each query fused from its own experts
-predict_pairs = jax.jit(jax.vmap(_predict))
 
 
 # ---------------------------------------------------------------- NumPy-level driver
@@ -383,7 +248,7 @@ def fit_sgpr(
     jitter = JITTER_START
     if optimize:
         theta, jitter, _ = _optimize(
-            _sgpr_vg,
+            sgpr_value_and_grad,
             theta,
             (Xp, Yp, w),
             (M, D),
@@ -391,9 +256,9 @@ def fit_sgpr(
             max_iter,
             jitter,
         )
-    Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in _unpack(jnp.asarray(theta), M, D))
+    Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in unpack_params(jnp.asarray(theta), M, D))
     bound, q_mu, q_cov, kzz, jitter = _checked_terms(
-        _sgpr_terms_jit, (Zt, ell_t, sf2_t, noise_t), (Xp, Yp, w), jitter, "SGPR"
+        sgpr_terms_jit, (Zt, ell_t, sf2_t, noise_t), (Xp, Yp, w), jitter, "SGPR"
     )
     return GPState(
         Zt, ell_t, float(sf2_t), float(noise_t), q_mu, q_cov, kzz, jitter, bound, X.shape[0]
@@ -463,7 +328,7 @@ def osgpr_update(
     theta = _pack(Z, ell, max(kernel.variance, min_signal_variance * 1.0001), noise)
     # the old posterior's factors, with jitter escalated if they fail
     old, jitter = _until_finite(
-        lambda j: _old_terms_jit(state.inducing_inputs, state.q_mu, state.q_cov, state.kzz, j),
+        lambda j: old_terms_jit(state.inducing_inputs, state.q_mu, state.q_cov, state.kzz, j),
         JITTER_START,
         "OSGPR: the old posterior's covariance is not positive definite",
     )
@@ -472,7 +337,7 @@ def osgpr_update(
         old = (Za, gamma * Sainv_ma, gamma * P, gamma * const)
     if optimize:
         theta, jitter, _ = _optimize(
-            _osgpr_vg,
+            osgpr_value_and_grad,
             theta,
             (Xp, Yp, w, *old),
             (M, D),
@@ -480,9 +345,9 @@ def osgpr_update(
             max_iter,
             jitter,
         )
-    Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in _unpack(jnp.asarray(theta), M, D))
+    Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in unpack_params(jnp.asarray(theta), M, D))
     bound, q_mu, q_cov, kzz, jitter = _checked_terms(
-        _osgpr_terms_jit, (Zt, ell_t, sf2_t, noise_t), (Xp, Yp, w, *old), jitter, "OSGPR"
+        osgpr_terms_jit, (Zt, ell_t, sf2_t, noise_t), (Xp, Yp, w, *old), jitter, "OSGPR"
     )
     return GPState(
         Zt,
@@ -520,7 +385,7 @@ def prior_state(inducing_inputs, kernel: SquaredExponential, noise_variance: flo
 def predict_state(state: GPState, X, include_noise: bool = False):
     """Posterior mean (n, p) and variance (n,) of f (or of y with ``include_noise``) at X."""
     X = as_float_array(X, "X", trailing=(state.input_dim,), ndim=2)
-    mean, var = _predict_jit(
+    mean, var = predict_jit(
         state.inducing_inputs,
         state.lengthscale,
         state.variance,
@@ -533,127 +398,6 @@ def predict_state(state: GPState, X, include_noise: bool = False):
     if include_noise:
         var = var + state.noise_variance
     return np.asarray(mean), var
-
-
-# ---------------------------------------------------------------- estimators
-
-
-class _SparseGPBase:
-    def __init__(
-        self,
-        num_inducing: int = 50,
-        lengthscale_bound=None,
-        min_noise_variance: float = 1e-6,
-        max_iter: int = 200,
-        optimize: bool = True,
-        seed: int = 0,
-    ):
-        self.num_inducing = num_inducing
-        self.lengthscale_bound = lengthscale_bound
-        self.min_noise_variance = min_noise_variance
-        self.max_iter = max_iter
-        self.optimize = optimize
-        self.seed = seed
-
-    def _check_params(self):
-        as_int(self.num_inducing, "num_inducing", minimum=1)
-        as_int(self.max_iter, "max_iter", minimum=0)
-        as_scalar(self.min_noise_variance, "min_noise_variance", positive=True)
-        if self.lengthscale_bound is not None:
-            b = as_float_array(self.lengthscale_bound, "lengthscale_bound")
-            if np.any(b <= 0):
-                raise ValueError("lengthscale_bound must be > 0")
-
-    def _initial_fit(self, X, Y, rng):
-        n = X.shape[0]
-        Z = initial_inducing_inputs(X, self.num_inducing, rng)
-        ell = np.where(np.std(X, 0) > 0, np.std(X, 0), 1.0)
-        if self.lengthscale_bound is not None:
-            ell = np.minimum(ell, 0.5 * np.asarray(self.lengthscale_bound, dtype=float))
-        var = float(np.mean(np.var(Y, 0))) if n > 1 else 1.0
-        var = var if var > 0 else 1.0
-        return fit_sgpr(
-            X,
-            Y,
-            Z,
-            SquaredExponential(ell, var),
-            0.1 * var,
-            lengthscale_max=self.lengthscale_bound,
-            min_noise_variance=self.min_noise_variance,
-            max_iter=self.max_iter,
-            optimize=self.optimize,
-        )
-
-    def predict(self, X, return_std: bool = False):
-        """Posterior mean of f at X (shape (n,) for a 1-D target, else (n, p)); with
-        ``return_std`` also the latent standard deviation (n,)."""
-        if not hasattr(self, "state_"):
-            raise RuntimeError(f"{type(self).__name__} is not fitted yet")
-        mean, var = predict_state(self.state_, X)
-        if self._squeeze:
-            mean = mean[:, 0]
-        return (mean, np.sqrt(var)) if return_std else mean
-
-    @property
-    def lower_bound_(self) -> float:
-        return self.state_.lower_bound
-
-
-class SGPR(_SparseGPBase):
-    """Titsias' sparse GP regression (batch): Z initialised as a random subset of X, then
-    optimised with the hyperparameters on the collapsed bound.
-
-    Example:
-        >>> import numpy as np
-        >>> x = np.linspace(-3, 3, 60)[:, None]
-        >>> gp = SGPR(num_inducing=15).fit(x, np.sin(x[:, 0]))
-        >>> bool(abs(gp.predict([[0.5]])[0] - np.sin(0.5)) < 0.05)
-        True
-    """
-
-    def fit(self, X, y):
-        self._check_params()
-        X, Y = check_xy(X, y)
-        self._squeeze = np.ndim(y) == 1
-        self.state_ = self._initial_fit(X, Y, np.random.default_rng(self.seed))
-        return self
-
-
-class OSGPR(_SparseGPBase):
-    """Streaming sparse GP (Bui et al. 2017): the first batch is an SGPR fit, each later batch an
-    online VFE update with Z_b initialised from a mix of the old Z_a and the new inputs
-    (``forgetting`` < 1 down-weights the old data at every update, see :func:`osgpr_update`)."""
-
-    def __init__(self, *args, forgetting: float = 1.0, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.forgetting = forgetting
-
-    def _check_params(self):
-        super()._check_params()
-        check_forgetting(self.forgetting)
-
-    def partial_fit(self, X, y):
-        if not hasattr(self, "state_"):
-            self._check_params()
-            X, Y = check_xy(X, y)
-            self._squeeze = np.ndim(y) == 1
-            self._rng = np.random.default_rng(self.seed)
-            self.state_ = self._initial_fit(X, Y, self._rng)
-            return self
-        X, Y = check_xy(X, y, self.state_.input_dim)
-        Z = mix_inducing_inputs(self.state_.inducing_inputs, X, self._rng)
-        self.state_ = osgpr_update(
-            self.state_,
-            X,
-            Y,
-            Z,
-            lengthscale_max=self.lengthscale_bound,
-            min_noise_variance=self.min_noise_variance,
-            max_iter=self.max_iter,
-            optimize=self.optimize,
-            forgetting=self.forgetting,
-        )
-        return self
 
 
 def initial_inducing_inputs(X, M: int, rng):

@@ -1,0 +1,178 @@
+"""The sparse-GP bounds as traceable JAX functions: Titsias' collapsed SGPR bound, the online VFE
+bound of Bui, Nguyen & Turner (2017), the posterior q(u) each implies, and the prediction.
+
+Every function here takes arrays and returns arrays (no validation, no NumPy): the driver in
+:mod:`continuumkit.learning.sparse_gp` validates, pads and optimises around them. Masked rows of
+a padded batch carry weight w = 0. The SE-ARD kernel is Eq. 3.1 (:func:`se_ard`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+
+from continuumkit.learning.kernels import se_ard
+
+__all__ = [
+    "cholesky_jittered",
+    "lower_solve",
+    "old_terms",
+    "old_terms_jit",
+    "osgpr_objective",
+    "osgpr_terms",
+    "osgpr_terms_jit",
+    "osgpr_value_and_grad",
+    "predict_gp",
+    "predict_jit",
+    "predict_many",
+    "predict_pairs",
+    "sgpr_objective",
+    "sgpr_terms",
+    "sgpr_terms_jit",
+    "sgpr_value_and_grad",
+    "unpack_params",
+]
+
+_LOG2PI = math.log(2.0 * math.pi)
+
+
+def cholesky_jittered(K, jitter):
+    """Cholesky factor of K + jitter * mean(diag K) * I."""
+    n = K.shape[0]
+    scale = jnp.mean(jnp.diag(K))
+    return jnp.linalg.cholesky(K + (jitter * scale) * jnp.eye(n, dtype=K.dtype))
+
+
+def lower_solve(L, B):
+    """L^-1 B for a lower-triangular L."""
+    return jsl.solve_triangular(L, B, lower=True)
+
+
+def unpack_params(theta, M, D):
+    """(Z, lengthscale, variance, noise) from [vec Z, log l, log sf^2, log sigma^2]."""
+    Z = theta[: M * D].reshape(M, D)
+    ell = jnp.exp(theta[M * D : M * D + D])
+    sf2 = jnp.exp(theta[M * D + D])
+    noise = jnp.exp(theta[M * D + D + 1])
+    return Z, ell, sf2, noise
+
+
+def sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter):
+    """Titsias' collapsed bound and the optimal q(u) (masked rows have w = 0)."""
+    M = Z.shape[0]
+    p = Y.shape[1]
+    N = jnp.sum(w)
+    sigma = jnp.sqrt(noise)
+    Kuu = se_ard(Z, Z, ell, sf2)
+    L = cholesky_jittered(Kuu, jitter)
+    Kuf = se_ard(Z, X, ell, sf2) * w[None, :]
+    Yw = Y * w[:, None]
+    A = lower_solve(L, Kuf) / sigma
+    AAT = A @ A.T
+    LB = jnp.linalg.cholesky(jnp.eye(M) + AAT)
+    c = lower_solve(LB, A @ Yw) / sigma
+    bound = (
+        -0.5 * N * p * (_LOG2PI + jnp.log(noise))
+        - p * jnp.sum(jnp.log(jnp.diag(LB)))
+        - 0.5 * jnp.sum(Yw * Yw) / noise
+        + 0.5 * jnp.sum(c * c)
+        - 0.5 * p * (sf2 * N / noise - jnp.trace(AAT))
+    )
+    T = lower_solve(LB, L.T)  # LB^-1 L^T: q_cov = T^T T, q_mu = T^T c
+    kzz = Kuu + (jitter * jnp.mean(jnp.diag(Kuu))) * jnp.eye(M)
+    return bound, T.T @ c, T.T @ T, kzz
+
+
+def old_terms(Za, ma, Sa, Kaa_old, jitter):
+    """What the online bound needs from the old posterior; independent of the new parameters,
+    so it is computed once per update rather than at every optimiser step:
+    S_a^-1 m_a, P = S_a^-1 - K'_aa^-1 = D_a^-1, and the constant
+    -m_a' S_a^-1 m_a / 2 + p (log|K'_aa| - log|S_a|) / 2."""
+    p = ma.shape[1]
+    LSa = cholesky_jittered(Sa, jitter)
+    La = cholesky_jittered(Kaa_old, jitter)
+    Sainv_ma = jsl.cho_solve((LSa, True), ma)
+    eye = jnp.eye(Sa.shape[0])
+    P = jsl.cho_solve((LSa, True), eye) - jsl.cho_solve((La, True), eye)
+    P = 0.5 * (P + P.T)
+    const = -0.5 * jnp.sum(ma * Sainv_ma) + p * (
+        jnp.sum(jnp.log(jnp.diag(La))) - jnp.sum(jnp.log(jnp.diag(LSa)))
+    )
+    return Za, Sainv_ma, P, const
+
+
+def osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
+    """Online VFE bound of Bui et al. (2017) in Cholesky form, and the new q(b).
+
+    With W = Lb^-1 K_ba: D = I + Lb^-1 K_bf K_fb Lb^-T / sigma^2 + W P W', c = K_bf y / sigma^2 +
+    K_ba S_a^-1 m_a, and the trace term tr[P (K_aa - Q_aa)].
+    """
+    M = Z.shape[0]
+    p = Y.shape[1]
+    N = jnp.sum(w)
+    sigma = jnp.sqrt(noise)
+    Kbb = se_ard(Z, Z, ell, sf2)
+    Lb = cholesky_jittered(Kbb, jitter)
+    Kbf = se_ard(Z, X, ell, sf2) * w[None, :]
+    Kba = se_ard(Z, Za, ell, sf2)
+    Kaa_cur = se_ard(Za, Za, ell, sf2)
+    Yw = Y * w[:, None]
+
+    c = Kbf @ Yw / noise + Kba @ Sainv_ma
+    Lbinv_c = lower_solve(Lb, c)
+    W = lower_solve(Lb, Kba)  # (M, Ma)
+    Lbinv_Kbf = lower_solve(Lb, Kbf) / sigma
+    d1 = Lbinv_Kbf @ Lbinv_Kbf.T
+    D = jnp.eye(M) + d1 + W @ P @ W.T
+    LD = cholesky_jittered(D, jitter)
+    v = lower_solve(LD, Lbinv_c)
+
+    tr = jnp.sum(P * Kaa_cur) - jnp.sum(P * (W.T @ W))
+    bound = (
+        -0.5 * N * p * (_LOG2PI + jnp.log(noise))
+        - 0.5 * jnp.sum(Yw * Yw) / noise
+        + 0.5 * jnp.sum(v * v)
+        - p * jnp.sum(jnp.log(jnp.diag(LD)))
+        - 0.5 * p * (sf2 * N / noise - jnp.trace(d1))
+        - 0.5 * p * tr
+        + const
+    )
+    T = lower_solve(LD, Lb.T)  # LD^-1 Lb^T: q_cov = T^T T, q_mu = T^T v
+    kzz = Kbb + (jitter * jnp.mean(jnp.diag(Kbb))) * jnp.eye(M)
+    return bound, T.T @ v, T.T @ T, kzz
+
+
+def sgpr_objective(theta, X, Y, w, jitter, M, D):
+    Z, ell, sf2, noise = unpack_params(theta, M, D)
+    return -sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter)[0]
+
+
+def osgpr_objective(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, D):
+    Z, ell, sf2, noise = unpack_params(theta, M, D)
+    return -osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter)[0]
+
+
+sgpr_value_and_grad = jax.jit(jax.value_and_grad(sgpr_objective), static_argnums=(5, 6))
+osgpr_value_and_grad = jax.jit(jax.value_and_grad(osgpr_objective), static_argnums=(9, 10))
+sgpr_terms_jit = jax.jit(sgpr_terms)
+osgpr_terms_jit = jax.jit(osgpr_terms)
+old_terms_jit = jax.jit(old_terms)
+
+
+def predict_gp(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
+    Ksz = se_ard(Xs, Z, ell, sf2)
+    Lz = jnp.linalg.cholesky(kzz)
+    A = jsl.cho_solve((Lz, True), Ksz.T)  # Kzz^-1 Kzs, (M, n)
+    mean = A.T @ q_mu
+    var = sf2 - jnp.sum(Ksz.T * A, 0) + jnp.sum(A * (q_cov @ A), 0)
+    return mean, jnp.maximum(var, 0.0)
+
+
+predict_jit = jax.jit(predict_gp)
+#: every expert at once: leading axis over experts, shared test inputs
+predict_many = jax.jit(jax.vmap(predict_gp, in_axes=(0, 0, 0, 0, 0, 0, None)))
+#: one (expert, test input) pair per leading index: each query fused from its own experts
+predict_pairs = jax.jit(jax.vmap(predict_gp))
