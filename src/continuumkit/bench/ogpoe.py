@@ -1,8 +1,11 @@
 """OGPoE speed: one expert update (M = 50, batch 100, 21-D), a whole batch through the
 estimator, and single-query / batched prediction, against the published 0.3 s and 106 Hz.
 
-Baselines measured in the same run: refitting one offline SGPR on everything seen so far (what
-a batch method pays per new batch), and an exact GP's single-query prediction on 1000 points.
+Baselines measured in the same run: the same expert update with SciPy's L-BFGS-B (the optimiser
+before the jitted projected L-BFGS, one host round trip per evaluation), refitting one offline
+SGPR on everything seen so far (what a batch method pays per new batch), and an exact GP's
+single-query prediction on 1000 points. The bound each optimiser reaches is reported beside its
+time, so a faster update that stops at a worse optimum would show.
 """
 
 from __future__ import annotations
@@ -46,6 +49,13 @@ def bench(quick: bool) -> list[BenchResult]:
     t_update = median_time(
         lambda: osgpr_update(state, Xb, yb, Z, lengthscale_max=7.0, max_iter=100), repeats
     )
+    bound_jax = osgpr_update(state, Xb, yb, Z, lengthscale_max=7.0, max_iter=100).lower_bound
+
+    def scipy_update():
+        return osgpr_update(state, Xb, yb, Z, lengthscale_max=7.0, max_iter=100, optimizer="scipy")
+
+    bound_scipy = scipy_update().lower_bound  # compiles its value-and-gradient
+    t_scipy = median_time(scipy_update, repeats)
     t_refit = median_time(
         lambda: fit_sgpr(
             X[:1100],
@@ -88,11 +98,24 @@ def bench(quick: bool) -> list[BenchResult]:
             "OGPoE expert update (M=50, batch 100, 21-D)",
             t_update,
             "s",
-            target=0.3,
+            target=0.05,
             higher_is_better=False,
             compile_s=compile_s,
             baseline="SGPR refit on 1100",
             baseline_value=t_refit,
+            repeats=repeats,
+            notes=(
+                f"published 0.3 s; bound after 100 iterations {bound_jax:.1f} "
+                f"(SciPy L-BFGS-B: {bound_scipy:.1f})"
+            ),
+        ),
+        BenchResult(
+            "OGPoE expert update, SciPy L-BFGS-B (the optimiser before)",
+            t_scipy,
+            "s",
+            higher_is_better=False,
+            baseline="jitted projected L-BFGS",
+            baseline_value=t_update,
             repeats=repeats,
         ),
         BenchResult(

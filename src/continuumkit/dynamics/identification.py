@@ -7,8 +7,8 @@ measured one over open-loop steps (the published protocol: 9 N on each cable in 
 
 subject to box constraints. The simulation is the jitted ROS2 rollout of
 :class:`~continuumkit.dynamics.CableDrivenModel`, differentiated by JAX (reverse mode through the
-scan) and optimised by SciPy's L-BFGS-B. Each fitted entry is a factor on its nominal value, so
-the bounds read "within +-10 %" or "between 0.2x and 5x".
+scan) and optimised by SciPy's L-BFGS-B (:func:`continuumkit.optim.minimize_lbfgsb`). Each fitted
+entry is a factor on its nominal value, so the bounds read "within +-10 %" or "between 0.2x and 5x".
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.optimize
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics.cable_driven import (
@@ -27,6 +26,7 @@ from continuumkit.dynamics.cable_driven import (
     simulate_states,
     state_derivative,
 )
+from continuumkit.optim import minimize_lbfgsb
 
 __all__ = ["FITTABLE", "IdentificationResult", "identify"]
 
@@ -140,13 +140,8 @@ def identify(
 
     theta0 = np.ones(offsets[-1])
     initial_cost = fun(theta0)[0]
-    res = scipy.optimize.minimize(
-        fun,
-        theta0,
-        jac=True,
-        method="L-BFGS-B",
-        bounds=[(lo, hi)] * theta0.size,
-        options={"maxiter": max_iter, "ftol": 1e-14, "gtol": 1e-10},
+    res = minimize_lbfgsb(
+        fun, theta0, bounds=[(lo, hi)] * theta0.size, max_iter=max_iter, ftol=1e-14, gtol=1e-10
     )
     p = unpack(res.x)
     changes, factors = {}, {}
@@ -158,9 +153,9 @@ def identify(
     return IdentificationResult(
         params=params.replace(**changes),
         factors=factors,
-        cost=float(res.fun),
+        cost=res.fun,
         initial_cost=float(initial_cost),
-        converged=bool(res.success),
-        iterations=int(res.nit),
-        message=str(res.message),
+        converged=res.converged,
+        iterations=res.iterations,
+        message=res.message,
     )

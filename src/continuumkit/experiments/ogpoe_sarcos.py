@@ -246,9 +246,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         },
         notes=(
             f"Data: {data_name}. {len(X)} training samples streamed in batches of {_BATCH}, "
-            f"{len(Xt)} test samples; M = {_M}, lambda = {_LAMBDA}, {_MAX_ITER} L-BFGS-B "
-            f"iterations per expert update; sweeps on the first {n_sweep} samples, scored on every "
-            "10th of them held out. The update "
+            f"{len(Xt)} test samples; M = {_M}, lambda = {_LAMBDA}, {_MAX_ITER} projected "
+            f"L-BFGS iterations per expert update; sweeps on the first {n_sweep} samples, "
+            "scored on every 10th of them held out. The update "
             "times include the few JIT compilations (one per padded batch size), which is why "
             "the 95th percentile is far above the median. "
             + (

@@ -49,6 +49,7 @@ from continuumkit.learning.sparse_gp import (
     osgpr_update,
 )
 from continuumkit.padding import bucket_size, padded_chunks
+from continuumkit.params import Estimator
 from continuumkit.savefile import check_version, read_npz
 
 __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
@@ -66,7 +67,7 @@ _SCALE_WARNING = 10.0
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
 
-class OGPoE:
+class OGPoE(Estimator):
     """Online generalized product of sparse GP experts.
 
     Args:
@@ -81,7 +82,7 @@ class OGPoE:
         max_experts: cap on the number of experts (further samples join the nearest cluster).
         distance: DP-means convention, ``"euclidean"`` (|x - mu| > lambda opens a cluster) or
             ``"squared"`` (|x - mu|^2 > lambda, Kulis & Jordan).
-        max_iter: L-BFGS-B iterations per expert update.
+        max_iter: optimiser iterations (projected L-BFGS steps) per expert update.
         min_noise_variance: lower bound of the noise variance (standardised output units).
         min_signal_variance: lower bound of each expert's signal variance sf^2 (standardised
             output units). A batch that is mostly noise (a flat stretch of the target) would

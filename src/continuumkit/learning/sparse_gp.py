@@ -26,8 +26,10 @@ a Gaussian likelihood does not depend on y).
 Numerics: float64; every Cholesky factor gets jitter relative to the mean of its diagonal,
 starting at 1e-8 and escalated tenfold (up to 1e-2) when a factor fails; the jitter used is
 reported on the state. A factorisation that fails at the largest jitter raises
-:class:`CholeskyError` rather than return NaN. Hyperparameters are optimised by SciPy's L-BFGS-B
-on a jitted JAX value-and-gradient, so box bounds (l_i <= 2 lambda) hold at every iterate. Batches
+:class:`CholeskyError` rather than return NaN. Inducing inputs and hyperparameters are optimised
+by a projected L-BFGS compiled with the bound into one program (``continuumkit.optim.lbfgs_box``;
+SciPy's L-BFGS-B with ``optimizer="scipy"``), so box bounds (l_i <= 2 lambda) hold at every
+iterate and an update makes no Python round trip per iteration. Batches
 are padded to a power-of-two size with a 0/1 mask, so streams of varying batch sizes compile a
 handful of times only.
 """
@@ -37,22 +39,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.optimize import minimize
 
 from continuumkit._validation import as_float_array, as_scalar
 from continuumkit.errors import ConvergenceError
 from continuumkit.learning.bounds import (
     old_terms_jit,
+    osgpr_objective,
     osgpr_terms_jit,
     osgpr_value_and_grad,
     predict_jit,
+    sgpr_objective,
     sgpr_terms_jit,
     sgpr_value_and_grad,
     unpack_params,
 )
 from continuumkit.learning.kernels import SquaredExponential, se_ard
+from continuumkit.optim import NONFINITE_START, lbfgs_box, minimize_lbfgsb
 from continuumkit.padding import bucket_size
 
 __all__ = [
@@ -150,8 +155,51 @@ def _bounds(M, D, lengthscale_max, min_noise_variance, min_signal_variance):
     )
 
 
-def _optimize(vg, theta0, args, static, bounds, max_iter, jitter):
-    """L-BFGS-B on vg (value and gradient of the negative bound), escalating the jitter."""
+def _compile_fit(objective):
+    """One jitted program: projected L-BFGS on ``objective`` (the negative bound) to the end."""
+
+    def run(theta0, lower, upper, max_iter, args, jitter, M, D):
+        vg = jax.value_and_grad(lambda t: objective(t, *args, jitter, M, D))
+        return lbfgs_box(vg, theta0, lower, upper, max_iter)
+
+    return jax.jit(run, static_argnums=(6, 7))
+
+
+_FITS = {"sgpr": _compile_fit(sgpr_objective), "osgpr": _compile_fit(osgpr_objective)}
+_VALUE_AND_GRADS = {"sgpr": sgpr_value_and_grad, "osgpr": osgpr_value_and_grad}
+#: the optimisers an update may use: the jitted projected L-BFGS (default) and SciPy's L-BFGS-B
+#: with one host round trip per evaluation (the method before, kept as the benchmark baseline)
+OPTIMIZERS = ("jax", "scipy")
+
+
+def check_optimizer(value) -> str:
+    if value not in OPTIMIZERS:
+        raise ValueError(f"optimizer must be one of {OPTIMIZERS}, got {value!r}")
+    return value
+
+
+def _optimize(bound, theta0, args, static, bounds, max_iter, jitter, optimizer="jax"):
+    """Minimise the negative ``bound`` ("sgpr" or "osgpr") over theta within ``bounds``.
+
+    The jitted optimiser treats a non-finite trial point as no decrease; a non-finite start
+    escalates the jitter tenfold and starts again. Returns (theta, jitter, iterations).
+    """
+    if optimizer == "scipy":
+        return _optimize_scipy(
+            _VALUE_AND_GRADS[bound], theta0, args, static, bounds, max_iter, jitter
+        )
+    lower = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
+    upper = np.array([np.inf if b[1] is None else b[1] for b in bounds])
+    fit = _FITS[bound]
+    while True:
+        res = fit(theta0, lower, upper, max_iter, args, jitter, *static)
+        if int(res.status) != NONFINITE_START or jitter * 10 > JITTER_MAX * (1 + 1e-9):
+            return np.asarray(res.x), jitter, int(res.iterations)
+        jitter *= 10
+
+
+def _optimize_scipy(vg, theta0, args, static, bounds, max_iter, jitter):
+    """SciPy's L-BFGS-B on vg, escalating the jitter when an evaluation is not finite."""
     state = {"jitter": jitter}
 
     def fun(theta):
@@ -166,15 +214,8 @@ def _optimize(vg, theta0, args, static, bounds, max_iter, jitter):
                 return 1e300, np.zeros_like(theta)
             state["jitter"] *= 10
 
-    res = minimize(
-        fun,
-        theta0,
-        jac=True,
-        method="L-BFGS-B",
-        bounds=bounds,
-        options={"maxiter": max_iter},
-    )
-    return res.x, state["jitter"], res
+    res = minimize_lbfgsb(fun, theta0, bounds=bounds, max_iter=max_iter)
+    return res.x, state["jitter"], res.iterations
 
 
 def _until_finite(fn, jitter, failure: str, hint: str = ""):
@@ -231,10 +272,13 @@ def fit_sgpr(
     min_signal_variance: float = 1e-6,
     max_iter: int = 200,
     optimize: bool = True,
+    optimizer: str = "jax",
 ) -> GPState:
     """Fit Titsias' SGPR from initial Z and hyperparameters; returns the optimal q(u).
 
-    ``optimize=False`` keeps Z and the hyperparameters and only computes the posterior.
+    ``optimize=False`` keeps Z and the hyperparameters and only computes the posterior;
+    ``optimizer`` picks the optimiser (:data:`OPTIMIZERS`: "jax", one jitted projected L-BFGS
+    program, or "scipy", SciPy's L-BFGS-B with a host round trip per evaluation).
     """
     X, Y = check_xy(X, Y)
     Z = as_float_array(inducing_inputs, "inducing_inputs", trailing=(X.shape[1],), ndim=2)
@@ -248,13 +292,14 @@ def fit_sgpr(
     jitter = JITTER_START
     if optimize:
         theta, jitter, _ = _optimize(
-            sgpr_value_and_grad,
+            "sgpr",
             theta,
             (Xp, Yp, w),
             (M, D),
             _bounds(M, D, _cap(lengthscale_max, D), min_noise_variance, min_signal_variance),
             max_iter,
             jitter,
+            check_optimizer(optimizer),
         )
     Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in unpack_params(jnp.asarray(theta), M, D))
     bound, q_mu, q_cov, kzz, jitter = _checked_terms(
@@ -293,6 +338,7 @@ def osgpr_update(
     max_iter: int = 200,
     optimize: bool = True,
     forgetting: float = 1.0,
+    optimizer: str = "jax",
 ) -> GPState:
     """One online VFE update (Bui et al. 2017) of ``state`` with the batch (X, Y).
 
@@ -310,6 +356,7 @@ def osgpr_update(
             data seen so far count as if their noise variance were sigma^2 / gamma, so after k
             updates an old batch weighs gamma^k, as in exponentially weighted recursive least
             squares. An addition to the source, for targets that change (a removed obstacle).
+        optimizer: "jax" (default) or "scipy", as in :func:`fit_sgpr`.
     """
     gamma = check_forgetting(forgetting)
     X, Y = check_xy(X, Y, state.input_dim)
@@ -337,13 +384,14 @@ def osgpr_update(
         old = (Za, gamma * Sainv_ma, gamma * P, gamma * const)
     if optimize:
         theta, jitter, _ = _optimize(
-            osgpr_value_and_grad,
+            "osgpr",
             theta,
             (Xp, Yp, w, *old),
             (M, D),
             _bounds(M, D, _cap(lengthscale_max, D), min_noise_variance, min_signal_variance),
             max_iter,
             jitter,
+            check_optimizer(optimizer),
         )
     Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in unpack_params(jnp.asarray(theta), M, D))
     bound, q_mu, q_cov, kzz, jitter = _checked_terms(

@@ -26,12 +26,12 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.optimize import minimize
 
 from continuumkit import geometry
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.kinematics.vine import VineRobot
 from continuumkit.loop import Measurement
+from continuumkit.optim import minimize_lbfgsb
 
 __all__ = [
     "Actuators",
@@ -289,8 +289,7 @@ class GrowingWorld:
             v, g = self._energy_jit(jnp.asarray(x), jnp.asarray(kappa_act), h)
             return float(v), np.asarray(g)
 
-        sol = minimize(fun, x0, jac=True, method="L-BFGS-B", options={"maxiter": 1000})
-        return sol.x
+        return minimize_lbfgsb(fun, x0, max_iter=1000).x
 
     def shape(self, pressures, length):
         """Per-segment curvatures (N, 2) and body points at equilibrium.

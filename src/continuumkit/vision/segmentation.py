@@ -47,9 +47,9 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.optimize import minimize
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.optim import minimize_lbfgsb
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
@@ -440,20 +440,18 @@ def segment_robot(
             step = 0.5 * band / px_per_unit
             x0 = c.ravel()
             record(x0)
-            res = minimize(
+            res = minimize_lbfgsb(
                 fun,
                 x0,
-                jac=True,
-                method="L-BFGS-B",
                 bounds=list(zip(x0 - step, x0 + step, strict=True)),
                 callback=record,
-                options={"maxiter": max_iterations},
+                max_iter=max_iterations,
             )
             if not np.all(np.isfinite(res.x)):
                 raise FloatingPointError("segmentation produced a non-finite curvature correction")
             c = res.x.reshape(knots, 2)
-            iterations += int(res.nit)
-            converged, message = bool(res.success), str(res.message)
+            iterations += res.iterations
+            converged, message = res.converged, res.message
             on_box = np.any(np.abs(res.x - x0) > 0.999 * step)
             if not on_box:
                 break
