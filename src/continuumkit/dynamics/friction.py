@@ -8,8 +8,8 @@ configuration estimate. Two models:
 - :class:`ViscousFriction`: f_m = b q' (the identified b of Table 4.1);
 - :class:`GPFriction`: a Gaussian process on (q, q', pull) trained on measured data with
   f = u - Ks (q - l(x_measured)) (the motor's force balance at low acceleration), isotropic SE
-  kernel on standardised inputs. One GP is shared by the cables (identical motors); its training
-  set is the cables' samples stacked.
+  kernel (the learning package's SE kernel with one lengthscale) on standardised inputs. One GP
+  is shared by the cables (identical motors); its training set is the cables' samples stacked.
 
 Both are callables ``f(q, q_dot, pull) -> (..., n)`` written in JAX, so they run inside jitted
 simulations and observers.
@@ -22,10 +22,13 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.optimize
+import scipy.linalg
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.errors import ConvergenceError
+from continuumkit.learning.bounds import exact_neg_log_marginal
+from continuumkit.learning.kernels import se_ard
+from continuumkit.optim import minimize_lbfgsb
 
 __all__ = ["GPFriction", "ViscousFriction"]
 
@@ -43,18 +46,11 @@ class ViscousFriction:
         return self.b * q_dot
 
 
-def _se_iso(A, B, lengthscale, variance):
-    d2 = jnp.sum((A[:, None, :] - B[None, :, :]) ** 2, axis=-1)
-    return variance * jnp.exp(-0.5 * d2 / lengthscale**2)
-
-
 def _neg_log_marginal(theta, X, y):
     """-log p(y | X) of a zero-mean GP, theta = log [lengthscale, variance, noise variance]."""
     ell, sf2, sn2 = jnp.exp(theta)
-    K = _se_iso(X, X, ell, sf2) + (sn2 + 1e-10 * sf2) * jnp.eye(X.shape[0])
-    L = jnp.linalg.cholesky(K)
-    a = jax.scipy.linalg.cho_solve((L, True), y)
-    return 0.5 * y @ a + jnp.sum(jnp.log(jnp.diag(L))) + 0.5 * y.shape[0] * jnp.log(2 * jnp.pi)
+    K = se_ard(X, X, ell, sf2) + (sn2 + 1e-10 * sf2) * jnp.eye(X.shape[0])
+    return exact_neg_log_marginal(K, y)
 
 
 class GPFriction:
@@ -64,7 +60,7 @@ class GPFriction:
     viscous part ``b q'`` (b from least squares on the training data) plus a zero-mean GP with an
     isotropic squared-exponential kernel on the residual. The kernel has two hyperparameters
     (lengthscale, signal variance) and the likelihood one (noise variance), fitted by maximising
-    the marginal likelihood (L-BFGS-B on a jitted JAX gradient).
+    the marginal likelihood (SciPy's L-BFGS-B on a jitted JAX gradient).
 
     Build with :meth:`fit`. The published model used 85,500 samples downsampled by 50 (about 1,700
     points); ``max_points`` caps the training set the same way (every k-th sample).
@@ -123,18 +119,11 @@ class GPFriction:
         theta0 = np.log([1.0, var0, 0.1 * var0])
         bounds = [(np.log(1e-2), np.log(1e2)), (np.log(1e-6 * var0), np.log(1e3 * var0))]
         bounds.append((np.log(1e-8 * var0), np.log(10 * var0)))
-        res = scipy.optimize.minimize(
-            fun,
-            theta0,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=bounds,
-            options={"maxiter": max_iter},
-        )
+        res = minimize_lbfgsb(fun, theta0, bounds=bounds, max_iter=max_iter)
         if not np.isfinite(res.fun):
             raise ConvergenceError(f"friction GP fit failed: {res.message}")
         ell, sf2, sn2 = np.exp(res.x)
-        K = np.asarray(_se_iso(Xj, Xj, ell, sf2)) + (sn2 + 1e-10 * sf2) * np.eye(len(r))
+        K = np.asarray(se_ard(Xj, Xj, ell, sf2)) + (sn2 + 1e-10 * sf2) * np.eye(len(r))
         alpha = scipy.linalg.cho_solve(scipy.linalg.cho_factor(K, lower=True), r)
         return cls(mean, scale, Xs, alpha, ell, sf2, sn2, b)
 
@@ -187,5 +176,5 @@ class GPFriction:
         q, q_dot, pull = jnp.broadcast_arrays(jnp.asarray(q), jnp.asarray(q_dot), jnp.asarray(pull))
         X = (jnp.stack([q, q_dot, pull], axis=-1) - self.X_mean) / self.X_scale
         flat = X.reshape(-1, 3)
-        k = _se_iso(flat, self._Xj, self.lengthscale, self.variance)
+        k = se_ard(flat, self._Xj, self.lengthscale, self.variance)
         return self.b * q_dot + (k @ self._aj).reshape(q.shape)

@@ -18,6 +18,7 @@ from continuumkit.learning.kernels import se_ard
 
 __all__ = [
     "cholesky_jittered",
+    "exact_neg_log_marginal",
     "lower_solve",
     "old_terms",
     "old_terms_jit",
@@ -49,6 +50,13 @@ def cholesky_jittered(K, jitter):
 def lower_solve(L, B):
     """L^-1 B for a lower-triangular L."""
     return jsl.solve_triangular(L, B, lower=True)
+
+
+def exact_neg_log_marginal(K, y):
+    """-log N(y | 0, K) of an exact GP with covariance K (noise included), by Cholesky."""
+    L = jnp.linalg.cholesky(K)
+    a = jsl.cho_solve((L, True), y)
+    return 0.5 * y @ a + jnp.sum(jnp.log(jnp.diag(L))) + 0.5 * y.shape[0] * _LOG2PI
 
 
 def unpack_params(theta, M, D):
