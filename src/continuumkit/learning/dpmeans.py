@@ -18,13 +18,14 @@ from __future__ import annotations
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.params import Estimator
 
 __all__ = ["DISTANCES", "DPMeans", "suggest_lambda"]
 
 DISTANCES = ("euclidean", "squared")
 
 
-class DPMeans:
+class DPMeans(Estimator):
     """Streaming DP-means clustering.
 
     Args:

@@ -16,11 +16,12 @@ from continuumkit.learning.sparse_gp import (
     osgpr_update,
     predict_state,
 )
+from continuumkit.params import Estimator
 
 __all__ = ["OSGPR", "SGPR"]
 
 
-class _SparseGPBase:
+class _SparseGPBase(Estimator):
     def __init__(
         self,
         num_inducing: int = 50,
@@ -106,8 +107,19 @@ class OSGPR(_SparseGPBase):
     online VFE update with Z_b initialised from a mix of the old Z_a and the new inputs
     (``forgetting`` < 1 down-weights the old data at every update, see :func:`osgpr_update`)."""
 
-    def __init__(self, *args, forgetting: float = 1.0, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(
+        self,
+        num_inducing: int = 50,
+        lengthscale_bound=None,
+        min_noise_variance: float = 1e-6,
+        max_iter: int = 200,
+        optimize: bool = True,
+        seed: int = 0,
+        forgetting: float = 1.0,
+    ):
+        super().__init__(
+            num_inducing, lengthscale_bound, min_noise_variance, max_iter, optimize, seed
+        )
         self.forgetting = forgetting
 
     def _check_params(self):
