@@ -218,3 +218,21 @@ def test_bad_input():
         gp.fit(np.full((4, 1), np.nan), np.zeros(4))
     with pytest.raises(RuntimeError, match="not fitted"):
         SGPR().predict([[0.0]])
+
+
+def test_factored_prediction_equals_the_cholesky_form():
+    from continuumkit.learning import SquaredExponential, fit_sgpr
+    from continuumkit.learning.bounds import predict_factored, predict_gp, prediction_factors
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-3, 3, (70, 2))
+    y = np.sin(x[:, 0]) * np.cos(x[:, 1]) + 0.05 * rng.standard_normal(70)
+    s = fit_sgpr(x, y, x[:9], SquaredExponential([1.0, 1.0], 1.0), 0.05, max_iter=30)
+    xs = rng.uniform(-4, 4, (13, 2))
+    ref_m, ref_v = predict_gp(
+        s.inducing_inputs, s.lengthscale, s.variance, s.q_mu, s.q_cov, s.kzz, xs
+    )
+    factors = prediction_factors(s.q_mu, s.q_cov, s.kzz)
+    m, v = predict_factored(s.inducing_inputs, s.lengthscale, s.variance, *factors, xs)
+    np.testing.assert_allclose(m, ref_m, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(v, ref_v, rtol=1e-7, atol=1e-10)

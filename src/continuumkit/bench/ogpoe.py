@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import time
 
+import jax
 import numpy as np
 
 from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.learning import OGPoE, fit_sgpr, osgpr_update
+from continuumkit.learning.bounds import predict_gp
 from continuumkit.learning.sparse_gp import mix_inducing_inputs
+from continuumkit.padding import bucket_size
 
 
 @register("ogpoe")
@@ -85,6 +88,29 @@ def bench(quick: bool) -> list[BenchResult]:
     model.predict(Xt)
     t_batched = median_time(lambda: model.predict(Xt), repeats, 5)
 
+    # ~100 experts (the fusion case): a longer stream, small clusters, few iterations
+    # (prediction cost depends on the number of experts, not on how well they are fitted)
+    big = sarcos_like_stream(3000, 10, seed=1)
+    yb_big, _ = big.target(1)
+    Xbig = (big.X_train - big.X_train.mean(0)) / big.X_train.std(0)
+    many = OGPoE(num_inducing=50, cluster_size=2.4, standardize=False, max_iter=5).fit(
+        Xbig, (yb_big - yb_big.mean()) / yb_big.std(), batch_size=100
+    )
+    many.predict(q)
+    t_many = median_time(lambda: many.predict(q), repeats, 50)
+    many.predict(q, nearest=8)
+    t_near = median_time(lambda: many.predict(q, nearest=8), repeats, 50)
+    # the form before: a Cholesky of every expert's K_zz inside each query, a query padded to 8
+    old = jax.jit(jax.vmap(predict_gp, in_axes=(0, 0, 0, 0, 0, 0, None)))
+    pad = bucket_size(many.n_experts) - many.n_experts
+    raw = [
+        np.stack([getattr(e, f) for e in many.experts_] + [getattr(many.experts_[0], f)] * pad)
+        for f in ("inducing_inputs", "lengthscale", "variance", "q_mu", "q_cov", "kzz")
+    ]
+    q8 = np.repeat(q, 8, axis=0)
+    jax.block_until_ready(old(*raw, q8))
+    t_old = median_time(lambda: jax.block_until_ready(old(*raw, q8)), repeats, 50)
+
     # exact GP baseline: single-query prediction on 1000 points (factorisation done once)
     from scipy.linalg import cho_factor, cho_solve
 
@@ -133,6 +159,24 @@ def bench(quick: bool) -> list[BenchResult]:
             target=106.0,
             baseline="exact GP on 1000, mean only",
             baseline_value=1.0 / t_exact,
+            repeats=repeats,
+        ),
+        BenchResult(
+            f"OGPoE single-query prediction, all {many.n_experts} experts fused",
+            1.0 / t_many,
+            "Hz",
+            target=1000.0,
+            baseline="Cholesky per query (before), device call only",
+            baseline_value=1.0 / t_old,
+            repeats=repeats,
+        ),
+        BenchResult(
+            f"OGPoE single-query prediction, nearest=8 of {many.n_experts} experts",
+            1.0 / t_near,
+            "Hz",
+            target=5000.0,
+            baseline="all experts fused",
+            baseline_value=1.0 / t_many,
             repeats=repeats,
         ),
         BenchResult(

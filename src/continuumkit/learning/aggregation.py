@@ -25,7 +25,11 @@ import numpy as np
 
 from continuumkit._validation import as_float_array
 
-__all__ = ["AGGREGATIONS", "aggregate"]
+__all__ = [
+    "AGGREGATIONS",
+    "aggregate",
+    "fuse",
+]
 
 AGGREGATIONS = ("gpoe", "poe", "bcm", "rbcm", "nle", "moe")
 
@@ -83,7 +87,14 @@ def aggregate(method, means, variances, prior_variances, distances=None, cluster
     if method not in AGGREGATIONS:
         raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {method!r}")
     means, var, prior, distances = _check(means, variances, prior_variances, distances)
-    var = np.maximum(var, 1e-300)
+    return fuse(method, means, var, prior, distances, cluster_size)
+
+
+def fuse(method, means, variances, prior_variances, distances=None, cluster_size=None):
+    """:func:`aggregate` without the input checks, for callers whose arrays are float64 of the
+    right shapes by construction (an OGPoE's own predictions, on the query path)."""
+    var = np.maximum(variances, 1e-300)
+    prior = prior_variances
     K = means.shape[0]
     prior_mean_var = float(np.mean(prior))  # the fallback prior when experts disagree on sf^2
     if method in ("nle", "moe") and distances is None:

@@ -26,10 +26,13 @@ __all__ = [
     "osgpr_terms",
     "osgpr_terms_jit",
     "osgpr_value_and_grad",
+    "predict_factored",
     "predict_gp",
     "predict_jit",
     "predict_many",
     "predict_pairs",
+    "prediction_factors",
+    "prediction_factors_many",
     "sgpr_objective",
     "sgpr_terms",
     "sgpr_terms_jit",
@@ -171,6 +174,7 @@ old_terms_jit = jax.jit(old_terms)
 
 
 def predict_gp(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
+    """Latent mean (n, p) and variance (n,) of one sparse GP at Xs."""
     Ksz = se_ard(Xs, Z, ell, sf2)
     Lz = jnp.linalg.cholesky(kzz)
     A = jsl.cho_solve((Lz, True), Ksz.T)  # Kzz^-1 Kzs, (M, n)
@@ -179,8 +183,35 @@ def predict_gp(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
     return mean, jnp.maximum(var, 0.0)
 
 
+def prediction_factors(q_mu, q_cov, kzz):
+    """What a prediction needs beyond the kernel, computed once per posterior: L^-1, L^-1 m and
+    L^-1 S L^-T, with L L' = K_zz. Then a query costs two matrix-vector products per expert
+    (:func:`predict_factored`) instead of a Cholesky factorisation."""
+    L = jnp.linalg.cholesky(kzz)
+    Li = jsl.solve_triangular(L, jnp.eye(L.shape[0], dtype=L.dtype), lower=True)
+    C = Li @ q_cov @ Li.T
+    return Li, Li @ q_mu, 0.5 * (C + C.T)
+
+
+def predict_factored(Z, ell, sf2, Li, m_white, C_white, Xs):
+    """:func:`predict_gp` from :func:`prediction_factors`: with u = L^-1 k(Z, x), the mean is
+    u' L^-1 m and the variance sf^2 - u'u + u' (L^-1 S L^-T) u."""
+    U = se_ard(Xs, Z, ell, sf2) @ Li.T  # (n, M), rows L^-1 k(Z, x_i)
+    mean = U @ m_white
+    var = sf2 - jnp.sum(U * U, 1) + jnp.sum(U * (U @ C_white), 1)
+    return mean, jnp.maximum(var, 0.0)
+
+
 predict_jit = jax.jit(predict_gp)
-#: every expert at once: leading axis over experts, shared test inputs
-predict_many = jax.jit(jax.vmap(predict_gp, in_axes=(0, 0, 0, 0, 0, 0, None)))
-#: one (expert, test input) pair per leading index: each query fused from its own experts
-predict_pairs = jax.jit(jax.vmap(predict_gp))
+#: the factors of many posteriors at once (leading axis over experts)
+prediction_factors_many = jax.jit(jax.vmap(prediction_factors))
+#: every expert at once from its factors: leading axis over experts, shared test inputs
+predict_many = jax.jit(jax.vmap(predict_factored, in_axes=(0, 0, 0, 0, 0, 0, None)))
+
+
+@jax.jit
+def predict_pairs(Z, ell, sf2, Li, m_white, C_white, experts, Xs):
+    """One (expert, test input) pair per leading index, each query fused from its own experts:
+    the stacked factors are gathered at ``experts`` (P,) on the device, Xs is (P, D)."""
+    parts = (a[experts] for a in (Z, ell, sf2, Li, m_white, C_white))
+    return jax.vmap(predict_factored)(*parts, Xs[:, None, :])

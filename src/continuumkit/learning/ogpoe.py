@@ -32,11 +32,12 @@ import warnings
 from dataclasses import asdict
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
-from continuumkit.learning.aggregation import AGGREGATIONS, aggregate
-from continuumkit.learning.bounds import predict_many, predict_pairs
+from continuumkit.learning.aggregation import AGGREGATIONS, fuse
+from continuumkit.learning.bounds import predict_many, predict_pairs, prediction_factors_many
 from continuumkit.learning.dpmeans import DISTANCES, DPMeans
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import (
@@ -282,6 +283,7 @@ class OGPoE(Estimator):
             "_dp",
             "x_mean_",
             "_stack",
+            "_stack_prior",
             "history_",
             "_scale_from_batch",
             "_warned_scale",
@@ -395,15 +397,23 @@ class OGPoE(Estimator):
     # ------------------------------------------------------------ prediction
 
     def _stacked(self):
-        """The experts' arrays stacked on a leading axis padded to a power of two (copies of
-        expert 0), so a growing number of experts reuses one compiled program per doubling."""
+        """The experts' prediction arrays (Z, lengthscale, variance and the factors of
+        :func:`~continuumkit.learning.bounds.prediction_factors`) stacked on a leading axis padded
+        to a power of two (copies of expert 0), so a growing number of experts reuses one
+        compiled program per doubling. Computed once per change of the experts."""
         if getattr(self, "_stack", None) is None:
             stack = [
                 np.stack([getattr(e, f) for e in self.experts_])
                 for f in ("inducing_inputs", "lengthscale", "variance", "q_mu", "q_cov", "kzz")
             ]
             pad = bucket_size(len(self.experts_)) - len(self.experts_)
-            self._stack = tuple(np.concatenate([a, np.repeat(a[:1], pad, axis=0)]) for a in stack)
+            Z, ell, sf2, q_mu, q_cov, kzz = (
+                np.concatenate([a, np.repeat(a[:1], pad, axis=0)]) for a in stack
+            )
+            # kept on the device: a query then moves only its inputs
+            factors = prediction_factors_many(q_mu, q_cov, kzz)
+            self._stack = (*(jnp.asarray(a) for a in (Z, ell, sf2)), *factors)
+            self._stack_prior = sf2[: len(self.experts_)]  # the GPoE priors, on the host
         return self._stack
 
     def predict_experts(self, X):
@@ -426,7 +436,7 @@ class OGPoE(Estimator):
         # static shapes: queries in chunks of PREDICT_CHUNK, a smaller batch padded to a power
         # of two with copies of its first row (rows do not interact), so no batch size compiles
         means, var = [], []
-        for rows, idx in padded_chunks(n, min(PREDICT_CHUNK, bucket_size(n))):
+        for rows, idx in padded_chunks(n, min(PREDICT_CHUNK, bucket_size(n, minimum=1))):
             m, v = predict_many(*stack, Xs[idx])
             means.append(np.asarray(m)[:K, :rows])
             var.append(np.asarray(v)[:K, :rows])
@@ -441,15 +451,29 @@ class OGPoE(Estimator):
         d = self._dp.distances(Xs)  # (n, K)
         idx = np.argpartition(d, k - 1, axis=1)[:, :k]  # (n, k)
         stack = self._stacked()
+        n = X.shape[0]
         pairs_e = idx.reshape(-1)
+        size = bucket_size(pairs_e.size, minimum=1)
+        if size <= chunk:  # the control-loop case: one call, no chunk bookkeeping
+            e = np.full(size, pairs_e[0])
+            e[: pairs_e.size] = pairs_e
+            xq = np.empty((size, Xs.shape[1]))
+            xq[: pairs_e.size] = np.repeat(Xs, k, axis=0)
+            xq[pairs_e.size :] = Xs[0]
+            m, v = predict_pairs(*stack, e, xq)
+            m, v = np.asarray(m)[: pairs_e.size, 0], np.asarray(v)[: pairs_e.size, 0]
+            means = m.reshape(n, k, -1).transpose(1, 0, 2)
+            dist = np.take_along_axis(d, idx, axis=1).T
+            return X, means, v.reshape(n, k).T, dist, prior_var[idx].T
         pairs_x = np.repeat(np.arange(X.shape[0]), k)
         means, var = [], []
-        for rows, chunk_idx in padded_chunks(pairs_e.size, min(chunk, bucket_size(pairs_e.size))):
+        for rows, chunk_idx in padded_chunks(
+            pairs_e.size, min(chunk, bucket_size(pairs_e.size, minimum=1))
+        ):
             e, x = pairs_e[chunk_idx], pairs_x[chunk_idx]
-            m, v = predict_pairs(*(a[e] for a in stack), Xs[x][:, None, :])
+            m, v = predict_pairs(*stack, e, Xs[x])
             means.append(np.asarray(m)[:rows, 0])
             var.append(np.asarray(v)[:rows, 0])
-        n = X.shape[0]
         means = np.concatenate(means).reshape(n, k, -1).transpose(1, 0, 2)
         var = np.concatenate(var).reshape(n, k).T
         dist = np.take_along_axis(d, idx, axis=1).T
@@ -484,15 +508,18 @@ class OGPoE(Estimator):
         if nearest is not None:
             as_int(nearest, "nearest", minimum=1)
         if nearest is not None and self.is_fitted and nearest < len(self.experts_):
-            prior_var = np.array([e.variance for e in self.experts_])
-            X, means, var, distances, prior_var = self._nearest_scaled(X, nearest, prior_var)
+            self._stacked()
+            X, means, var, distances, prior_var = self._nearest_scaled(
+                X, nearest, self._stack_prior
+            )
         else:
             X, means, var = self._experts_scaled(X)
-            prior_var = np.array([e.variance for e in self.experts_])
+            prior_var = self._stack_prior
             distances = None
             if method in ("nle", "moe"):
                 distances = self._dp.distances((X - self.x_mean_) / self.x_scale_).T
-        mean, fused_var, _ = aggregate(
+        # the experts' predictions are float64 of consistent shapes by construction
+        mean, fused_var, _ = fuse(
             method, means, var, prior_var, distances, float(self.cluster_size)
         )
         mean = mean * self.y_scale_ + self.y_mean_ + self._prior_mean(X, self.n_outputs_)
