@@ -114,7 +114,7 @@ def _ogpoe() -> None:
     for n in (128, 128, 64, 32, 16, 8):  # one update per padded batch size
         model.partial_fit(X[pos : pos + n], y[pos : pos + n])
         pos += n
-    for n in (1, 9, 17, 33, 65, 129):  # one prediction per padded query count
+    for n in (1, 2, 3, 5, 9, 17, 33, 65, 129):  # one prediction per padded query count
         model.predict(X[:n])
 
 

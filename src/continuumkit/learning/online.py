@@ -5,13 +5,21 @@
 training thread folds them in; :meth:`OnlineLearner.predict` always answers from the last
 *complete* snapshot of the model and never waits for training. Batches that queue up while an
 update runs are merged into one update, as a real-time system that cannot keep up would do.
+
+When the producer outruns the learner, the ``overflow`` policy decides: ``"merge"`` (default)
+keeps every sample and trains the backlog in merged updates of up to ``max_merge`` samples (the
+backlog stays bounded while one merged update takes less time than ``max_merge`` samples take to
+arrive); ``"drop_oldest"`` also caps the backlog at ``max_backlog`` samples, dropping the oldest
+queued batches first (counted in :attr:`OnlineLearner.dropped_samples`), so the backlog and the
+model's staleness stay bounded whatever the rates. :attr:`OnlineLearner.lag_s` is the staleness
+of the served model: the age of the oldest submitted sample it does not include yet.
 """
 
 from __future__ import annotations
 
-import queue
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -20,6 +28,76 @@ from continuumkit._validation import as_float_array, as_int
 __all__ = ["OnlineLearner"]
 
 _STOP = object()
+OVERFLOW_POLICIES = ("merge", "drop_oldest")
+
+
+class _Backlog:
+    """FIFO of submitted batches (X, y, submit time) with a sample count, a task count for
+    :meth:`OnlineLearner.wait`, and dropping of the oldest batches on overflow."""
+
+    def __init__(self):
+        self._items: deque = deque()
+        self.cond = threading.Condition()
+        self.samples = 0
+        self.unfinished = 0  # batches queued or in training
+
+    def put(self, item, max_samples=None) -> tuple[int, int]:
+        """Queue ``item``; with ``max_samples``, drop the oldest batches (never the new one)
+        while more samples are queued. Returns (batches, samples) dropped."""
+        dropped = [0, 0]
+        with self.cond:
+            self._items.append(item)
+            self.unfinished += 1
+            if item is not _STOP:
+                self.samples += len(item[0])
+            while max_samples is not None and self.samples > max_samples and len(self._items) > 1:
+                if self._items[0] is _STOP:
+                    break
+                old = self._items.popleft()
+                self.samples -= len(old[0])
+                self.unfinished -= 1
+                dropped[0] += 1
+                dropped[1] += len(old[0])
+            self.cond.notify_all()
+        return dropped[0], dropped[1]
+
+    def take(self, max_samples: int, merge: bool) -> list:
+        """Block for the next batch and, with ``merge``, the batches queued behind it (up to
+        ``max_samples`` in all, stopping at a stop marker)."""
+        with self.cond:
+            while not self._items:
+                self.cond.wait()
+            first = self._items.popleft()
+            if first is _STOP:
+                return [first]
+            items, size = [first], len(first[0])
+            while merge and self._items and size < max_samples and self._items[0] is not _STOP:
+                nxt = self._items.popleft()
+                items.append(nxt)
+                size += len(nxt[0])
+            self.samples -= size
+            return items
+
+    def oldest_submit(self) -> float | None:
+        with self.cond:
+            for item in self._items:
+                if item is not _STOP:
+                    return item[2]
+            return None
+
+    def done(self, n: int) -> None:
+        with self.cond:
+            self.unfinished -= n
+            self.cond.notify_all()
+
+    def clear(self) -> None:
+        """Drop every queued batch (not a stop marker)."""
+        with self.cond:
+            keep = [i for i in self._items if i is _STOP]
+            self.unfinished -= len(self._items) - len(keep)
+            self._items = deque(keep)
+            self.samples = 0
+            self.cond.notify_all()
 
 
 class OnlineLearner:
@@ -29,6 +107,11 @@ class OnlineLearner:
         model: the estimator to train (it is trained in place by the thread).
         merge_queued: merge batches that queued up during an update into one update.
         max_merge: at most this many samples per merged update.
+        overflow: what happens when the producer outruns the learner (module docstring):
+            ``"merge"`` keeps every sample, ``"drop_oldest"`` keeps at most ``max_backlog``
+            queued samples by dropping the oldest batches.
+        max_backlog: the cap of ``"drop_oldest"``, in samples (default ``2 * max_merge``); not
+            used by ``"merge"``.
         on_error: ``on_error(exc, X, y)`` called (on the training thread) when an update fails,
             with the batch that failed; the learner then carries on. Without it the error is
             kept and raised by every later :meth:`submit`, :meth:`wait`, :meth:`predict` and
@@ -69,6 +152,8 @@ class OnlineLearner:
         max_merge: int = 1000,
         on_error=None,
         drain_on_exit: bool = True,
+        overflow: str = "merge",
+        max_backlog: int | None = None,
     ):
         if not callable(getattr(model, "partial_fit", None)):
             raise TypeError("model must have a partial_fit(X, y) method")
@@ -77,9 +162,21 @@ class OnlineLearner:
         self.model = model
         self.merge_queued = bool(merge_queued)
         self.max_merge = as_int(max_merge, "max_merge", minimum=1)
+        if overflow not in OVERFLOW_POLICIES:
+            raise ValueError(f"overflow must be one of {OVERFLOW_POLICIES}, got {overflow!r}")
+        if overflow == "merge" and max_backlog is not None:
+            raise ValueError('max_backlog applies to overflow="drop_oldest" only')
+        self.overflow = overflow
+        self.max_backlog = (
+            None
+            if overflow == "merge"
+            else as_int(
+                2 * self.max_merge if max_backlog is None else max_backlog, "max_backlog", minimum=1
+            )
+        )
         self.on_error = on_error
         self.drain_on_exit = bool(drain_on_exit)
-        self._queue: queue.Queue = queue.Queue()
+        self._queue = _Backlog()
         self._snapshot = model.snapshot() if getattr(model, "is_fitted", False) else None
         self._error: BaseException | None = None
         self._lock = threading.Lock()
@@ -87,7 +184,13 @@ class OnlineLearner:
         self._shape = _model_shape(model)
         self.update_times: list[float] = []
         self.batch_sizes: list[int] = []
+        #: per published snapshot: seconds from the submit of its oldest new batch to the snapshot
+        #: being served (the longest any of its samples waited to count)
+        self.delays: list[float] = []
         self.failed_batches = 0
+        self.dropped_batches = 0
+        self.dropped_samples = 0
+        self._training_since: float | None = None
         self._closed = False
         self._thread = threading.Thread(target=self._work, name="OnlineLearner", daemon=True)
         self._thread.start()
@@ -96,40 +199,27 @@ class OnlineLearner:
 
     def _work(self):
         while True:
-            item = self._queue.get()
-            if item is _STOP:
-                self._queue.task_done()
+            items = self._queue.take(self.max_merge, self.merge_queued)
+            if items[0] is _STOP:
+                self._queue.done(1)
                 return
-            items, stop_after = [item], False
-            if self.merge_queued:
-                size = len(item[0])
-                while size < self.max_merge:
-                    try:
-                        nxt = self._queue.get_nowait()
-                    except queue.Empty:
-                        break
-                    if nxt is _STOP:
-                        stop_after = True
-                        self._queue.task_done()
-                        break
-                    items.append(nxt)
-                    size += len(nxt[0])
+            with self._lock:
+                self._training_since = items[0][2]
             try:
-                self._train(items)
+                self._train([(X, y) for X, y, _ in items], items[0][2])
             finally:
-                for _ in items:
-                    self._queue.task_done()
-            if stop_after:
-                return
+                with self._lock:
+                    self._training_since = None
+                self._queue.done(len(items))
 
-    def _train(self, items):
+    def _train(self, items, submitted):
         """One merged update; if it fails, restore the model and train the batches singly."""
         if len(items) > 1:
             X = np.concatenate([i[0] for i in items])
             y = np.concatenate([i[1] for i in items])
             backup = _backup(self.model)
             try:
-                self._update(X, y)
+                self._update(X, y, submitted)
                 return
             except BaseException as exc:
                 if backup is None:  # a half-done update cannot be undone: report it as it is
@@ -139,13 +229,13 @@ class OnlineLearner:
         for X, y in items:
             backup = _backup(self.model)
             try:
-                self._update(X, y)
+                self._update(X, y, submitted)
             except BaseException as exc:
                 if backup is not None:
                     _restore(self.model, backup)
                 self._fail(exc, X, y)
 
-    def _update(self, X, y):
+    def _update(self, X, y, submitted):
         t0 = time.perf_counter()
         self.model.partial_fit(X, y)
         snap = self.model.snapshot()
@@ -153,6 +243,7 @@ class OnlineLearner:
             self._snapshot = snap
             self.update_times.append(time.perf_counter() - t0)
             self.batch_sizes.append(len(X))
+            self.delays.append(time.monotonic() - submitted)
 
     def _fail(self, exc, X, y):
         with self._lock:
@@ -224,15 +315,21 @@ class OnlineLearner:
                     f"y must have {self._shape[1]} output column(s) like the earlier batches, "
                     f"got {shape[1]}"
                 )
-            self._queue.put((X, y))
+            batches, samples = self._queue.put((X, y, time.monotonic()), self.max_backlog)
+            if batches:
+                with self._lock:
+                    self.dropped_batches += batches
+                    self.dropped_samples += samples
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until every queued batch is trained (True) or ``timeout`` passes (False)."""
         deadline = None if timeout is None else time.monotonic() + timeout
-        while self._queue.unfinished_tasks:
-            if deadline is not None and time.monotonic() > deadline:
-                return False
-            time.sleep(0.002)
+        with self._queue.cond:
+            while self._queue.unfinished:
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return False
+                self._queue.cond.wait(left)
         self._raise_if_failed()
         return True
 
@@ -250,7 +347,23 @@ class OnlineLearner:
     @property
     def pending(self) -> int:
         """Batches queued or in training."""
-        return self._queue.unfinished_tasks
+        return self._queue.unfinished
+
+    @property
+    def backlog(self) -> int:
+        """Samples queued and not yet in training."""
+        return self._queue.samples
+
+    @property
+    def lag_s(self) -> float:
+        """Staleness of the served model [s]: the age of the oldest submitted sample that the
+        served snapshot does not include yet (queued or in training); 0 when it is up to date."""
+        with self._lock:
+            oldest = self._training_since
+        queued = self._queue.oldest_submit()
+        if oldest is None or (queued is not None and queued < oldest):
+            oldest = queued
+        return 0.0 if oldest is None else max(time.monotonic() - oldest, 0.0)
 
     def predict(self, X, **kwargs):
         """Predict with the last complete snapshot (never waits for training).
@@ -274,14 +387,7 @@ class OnlineLearner:
             self._closed = True
         if first:
             if not wait:
-                while True:
-                    try:
-                        item = self._queue.get_nowait()
-                    except queue.Empty:
-                        break
-                    self._queue.task_done()
-                    if item is _STOP:
-                        break
+                self._queue.clear()
             self._queue.put(_STOP)
         self._thread.join()
         self._raise_if_failed()
