@@ -50,6 +50,7 @@ _BETA_OFFSET = np.array([0.0, 0.0, 0.002])
 # 0.87 / 0.88 / 0.885 / 0.895 / 0.9 gave 16.6 / 14.9 / 13.9 / 12.4 / 11.4 mm)
 _WALL_QUANTILE = 0.89
 _LAMBDA, _M = 3.75, 25
+_QUICK_POINTS = 200  # trajectory points of a quick run (the full run: 600, as published)
 _MAX_BATCH = 64  # at most this many queued samples per background update
 _SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
 # the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz
@@ -224,7 +225,8 @@ def _synchronous(models, X_traj, meas, n_traj, every=_SYNC_EVERY):
 
 def simulate_free_stream(seed: int, quick: bool = True) -> dict:
     """The sample stream of ``ogpoe-ctr-free`` (the same world, seeds and order as the
-    experiment): 50 initialisation samples, then the trajectory twice. Returns ``betas``,
+    experiment): 50 initialisation samples, then the trajectory twice (``quick``: a 60-point
+    trajectory, a short recording; otherwise the full run's 600). Returns ``betas``,
     ``alphas`` (N, 3), ``measured`` and ``true`` tips (N, 3) [m] and ``n_init``."""
     rng = np.random.default_rng(seed)
     true = mismatched_robot(ConcentricTubeRobot.reference(), _CURVATURE_SCALE)
@@ -317,7 +319,7 @@ def _run(name, obstacle, quick, seed, progress):
     rng = np.random.default_rng(seed)
     nominal = ConcentricTubeRobot.reference()
     true = mismatched_robot(nominal, _CURVATURE_SCALE)
-    n_traj = 60 if quick else 600
+    n_traj = _QUICK_POINTS if quick else 600
     tb, ta = trajectory(n_traj)
     ib, ia = _init_samples(50, rng)
     offsets = (_BETA_OFFSET, _ALPHA_OFFSET)
