@@ -126,7 +126,7 @@ def _spiral_figures(targets, paths, sigmas, lengths, columns):
 
 @register("growing-spiral")
 def spiral(quick: bool, seed: int, progress: Progress) -> Result:
-    n = 120 if quick else 600
+    n = 600  # quick and full alike: the whole published spiral takes seconds
     world = GrowingWorld()  # free space: the published spiral is a simulation
     targets = _spiral(n, start_length=0.15, end_length=0.40, radius=0.05, turns=2.0)
     q0 = np.array([_BIAS_PRESSURE] * 3 + [0.15])
