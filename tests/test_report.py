@@ -27,3 +27,26 @@ def test_format_value():
     assert format_value(1.5e-9) == "1.500e-09"
     assert format_value(3) == "3"
     assert format_value(True) == "yes"
+
+
+def test_claims_are_checked_in_words_and_reported(tmp_path):
+    from continuumkit.experiments.claims import CLAIMS, check_claims
+    from continuumkit.experiments.result import Result
+
+    metrics = {
+        "rmse_gpoe": 0.05,
+        "rmse_nle": 0.08,
+        "rmse_moe": 0.04,  # the MoE wins here: that claim must fail
+    }
+    checks = check_claims("ogpoe-sinc", metrics)
+    assert [c.held for c in checks] == [True, False, None]  # best-expert RMSE not measured
+    assert "0.05 against 0.08" in checks[0].evidence
+    assert checks[2].evidence == "not measured in this run"
+    # every claim's metrics are named by the experiments that exist
+    assert set(CLAIMS) <= set(ck.experiments.names())
+
+    paths = write_report([Result(name="ogpoe-sinc", metrics=metrics)], tmp_path)
+    md = paths["md"].read_text()
+    assert "### Published claims" in md
+    assert "GPoE fusion beats the heuristic MoE: NOT held" in md
+    assert "| ogpoe-sinc | ok | 0/0 | 1/2 |" in md

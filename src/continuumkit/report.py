@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from continuumkit.experiments.claims import check_claims
 from continuumkit.experiments.result import ComparisonRow, Result
 
 __all__ = ["Failure", "format_value", "verdict", "write_report"]
@@ -110,15 +111,18 @@ def _summary_rows(items: list[Result | Failure]) -> list[list[str]]:
     rows = []
     for it in items:
         if isinstance(it, Failure):
-            rows.append([it.name, "FAILED", "—", "—", it.error])
+            rows.append([it.name, "FAILED", "—", "—", "—", it.error])
             continue
         cmp = [r for r in it.comparison() if r.passed is not None]
         passed = sum(r.passed for r in cmp)
+        claims = [c for c in check_claims(it.name, it.metrics) if c.held is not None]
+        held = f"{sum(c.held for c in claims)}/{len(claims)}" if claims else "—"
         rows.append(
             [
                 it.name,
                 "ok",
                 f"{passed}/{len(cmp)}",
+                held,
                 format_value(it.wall_time_s),
                 it.description,
             ]
@@ -131,6 +135,7 @@ body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0
 table{border-collapse:collapse;margin:0.6em 0 1.2em}
 th,td{border:1px solid #ccc;padding:3px 8px;font-size:0.9em;text-align:left}
 th{background:#f2f2f2} td.fail{background:#fdd;font-weight:bold} td.pass{background:#dfd}
+span.fail{background:#fdd;font-weight:bold} span.pass{background:#dfd}
 img{max-width:100%;border:1px solid #eee} pre{background:#f7f7f7;padding:0.6em;white-space:pre-wrap}
 """
 
@@ -150,7 +155,7 @@ def write_report(
     env = f"Python {platform.python_version()} on {platform.machine()}"
 
     md = [f"# {title}", "", f"Generated {stamp}; {env}.", ""]
-    summary_header = ["experiment", "status", "passed", "wall time [s]", "what"]
+    summary_header = ["experiment", "status", "passed", "claims held", "wall time [s]", "what"]
     md += ["## Summary", "", _md_table(summary_header, _summary_rows(items)), ""]
     hp = [f"<h1>{html.escape(title)}</h1><p>Generated {stamp}; {html.escape(env)}.</p>"]
     hp += ["<h2>Summary</h2>", _html_table(summary_header, _summary_rows(items))]
@@ -159,8 +164,27 @@ def write_report(
         "pass when measured <= published (1 + tol), higher-is-better when measured >= "
         "published (1 - tol), matched values when |measured - published| <= tol |published|."
     )
-    md += [rule_note, ""]
-    hp += [f"<p>{html.escape(rule_note)}</p>"]
+    claim_note = (
+        "Claims are the effects each chapter reports, checked on this run's metrics in words "
+        "('well below' is less than half, 'far above' at least 1.5 times); a quick run is "
+        "expected to uphold them even where its numbers differ from the published ones."
+    )
+    md += [rule_note, "", claim_note, "", "### Published claims", ""]
+    hp += [f"<p>{html.escape(rule_note)}</p><p>{html.escape(claim_note)}</p>"]
+    hp += ["<h3>Published claims</h3><ul>"]
+    for it in items:
+        if isinstance(it, Failure):
+            continue
+        for c in check_claims(it.name, it.metrics):
+            mark = {True: "held", False: "NOT held", None: "not measured"}[c.held]
+            md.append(f"- **{it.name}**: {c.text}: {mark} ({c.evidence})")
+            css = {True: "pass", False: "fail", None: ""}[c.held]
+            hp.append(
+                f"<li><b>{html.escape(it.name)}</b>: {html.escape(c.text)}: "
+                f"<span class='{css}'>{mark}</span> ({html.escape(c.evidence)})</li>"
+            )
+    md.append("")
+    hp.append("</ul>")
 
     for it in items:
         md += [f"## {it.name}", ""]
