@@ -40,3 +40,24 @@ def test_padding_sizes_and_chunks_cover_every_row_once():
         np.testing.assert_array_equal(real, np.arange(n))
         for rows, idx in chunks:  # padding repeats the chunk's first row
             assert np.all(idx[rows:] == idx[0])
+
+
+def test_the_library_never_switches_the_matplotlib_backend():
+    offenders = [
+        str(p.relative_to(SRC)) for p in SRC.rglob("*.py") if "matplotlib.use(" in p.read_text()
+    ]
+    assert offenders == []
+
+
+def test_experiment_figures_leave_pyplot_alone():
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    import continuumkit as ck
+
+    backend = matplotlib.get_backend()
+    before = plt.get_fignums()
+    result = ck.experiments.run("cc-fixture", quick=True)
+    assert result.figures and all(png[:4] == b"\x89PNG" for png in result.figures.values())
+    assert matplotlib.get_backend() == backend
+    assert plt.get_fignums() == before  # no figure registered with (or left open in) pyplot

@@ -71,10 +71,7 @@ def _final_error(rec, model, target, window=1.0):
 
 
 def _figure(runs, model, target, label):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     colors = {
@@ -98,10 +95,7 @@ def _figure(runs, model, target, label):
 
 
 def _bar_figure(errors, published_without, published_with):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     names = list(errors)
     k = len(next(iter(errors.values())))

@@ -57,10 +57,7 @@ def time_lead(
 
 
 def _figures(t, tracker_t, tracker, dyn_tip, ks_tip, err_dyn, err_ks):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
     for j, ax in enumerate(axes):

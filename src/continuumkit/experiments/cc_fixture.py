@@ -51,10 +51,7 @@ def _cable_polyline_length(seg: ConstantCurvatureSegment, kappa, n_steps: int) -
 
 
 def _figure(seg: ConstantCurvatureSegment, curvatures: np.ndarray):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig = plt.figure(figsize=(5.5, 5))
     ax = fig.add_subplot(projection="3d")

@@ -28,10 +28,7 @@ _CONFIGS = [
 
 
 def _figure(robot, shapes):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig = plt.figure(figsize=(11, 9))
     colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"]

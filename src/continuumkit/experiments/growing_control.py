@@ -95,10 +95,7 @@ def _run_path(world, estimator_kind, targets, q0):
 
 
 def _spiral_figures(targets, paths, sigmas, lengths, columns):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")
@@ -404,10 +401,7 @@ def _draw_walls(ax, walls, color="0.6"):
 
 def _reach_figure(title, scenarios, results, walls=()):
     """One 3-D panel per estimator: actual tip paths of every run, targets, final body."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     colors = {"upper": "tab:red", "middle": "tab:blue", "lower": "tab:green", "free": "tab:blue"}
     # common limits from the corrected runs, so a diverging baseline does not rescale them

@@ -145,10 +145,7 @@ class _CachedModel:
 
 
 def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     colors = {"analytic": "tab:red", "learned": "tab:blue", "hybrid": "tab:green"}
     fig1, axes = plt.subplots(1, 2, figsize=(12, 5))

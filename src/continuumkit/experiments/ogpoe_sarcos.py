@@ -95,10 +95,7 @@ def _full_gp(X, y, Xt, seed):
 
 
 def _figure(lam_rows, m_rows):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     for ax, rows, key, label in (

@@ -68,10 +68,7 @@ def _scores(model, xt, yt):
 
 
 def _figure(model, X, y, xt, yt):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2), sharey=True)
     means, _ = model.predict_experts(xt)

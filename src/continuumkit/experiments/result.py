@@ -141,10 +141,11 @@ class Result:
 
 
 def figure_png(fig, dpi: int = 110) -> bytes:
-    """Render a matplotlib Figure to PNG bytes and close it."""
-    import matplotlib.pyplot as plt
-
+    """Render a matplotlib Figure to PNG bytes (and close it, if pyplot manages it)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
+    if getattr(fig.canvas, "manager", None) is not None:  # a pyplot figure a caller passed in
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return buf.getvalue()

@@ -66,10 +66,7 @@ def _overlay(frame, result):
 
 
 def _figures(examples, energy_example):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from continuumkit import plotting as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(12, 9.5))
     for ax, (name, frame, result, scores) in zip(axes.ravel(), examples, strict=False):
