@@ -23,6 +23,8 @@ def test_list(capsys):
         ["reproduce", "--bogus"],
         ["frobnicate"],
         ["run", "cc-fixture", "--seed", "-3"],
+        ["reproduce", "--only", "cc-*", "--seeds", "5-2"],
+        ["reproduce", "--only", "cc-*", "--seeds", "a,b"],
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(argv, capsys):
@@ -83,3 +85,27 @@ def test_version(capsys):
 
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"continuumkit {continuumkit.__version__}"
+
+
+def test_reproduce_over_seeds_streams_runs_and_resumes(tmp_path):
+    from continuumkit.experiments.store import RunStore
+
+    argv = ["reproduce", "--quick", "--workers", "1", "--only", "cc-fixture", "--out"]
+    assert main([*argv, str(tmp_path), "--seeds", "0-1"]) == 0
+    store = RunStore(tmp_path)
+    assert {p.name for p in store.folder.iterdir()} == {
+        "cc-fixture-seed0-quick.pkl",
+        "cc-fixture-seed1-quick.pkl",
+    }
+    assert "Across 2 seeds" in (tmp_path / "report.md").read_text()
+    # mark the stored seed-1 run: a resumed reproduction must report it instead of rerunning
+    run = store.load("cc-fixture", 1, quick=True)
+    run.metrics["tip_x_m"] = 1.0
+    store.save(run)
+    assert main([*argv, str(tmp_path), "--seeds", "0-2", "--resume"]) == 0
+    across = json.loads((tmp_path / "results.json").read_text())["across_seeds"]["cc-fixture"]
+    assert [r["seed"] for r in across] == [0, 1, 2]
+    assert across[1]["metrics"]["tip_x_m"] == 1.0  # reused, not rerun
+    assert across[2]["metrics"]["tip_x_m"] == across[0]["metrics"]["tip_x_m"]  # newly run
+    # a full run is not a quick one: nothing to resume from
+    assert store.load("cc-fixture", 0, quick=False) is None

@@ -140,11 +140,19 @@ def run_experiment(
         console.print(f"report written to {paths['md']} and {paths['html']}")
 
 
-def _run_many(names, quick, seed, workers, scheduler, log_dir):
-    """Run experiments in-process (workers == 1), in a local process pool, or on Dask."""
+def _run_many(tasks, quick, workers, scheduler, log_dir, store=None):
+    """Run (name, seed) tasks in-process (workers == 1), in a local process pool, or on Dask;
+    each finished Result goes to ``store`` at once. A Dask worker that dies mid-run has its task
+    rescheduled on another worker by the scheduler (up to its allowed failures)."""
     results = {}
+
+    def finished(key, r):
+        results[key] = r
+        if store is not None and not isinstance(r, Failure):
+            store.save(r)
+
     with _progress_bar() as bar:
-        overall = bar.add_task("reproduce", total=len(names), message="")
+        overall = bar.add_task("reproduce", total=len(tasks), message="")
         if scheduler:
             try:
                 from dask.distributed import Client, as_completed
@@ -153,21 +161,26 @@ def _run_many(names, quick, seed, workers, scheduler, log_dir):
                     "needs dask: pip install 'continuumkit[dask]'", param_hint="--scheduler"
                 ) from None
             with Client(scheduler) as client:
-                futures = [
-                    client.submit(_run_one, n, quick, seed, log_dir, pure=False) for n in names
-                ]
+                futures = {
+                    client.submit(_run_one, n, quick, s, log_dir, pure=False, retries=1): (n, s)
+                    for n, s in tasks
+                }
                 for fut in as_completed(futures):
-                    r = fut.result()
-                    results[r.name] = r
-                    bar.update(overall, advance=1, message=r.name)
+                    key = futures[fut]
+                    try:
+                        r = fut.result()
+                    except Exception as exc:  # lost more often than the scheduler allows
+                        r = Failure(key[0], f"{type(exc).__name__}: {exc}", "")
+                    finished(key, r)
+                    bar.update(overall, advance=1, message=f"{key[0]} seed {key[1]}")
         elif workers == 1:
-            for n in names:
+            for n, s in tasks:
                 sub = bar.add_task(n, total=None, message="")
 
                 def progress(completed, total, message="", sub=sub):
                     bar.update(sub, completed=completed, total=total, message=message)
 
-                results[n] = _run_one(n, quick, seed, log_dir, progress)
+                finished((n, s), _run_one(n, quick, s, log_dir, progress))
                 bar.update(sub, visible=False)
                 bar.update(overall, advance=1, message=n)
         else:
@@ -177,15 +190,16 @@ def _run_many(names, quick, seed, workers, scheduler, log_dir):
             # spawn, not fork: JAX's thread pools do not survive a fork
             ctx = mp.get_context("spawn")
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures = {pool.submit(_run_one, n, quick, seed, log_dir): n for n in names}
+                futures = {pool.submit(_run_one, n, quick, s, log_dir): (n, s) for n, s in tasks}
                 for fut in as_completed(futures):
-                    n = futures[fut]
+                    key = futures[fut]
                     try:
-                        results[n] = fut.result()
+                        r = fut.result()
                     except Exception as exc:  # a worker that died
-                        results[n] = Failure(n, f"{type(exc).__name__}: {exc}", "")
-                    bar.update(overall, advance=1, message=n)
-    return [results[n] for n in names]
+                        r = Failure(key[0], f"{type(exc).__name__}: {exc}", "")
+                    finished(key, r)
+                    bar.update(overall, advance=1, message=key[0])
+    return results
 
 
 @app.command("reproduce")
@@ -199,23 +213,54 @@ def reproduce(
         str | None, typer.Option(help="address of an existing Dask scheduler")
     ] = None,
     seed: Annotated[int, typer.Option(min=0, help="random seed")] = 0,
+    seeds: Annotated[
+        str | None, typer.Option(help="several seeds, e.g. 0-9 or 0,3,5 (mean +- sd tables)")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="reuse the finished runs stored under OUT/runs")
+    ] = False,
     out: Annotated[Path, typer.Option(help="folder for the report")] = Path("report"),
 ) -> None:
-    """Run every experiment (or --only PATTERN) and write report.md and report.html."""
+    """Run every experiment (or --only PATTERN) and write report.md and report.html.
+
+    Each finished run is stored under OUT/runs at once; --resume skips those already there.
+    """
+    from continuumkit.experiments.store import RunStore, parse_seeds
+
     if workers is not None and scheduler is not None:
         raise typer.BadParameter("give --workers or --scheduler, not both", param_hint="--workers")
     names = experiments.select(only)
     if not names:
         raise typer.BadParameter(f"no experiment matches {only!r}", param_hint="--only")
+    try:
+        seed_list = parse_seeds(seeds) if seeds is not None else [seed]
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--seeds") from None
+    store = RunStore(out)
+    results = {}
+    if resume:
+        for n in names:
+            for s in seed_list:
+                r = store.load(n, s, quick)
+                if r is not None:
+                    results[(n, s)] = r
+        if results:
+            console.print(f"resuming: {len(results)} finished run(s) reused from {store.folder}")
+    tasks = [(n, s) for n in names for s in seed_list if (n, s) not in results]
     if workers is None:
-        workers = max(1, min(len(names), os.cpu_count() or 1))
-    items = _run_many(names, quick, seed, workers, scheduler, str(out / "logs"))
+        workers = max(1, min(len(tasks) or 1, os.cpu_count() or 1))
+    if tasks:
+        results.update(_run_many(tasks, quick, workers, scheduler, str(out / "logs"), store))
+    items = [results[(n, seed_list[0])] for n in names]
+    across = None
+    if len(seed_list) > 1:
+        across = {n: [results[(n, s)] for s in seed_list] for n in names}
     title = "continuumkit reproduction" + (" (quick)" if quick else "")
-    paths = write_report(items, out, title=title)
+    paths = write_report(items, out, title=title, across_seeds=across)
     for it in items:
         if not isinstance(it, Failure):
             out_console.print(_result_table(it))
-    failed = [it.name for it in items if isinstance(it, Failure)]
+    failed = sorted({n for (n, _), r in results.items() if isinstance(r, Failure)})
     console.print(f"report written to {paths['md']} and {paths['html']}")
     if failed:
         console.print(f"[red]failed:[/red] {', '.join(failed)} (tracebacks in {out / 'logs'})")

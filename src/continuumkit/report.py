@@ -140,10 +140,43 @@ img{max-width:100%;border:1px solid #eee} pre{background:#f7f7f7;padding:0.6em;w
 """
 
 
+def _across_seeds(across: dict[str, list[Result | Failure]]):
+    """Rows of the multi-seed tables: every compared metric as mean +- sd over the seeds that
+    ran, and every claim as the number of seeds that upheld it."""
+    metric_rows, claim_rows = [], []
+    for name, runs in across.items():
+        ok = [r for r in runs if not isinstance(r, Failure)]
+        if not ok:
+            metric_rows.append([name, "—", "—", f"all {len(runs)} seeds failed", "0"])
+            continue
+        for key, published in ok[0].published.items():
+            values = [r.metrics[key] for r in ok if key in r.metrics]
+            m = sum(values) / len(values)
+            sd = math.sqrt(sum((v - m) ** 2 for v in values) / len(values))
+            metric_rows.append(
+                [name, key, format_value(published), f"{m:.4g} +- {sd:.2g}", str(len(values))]
+            )
+        texts: dict[str, list[bool]] = {}
+        for r in ok:
+            for c in check_claims(name, r.metrics):
+                if c.held is not None:
+                    texts.setdefault(c.text, []).append(c.held)
+        for text, held in texts.items():
+            claim_rows.append([name, text, f"{sum(held)}/{len(held)}"])
+    return metric_rows, claim_rows
+
+
 def write_report(
-    items: list[Result | Failure], out_dir: str | Path, title: str = "continuumkit report"
+    items: list[Result | Failure],
+    out_dir: str | Path,
+    title: str = "continuumkit report",
+    across_seeds: dict[str, list[Result | Failure]] | None = None,
 ) -> dict[str, Path]:
     """Write ``report.md``, ``report.html``, ``results.json`` and ``figures/*.png`` to out_dir.
+
+    ``items`` are one run per experiment (shown in full); ``across_seeds`` (experiment name ->
+    its runs, one per seed) adds tables of mean +- sd over the seeds and of the seeds that
+    upheld each claim.
 
     Returns:
         The paths written, by kind (``"md"``, ``"html"``, ``"json"``).
@@ -185,6 +218,17 @@ def write_report(
             )
     md.append("")
     hp.append("</ul>")
+    if across_seeds:
+        n_seeds = max(len(v) for v in across_seeds.values())
+        metric_rows, claim_rows = _across_seeds(across_seeds)
+        head = f"Across {n_seeds} seeds (the sections below show the first seed's run)"
+        m_header = ["experiment", "metric", "published", "mean +- sd", "seeds"]
+        c_header = ["experiment", "claim", "seeds upholding it"]
+        md += [f"### {head}", "", _md_table(m_header, metric_rows), ""]
+        hp += [f"<h3>{html.escape(head)}</h3>", _html_table(m_header, metric_rows)]
+        if claim_rows:
+            md += [_md_table(c_header, claim_rows), ""]
+            hp += [_html_table(c_header, claim_rows)]
 
     for it in items:
         md += [f"## {it.name}", ""]
@@ -229,12 +273,18 @@ def write_report(
         f"<style>{_CSS}</style></head><body>{page}</body></html>",
         encoding="utf-8",
     )
-    records = [
-        {"name": it.name, "failed": True, "error": it.error, "log": it.log_path}
-        if isinstance(it, Failure)
-        else it.to_dict()
-        for it in items
-    ]
+
+    def record(it):
+        if isinstance(it, Failure):
+            return {"name": it.name, "failed": True, "error": it.error, "log": it.log_path}
+        return it.to_dict()
+
+    records = [record(it) for it in items]
+    if across_seeds:
+        records = {
+            "runs": records,
+            "across_seeds": {n: [record(r) for r in runs] for n, runs in across_seeds.items()},
+        }
     paths["json"].write_text(json.dumps(records, indent=2, default=_json_default), encoding="utf-8")
     return paths
 
