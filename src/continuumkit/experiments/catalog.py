@@ -77,6 +77,12 @@ _ENTRIES = (
         "OGPoE on inverse dynamics (SARCOS or a simulated arm), lambda/M sweeps",
     ),
     Entry(
+        "ogpoe-trajectories",
+        "ogpoe_trajectories",
+        "OGPoE on time-correlated arm trajectories, tested on other trajectories (nMSE against "
+        "offline SGPR and an exact GP)",
+    ),
+    Entry(
         "ogpoe-sinc",
         "ogpoe_sinc",
         "OGPoE on the sinc toy: fused vs nearest / mixture / single expert RMSE",

@@ -175,6 +175,14 @@ CLAIMS: dict[str, list[Claim]] = {
         *_ctr_learning("sync_", "deterministic twin"),
     ],
     "segmentation-ctr": _segmentation(),
+    "ogpoe-trajectories": [
+        Claim(
+            "OGPoE's nMSE off the training trajectory is within 1.5x the offline SGPR's",
+            ("nmse_ratio_ogpoe_to_sgpr",),
+            lambda r: r <= 1.5,
+            "nMSE ratio {nmse_ratio_ogpoe_to_sgpr:.2f}",
+        )
+    ],
 }
 
 

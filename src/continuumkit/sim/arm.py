@@ -29,7 +29,7 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 
-__all__ = ["ArmDataset", "inverse_dynamics", "sarcos_like_stream"]
+__all__ = ["Q_MAX", "Q_MIN", "ArmDataset", "inverse_dynamics", "sarcos_like_stream"]
 
 # modified DH (Craig): a_{i-1}, d_i, alpha_{i-1}
 _A = np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088])
@@ -49,6 +49,8 @@ _COM = np.array(
 )
 _Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
 _Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
+#: joint limits [rad] of the arm (the Panda's)
+Q_MIN, Q_MAX = _Q_MIN, _Q_MAX
 _VISCOUS = np.array([0.5, 0.5, 0.4, 0.4, 0.2, 0.2, 0.1])  # N m s / rad
 _COULOMB = np.array([0.6, 0.6, 0.5, 0.5, 0.3, 0.3, 0.2])  # N m
 _GRAVITY = 9.81

@@ -1,0 +1,165 @@
+"""``ogpoe-trajectories``: OGPoE on time-correlated trajectory streams, tested off the training
+trajectory.
+
+A robot's data are not random samples of its workspace: they arrive along trajectories, so
+consecutive batches are correlated, and the motions the model must predict later differ from
+the one it learned on. This experiment streams the inverse dynamics of the project's simulated
+7-DoF arm (:mod:`continuumkit.sim.arm`: rigid-body torques plus friction and sensor noise) along
+one smooth multi-sine joint trajectory, in batches of 100 in time order, and scores the joint-1
+torque on three other trajectories:
+
+* ``phase``: the same sines with every phase shifted by 0.5 rad (the joints' motions keep
+  their shapes but combine differently: nearby, not identical, inputs);
+* ``frequency``: every frequency scaled by 1.3 (faster motions: larger velocities and
+  accelerations than any trained on);
+* ``region``: the training trajectory about a posture shifted by 0.3 rad per joint (partly
+  outside the trained region).
+
+Methods: OGPoE with the published settings (M = 50, lambda = 3.5, GPoE fusion over all experts),
+the same model fused over its 8 nearest experts, an offline SGPR (M = 50) fitted on the whole
+training stream at once, and an exact GP on a random subset of it. Inputs and target are
+standardised with the training stream's statistics; the score is the normalised MSE (MSE over
+the test target's variance). Also reported: the number of experts, the median and
+99th-percentile ``partial_fit`` latency and the single-query prediction rate.
+
+The reference numbers are this project's, not published ones (the method's source reports none
+for this setting); the claim checked is the goal for OGPoE's defaults: an nMSE within 1.5 times
+the offline SGPR's on these streams.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from continuumkit.experiments.registry import Progress, register
+from continuumkit.experiments.result import Result
+from continuumkit.learning import SGPR, OGPoE, SquaredExponential
+from continuumkit.sim.arm import Q_MAX, Q_MIN, inverse_dynamics
+
+_RATE_HZ = 100.0
+_M, _LAMBDA, _BATCH = 50, 3.5, 100
+_FREQS = np.array([0.11, 0.23, 0.37])  # Hz, shared by the joints (three sines per joint)
+_NOISE_NM = 0.05
+_TESTS = ("phase", "frequency", "region")
+
+
+def _trajectory(n, rng_phase, freq_scale=1.0, posture_shift=0.0, phase_shift=0.0, t0=0.0):
+    """q, qd, qdd (n, 7) of a multi-sine trajectory about the middle of the joint range."""
+    t = t0 + np.arange(n) / _RATE_HZ
+    centre = 0.5 * (Q_MIN + Q_MAX) + posture_shift
+    amp = 0.25 * (Q_MAX - Q_MIN) / len(_FREQS)  # (7,): stays inside the limits
+    phases = rng_phase.uniform(0, 2 * np.pi, (len(_FREQS), 7)) + phase_shift
+    w = 2 * np.pi * _FREQS * freq_scale  # (k,)
+    arg = w[:, None, None] * t[None, :, None] + phases[:, None, :]  # (k, n, 7)
+    q = centre + amp * np.sin(arg).sum(0)
+    qd = amp * (w[:, None, None] * np.cos(arg)).sum(0)
+    qdd = -amp * (w[:, None, None] ** 2 * np.sin(arg)).sum(0)
+    return q, qd, qdd
+
+
+def _stream(n, seed, **kw):
+    rng = np.random.default_rng(seed)
+    q, qd, qdd = _trajectory(n, rng, **kw)
+    tau = inverse_dynamics(q, qd, qdd)[:, 0] + _NOISE_NM * rng.standard_normal(n)
+    return np.hstack([q, qd, qdd]), tau
+
+
+def _nmse(pred, y):
+    return float(np.mean((pred - y) ** 2) / np.var(y))
+
+
+def _exact_gp(X, y, Xs_list):
+    """An exact GP with SE-ARD hyperparameters from an SGPR fit on the same points."""
+    sg = SGPR(num_inducing=min(100, len(X)), max_iter=200).fit(X, y)
+    st = sg.state_
+    k = SquaredExponential(st.lengthscale, st.variance)
+    K = k(X) + st.noise_variance * np.eye(len(X))
+    L = np.linalg.cholesky(K)
+    alpha = np.linalg.solve(L.T, np.linalg.solve(L, y))
+    return [k(Xs, X) @ alpha for Xs in Xs_list]
+
+
+@register("ogpoe-trajectories")
+def run(quick: bool, seed: int, progress: Progress) -> Result:
+    n_train = 1500 if quick else 6000
+    n_test = 500 if quick else 2000
+    n_subset = 500 if quick else 1500
+    X, y = _stream(n_train, seed)
+    # test trajectories start where the training one ended (no shared time samples)
+    t_end = n_train / _RATE_HZ
+    tests = {
+        "phase": _stream(n_test, seed, phase_shift=0.5, t0=t_end),
+        "frequency": _stream(n_test, seed, freq_scale=1.3, t0=t_end),
+        "region": _stream(n_test, seed, posture_shift=0.3, t0=t_end),
+    }
+    mx, sx = X.mean(0), X.std(0)
+    sx = np.where(sx > 0, sx, 1.0)
+    my, sy = y.mean(), y.std()
+    Xs = (X - mx) / sx
+    ys = (y - my) / sy
+    test_s = {k: ((Xt - mx) / sx, (yt - my) / sy) for k, (Xt, yt) in tests.items()}
+
+    progress(0, 4, "OGPoE stream")
+    model = OGPoE(num_inducing=_M, cluster_size=_LAMBDA, standardize=False, seed=seed)
+    latencies = []
+    for start in range(0, n_train, _BATCH):
+        t0 = time.perf_counter()
+        model.partial_fit(Xs[start : start + _BATCH], ys[start : start + _BATCH])
+        latencies.append(time.perf_counter() - t0)
+        progress(start / n_train, 4, f"OGPoE stream, {model.n_experts} experts")
+    steady = np.array(latencies[2:] or latencies)  # the first batches compile
+
+    progress(1, 4, "offline SGPR")
+    sgpr = SGPR(num_inducing=_M, max_iter=200, seed=seed).fit(Xs, ys)
+    progress(2, 4, "exact GP on a subset")
+    idx = np.random.default_rng(seed).choice(n_train, min(n_subset, n_train), replace=False)
+    exact = _exact_gp(Xs[idx], ys[idx], [test_s[k][0] for k in _TESTS])
+
+    progress(3, 4, "scores")
+    metrics, rows = {}, []
+    for i, name in enumerate(_TESTS):
+        Xt, yt = test_s[name]
+        scores = {
+            "ogpoe": _nmse(model.predict(Xt), yt),
+            "ogpoe_nearest8": _nmse(model.predict(Xt, nearest=8), yt),
+            "offline_sgpr": _nmse(sgpr.predict(Xt), yt),
+            "exact_gp_subset": _nmse(exact[i], yt),
+        }
+        for method, v in scores.items():
+            metrics[f"nmse_{method}_{name}"] = v
+        rows.append({"test trajectory": name, **{f"nMSE {k}": v for k, v in scores.items()}})
+    for method in ("ogpoe", "ogpoe_nearest8", "offline_sgpr", "exact_gp_subset"):
+        metrics[f"nmse_{method}_mean"] = float(
+            np.mean([metrics[f"nmse_{method}_{t}"] for t in _TESTS])
+        )
+    q = test_s["phase"][0][:1]
+    model.predict(q)
+    t0 = time.perf_counter()
+    for _ in range(50):
+        model.predict(q)
+    rate = 50 / (time.perf_counter() - t0)
+    metrics.update(
+        n_experts=float(model.n_experts),
+        partial_fit_median_s=float(np.median(steady)),
+        partial_fit_p99_s=float(np.percentile(steady, 99)),
+        prediction_rate_hz=float(rate),
+        nmse_ratio_ogpoe_to_sgpr=metrics["nmse_ogpoe_mean"] / metrics["nmse_offline_sgpr_mean"],
+    )
+    progress(4, 4, "done")
+    return Result(
+        name="ogpoe-trajectories",
+        metrics=metrics,
+        tables={"normalised MSE on trajectories off the training one": rows},
+        notes=(
+            f"Simulated 7-DoF arm, joint-1 torque; training: one multi-sine trajectory of "
+            f"{n_train} samples at {_RATE_HZ:.0f} Hz (frequencies {_FREQS.tolist()} Hz) in "
+            f"batches of {_BATCH}, time order; tests: {n_test} samples each. OGPoE M = {_M}, "
+            f"lambda = {_LAMBDA} (published settings), GPoE over all experts; offline SGPR "
+            f"M = {_M} on all {n_train} training samples; exact GP on {len(idx)} random "
+            "training samples (hyperparameters from an SGPR on them). Latencies after the "
+            "first two batches (compilation)."
+        ),
+        params={"n_train": n_train, "n_test": n_test, "n_subset": len(idx)},
+    )

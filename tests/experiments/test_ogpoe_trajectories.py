@@ -1,0 +1,31 @@
+import numpy as np
+
+import continuumkit as ck
+from continuumkit.experiments import ogpoe_trajectories as ot
+from continuumkit.sim.arm import Q_MAX, Q_MIN
+
+
+def test_trajectory_derivatives_and_limits():
+    rng = np.random.default_rng(0)
+    q, qd, qdd = ot._trajectory(4000, rng, freq_scale=1.3, posture_shift=0.1)
+    dt = 1.0 / ot._RATE_HZ
+    # central differences of the analytic trajectory match its analytic derivatives
+    np.testing.assert_allclose((q[2:] - q[:-2]) / (2 * dt), qd[1:-1], atol=2e-4 * np.abs(qd).max())
+    np.testing.assert_allclose(
+        (qd[2:] - qd[:-2]) / (2 * dt), qdd[1:-1], atol=2e-4 * np.abs(qdd).max()
+    )
+    centre = 0.5 * (Q_MIN + Q_MAX) + 0.1
+    assert np.all(np.abs(q - centre) <= 0.25 * (Q_MAX - Q_MIN) + 1e-12)
+
+
+def test_quick_run_scores_every_method_on_every_test_trajectory():
+    r = ck.experiments.run("ogpoe-trajectories", quick=True, seed=0)
+    m = r.metrics
+    for test in ot._TESTS:
+        for method in ("ogpoe", "ogpoe_nearest8", "offline_sgpr", "exact_gp_subset"):
+            v = m[f"nmse_{method}_{test}"]
+            assert np.isfinite(v) and v > 0
+    # nearby inputs (phase shift): a GP on all the data predicts far better than the mean
+    assert m["nmse_offline_sgpr_phase"] < 0.2
+    assert m["n_experts"] >= 2 and m["partial_fit_p99_s"] >= m["partial_fit_median_s"]
+    assert len(r.tables["normalised MSE on trajectories off the training one"]) == 3
