@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import continuumkit as ck
-from continuumkit.experiments import growing_control as gc
+from continuumkit.experiments import growing_loops as gl
+from continuumkit.experiments import growing_reach as gr
 from continuumkit.sim import GrowingWorld, branching_channel
 
 Q0 = np.array([6e3, 6e3, 6e3, 0.15])
@@ -21,7 +22,7 @@ def _check_rows(rows):
 def test_free_reach_with_magnet_feedback():
     targets = [np.array([0.03, 0.0, 0.2]), np.array([0.0, 0.03, 0.21])]
     world = GrowingWorld()
-    rows, actual, estimated, body = gc._reach_run(
+    rows, actual, estimated, body = gl.reach_run(
         world, "corrected", targets, [True, True], Q0, seed=0, speed=2e-3, dwell=10
     )
     _check_rows(rows)
@@ -33,15 +34,15 @@ def test_free_reach_with_magnet_feedback():
     assert np.all(rows[:, 4] == 0)  # free space: never in contact
     np.testing.assert_allclose(body[-1], actual[-1], atol=1e-9)  # the body ends at the tip
     # the same seed draws the same sensor errors and noise
-    again = gc._reach_run(world, "corrected", targets, [True, True], Q0, 0, 2e-3, 10)[0]
+    again = gl.reach_run(world, "corrected", targets, [True, True], Q0, 0, 2e-3, 10)[0]
     np.testing.assert_array_equal(rows, again)
 
 
 def test_channel_reach_makes_wall_contact():
     world = GrowingWorld(walls=branching_channel())
-    waypoints, is_target = gc._branch_waypoints("upper", stations=(0.07,))
+    waypoints, is_target = gr._branch_waypoints("upper", stations=(0.07,))
     assert is_target == [False, True]
-    rows, actual, _, body = gc._reach_run(
+    rows, actual, _, body = gl.reach_run(
         world, "corrected", waypoints, is_target, np.array([6e3, 6e3, 6e3, 0.1]), 0, 3e-3, 8
     )
     _check_rows(rows)
@@ -61,7 +62,7 @@ def test_quick_free_reach_experiment():
     assert m["total_error_mean_mm"] < 15.0
     assert 250.0 < m["final_length_mm"] < 350.0
     assert len(result.tables["targets (corrected)"]) == 5
-    assert set(gc._ESTIMATORS) <= {row["estimator"] for row in result.tables["estimators"]}
+    assert set(gl.ESTIMATORS) <= {row["estimator"] for row in result.tables["estimators"]}
     # actuator noise is what limits the corrected controller here
     assert m["exact_actuators_total_error_mean_mm"] < m["total_error_mean_mm"]
     assert "paths" in result.figures
@@ -69,7 +70,7 @@ def test_quick_free_reach_experiment():
 
 def test_branch_waypoints_lie_on_the_branch_axes():
     for branch, sign in (("upper", 1), ("middle", 0), ("lower", -1)):
-        waypoints, _ = gc._branch_waypoints(branch)
+        waypoints, _ = gr._branch_waypoints(branch)
         d = waypoints[-1] - waypoints[0]
         angle = np.arctan2(d[0], d[2])
         assert angle == pytest.approx(sign * 0.61)

@@ -46,17 +46,17 @@ _ENTRIES = (
     ),
     Entry(
         "growing-reach-channel",
-        "growing_control",
+        "growing_reach",
         "growing robot reaches targets in a branching channel",
     ),
     Entry(
         "growing-reach-free",
-        "growing_control",
+        "growing_reach",
         "growing robot reaches five targets, magnet localizer feedback",
     ),
     Entry(
         "growing-spiral",
-        "growing_control",
+        "growing_spiral",
         "growing robot follows a spiral with online Jacobian corrections",
     ),
     Entry(

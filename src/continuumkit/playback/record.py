@@ -99,7 +99,7 @@ def _positions_pose(p):
 
 
 def _record_magnet(path, seed, quick, format):
-    from continuumkit.experiments.growing_control import reach_free_run
+    from continuumkit.experiments.growing_reach import reach_free_run
     from continuumkit.localization import ring_magnet_moment, sensor_array
 
     log = []
