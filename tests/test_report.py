@@ -1,7 +1,7 @@
 import json
 
 import continuumkit as ck
-from continuumkit.report import Failure, format_value, write_report
+from continuumkit.report import Failure, format_ratio, format_seconds, format_value, write_report
 
 
 def test_report_has_tables_figures_and_failures(tmp_path):
@@ -13,6 +13,9 @@ def test_report_has_tables_figures_and_failures(tmp_path):
     assert "FAILED" in md and "RuntimeError: boom" in md
     assert (tmp_path / "figures" / "cc-fixture-arcs.png").exists()
     assert "figures/cc-fixture-arcs.png" in md
+    # the summary figure: every compared value as a ratio to the published one
+    assert (tmp_path / "figures" / "summary.png").read_bytes()[:4] == b"\x89PNG"
+    assert "figures/summary.png" in md
     page = paths["html"].read_text()
     assert "data:image/png;base64," in page and "<table>" in page
     assert "src='figures/" not in page  # self-contained
@@ -50,3 +53,9 @@ def test_claims_are_checked_in_words_and_reported(tmp_path):
     assert "### Published claims" in md
     assert "GPoE fusion beats the heuristic MoE: NOT held" in md
     assert "| ogpoe-sinc | ok | 0/0 | 1/2 |" in md
+
+
+def test_ratios_and_wall_times_are_rounded_to_meaningful_digits():
+    assert format_ratio(1.234567) == "1.23" and format_ratio(0.0123456) == "0.0123"
+    assert format_ratio(None) == "—"
+    assert format_seconds(228.94321) == "228.9" and format_seconds(3.0) == "3.0"

@@ -25,7 +25,7 @@ from rich.progress import (
 from rich.table import Table
 
 from continuumkit import experiments
-from continuumkit.report import Failure, format_value, verdict, write_report
+from continuumkit.report import Failure, format_ratio, format_value, verdict, write_report
 
 app = typer.Typer(
     add_completion=False,
@@ -89,7 +89,7 @@ def _result_table(result) -> Table:
             row.key,
             format_value(row.published),
             format_value(row.measured),
-            format_value(row.ratio),
+            format_ratio(row.ratio),
             verdict(row),
         )
     return table

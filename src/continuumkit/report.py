@@ -51,6 +51,18 @@ def format_value(x: Any) -> str:
         return str(x)
 
 
+def format_ratio(x: float | None) -> str:
+    """A measured / published ratio to three significant figures."""
+    if x is None or not math.isfinite(x):
+        return format_value(x)
+    return f"{x:.3g}"
+
+
+def format_seconds(x: float) -> str:
+    """A wall time to 0.1 s."""
+    return f"{x:.1f}" if math.isfinite(x) else str(x)
+
+
 def verdict(row: ComparisonRow) -> str:
     if row.passed is None:
         return "—"
@@ -72,7 +84,7 @@ def _comparison_cells(row: ComparisonRow) -> list[str]:
         row.key,
         format_value(row.published),
         format_value(row.measured),
-        format_value(row.ratio),
+        format_ratio(row.ratio),
         _rule(row),
         verdict(row),
         row.source,
@@ -123,7 +135,7 @@ def _summary_rows(items: list[Result | Failure]) -> list[list[str]]:
                 "ok",
                 f"{passed}/{len(cmp)}",
                 held,
-                format_value(it.wall_time_s),
+                format_seconds(it.wall_time_s),
                 it.description,
             ]
         )
@@ -138,6 +150,44 @@ th{background:#f2f2f2} td.fail{background:#fdd;font-weight:bold} td.pass{backgro
 span.fail{background:#fdd;font-weight:bold} span.pass{background:#dfd}
 img{max-width:100%;border:1px solid #eee} pre{background:#f7f7f7;padding:0.6em;white-space:pre-wrap}
 """
+
+
+def summary_figure(items: list[Result | Failure]) -> bytes | None:
+    """Every compared value as measured / published on a log axis, one row per metric, the pass
+    band of its rule shaded (lower-is-better: up to 1 + tol; higher: from 1 - tol; matched:
+    within +-tol) and the point green when it passes. None when nothing has a published value."""
+    rows = [
+        (f"{it.name}: {r.key}", r)
+        for it in items
+        if not isinstance(it, Failure)
+        for r in it.comparison()
+        if r.ratio is not None and r.ratio > 0 and math.isfinite(r.ratio)
+    ]
+    if not rows:
+        return None
+    from continuumkit import plotting
+    from continuumkit.experiments.result import figure_png
+
+    ratios = [r.ratio for _, r in rows]
+    lo = min(min(ratios), 0.5) / 1.5
+    hi = max(max(ratios), 2.0) * 1.5
+    fig, ax = plotting.subplots(figsize=(8.5, 0.22 * len(rows) + 1.2))
+    for i, (_, r) in enumerate(rows):
+        band = {
+            "lower": (lo, 1 + r.tolerance),
+            "higher": (max(1 - r.tolerance, lo), hi),
+            "match": (1 - r.tolerance, 1 + r.tolerance),
+        }[r.direction]
+        ax.fill_betweenx([i - 0.4, i + 0.4], *band, color="#dfd", lw=0)
+        ax.plot(r.ratio, i, "o", color="tab:green" if r.passed else "tab:red", ms=4)
+    ax.axvline(1.0, color="0.4", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlim(lo, hi)
+    ax.set_yticks(range(len(rows)), [label for label, _ in rows], fontsize=6)
+    ax.invert_yaxis()
+    ax.set_xlabel("measured / published (pass band shaded)")
+    fig.tight_layout()
+    return figure_png(fig, dpi=100)
 
 
 def _across_seeds(across: dict[str, list[Result | Failure]]):
@@ -202,6 +252,12 @@ def write_report(
         "('well below' is less than half, 'far above' at least 1.5 times); a quick run is "
         "expected to uphold them even where its numbers differ from the published ones."
     )
+    png = summary_figure(items)
+    if png is not None:
+        (fig_dir / "summary.png").write_bytes(png)
+        b64 = base64.b64encode(png).decode("ascii")
+        md += ["![measured / published](figures/summary.png)", ""]
+        hp += [f"<figure><img alt='summary' src='data:image/png;base64,{b64}'></figure>"]
     md += [rule_note, "", claim_note, "", "### Published claims", ""]
     hp += [f"<p>{html.escape(rule_note)}</p><p>{html.escape(claim_note)}</p>"]
     hp += ["<h3>Published claims</h3><ul>"]
@@ -242,7 +298,7 @@ def write_report(
             ]
             continue
         run = f"{it.description}. Seed {it.seed}, {'quick' if it.quick else 'full'} run, "
-        run += f"{format_value(it.wall_time_s)} s."
+        run += f"{format_seconds(it.wall_time_s)} s."
         md += [run, ""]
         hp += [f"<p>{html.escape(run)}</p>"]
         rows = [_comparison_cells(r) for r in it.comparison()]
