@@ -37,7 +37,7 @@ def test_pid_reaches_the_motor_targets_on_the_model():
     import jax
     import jax.numpy as jnp
 
-    from continuumkit.dynamics.integrate import ros2_hold
+    from continuumkit.integrators import ros2_hold
 
     step = jax.jit(lambda s, u: ros2_hold(lambda y: model._f(y, u, None), s, dt, 4))
     for _ in range(600):

@@ -14,7 +14,7 @@ from continuumkit.dynamics import (
     friction_bias,
     identify,
 )
-from continuumkit.dynamics.integrate import ros2_step
+from continuumkit.integrators import ros2_step
 
 P = CableRobotParameters()
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics.friction import ViscousFriction
-from continuumkit.dynamics.integrate import ros2_hold
+from continuumkit.integrators import ros2_hold
 from continuumkit.kinematics.constant_curvature import arc_tip_pose
 from continuumkit.savefile import read_npz
 

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.integrators import rk4_step
 
 __all__ = ["HighGainObserver", "friction_bias"]
 
@@ -139,11 +140,7 @@ class HighGainObserver:
         f = lambda z: self.derivative(z, q, q_dot, pull)  # noqa: E731
 
         def body(z, _):
-            k1 = f(z)
-            k2 = f(z + 0.5 * h * k1)
-            k3 = f(z + 0.5 * h * k2)
-            k4 = f(z + h * k3)
-            return z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4), None
+            return rk4_step(f, z, h), None
 
         z, _ = jax.lax.scan(body, zhat, None, length=self.substeps)
         return z

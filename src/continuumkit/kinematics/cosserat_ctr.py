@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from continuumkit import geometry
+from continuumkit.integrators import rk4_step
 
 __all__ = ["CosseratModel", "Programs", "Settings", "compiled_programs"]
 
@@ -183,11 +184,7 @@ class CosseratModel:
 
         def step(y, inp):
             hj, pres, curv = inp
-            k1 = self._rhs(y, F, pres, curv)
-            k2 = self._rhs(y + 0.5 * hj * k1, F, pres, curv)
-            k3 = self._rhs(y + 0.5 * hj * k2, F, pres, curv)
-            k4 = self._rhs(y + hj * k3, F, pres, curv)
-            y_next = y + (hj / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            y_next = rk4_step(lambda z: self._rhs(z, F, pres, curv), y, hj)
             return y_next, (y_next if keep_states else None)
 
         yL, ys = jax.lax.scan(step, y0, (h, present, curved), unroll=1)

@@ -37,8 +37,8 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics import CableRobotParameters, tip_angles_from_position
-from continuumkit.dynamics.integrate import ros2_hold
 from continuumkit.geometry.kernels import so3_exp
+from continuumkit.integrators import ros2_hold
 from continuumkit.loop import Measurement
 
 __all__ = ["CableRobotPlant", "CableRobotRig", "ClosedLoopRecord", "PlantRecord", "closed_loop"]

@@ -1,11 +1,16 @@
-"""A stiff-safe fixed-step integrator shared by the cable-robot models.
+"""Fixed-step integrators shared by the library: classical RK4 and the stiff-safe ROS2.
 
-The motor side of a cable-driven robot is stiff (the cable spring against the motor inertia and
-its viscous friction gives a real pole near -2.7e3 1/s with the Table 4.1 values), and a
-pseudo-rigid-body truth plant is stiffer still, so explicit Runge-Kutta at a 1 kHz step is at or
-past its stability limit. ROS2, the two-stage L-stable Rosenbrock method of Verwer, Spee, Blom and
-Hundsdorfer (1999), is second order, needs one Jacobian (by forward-mode autodiff) and two linear
-solves per step, and is stable for any step.
+* :func:`rk4_step`: the classical fourth-order Runge-Kutta step, for smooth, non-stiff systems
+  (the Cosserat rod equations along the arclength, the cable observer's error dynamics).
+* :func:`ros2_step` / :func:`ros2_hold`: for the cable-driven robot models. The motor side of a
+  cable-driven robot is stiff (the cable spring against the motor inertia and its viscous
+  friction gives a real pole near -2.7e3 1/s with the Table 4.1 values), and a pseudo-rigid-body
+  truth plant is stiffer still, so explicit Runge-Kutta at a 1 kHz step is at or past its
+  stability limit. ROS2, the two-stage L-stable Rosenbrock method of Verwer, Spee, Blom and
+  Hundsdorfer (1999), is second order, needs one Jacobian (by forward-mode autodiff) and two
+  linear solves per step, and is stable for any step.
+
+All are traceable JAX.
 """
 
 from __future__ import annotations
@@ -13,7 +18,18 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+__all__ = ["rk4_step", "ros2_hold", "ros2_step", "ros2_w_step"]
+
 _GAMMA = 1.0 + 1.0 / jnp.sqrt(2.0)
+
+
+def rk4_step(f, y: jax.Array, h) -> jax.Array:
+    """One classical Runge-Kutta step of y' = f(y) with step h."""
+    k1 = f(y)
+    k2 = f(y + 0.5 * h * k1)
+    k3 = f(y + 0.5 * h * k2)
+    k4 = f(y + h * k3)
+    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def ros2_step(f, y: jax.Array, dt: float) -> jax.Array:
