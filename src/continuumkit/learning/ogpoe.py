@@ -26,10 +26,8 @@ residual y - m(x) and m is added back at prediction ("hybrid" model).
 from __future__ import annotations
 
 import copy
-import json
 import time
 import warnings
-from dataclasses import asdict
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -40,6 +38,7 @@ from continuumkit.learning.aggregation import AGGREGATIONS, fuse
 from continuumkit.learning.bounds import predict_many, predict_pairs, prediction_factors_many
 from continuumkit.learning.dpmeans import DISTANCES, DPMeans
 from continuumkit.learning.kernels import SquaredExponential
+from continuumkit.learning.ogpoe_io import FORMAT_VERSION, load_model, save_model
 from continuumkit.learning.sparse_gp import (
     GPState,
     check_forgetting,
@@ -51,11 +50,9 @@ from continuumkit.learning.sparse_gp import (
 )
 from continuumkit.padding import bucket_size, padded_chunks
 from continuumkit.params import Estimator
-from continuumkit.savefile import check_version, read_npz
 
 __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
 
-FORMAT_VERSION = 1
 #: queries per compiled prediction call over all experts: a larger batch runs in chunks of this
 #: size and a smaller one is padded to a power of two (>= 8), as is the number of experts, so
 #: predictions of any batch size reuse a few compiled programs (one per power of two)
@@ -65,7 +62,6 @@ _STANDARDIZE = (True, False, "inputs", "outputs")
 _MAX_SCALED = 1e100
 #: a later batch this many first-batch standard deviations out warns that the scaling is off
 _SCALE_WARNING = 10.0
-_STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
 
 class OGPoE(Estimator):
@@ -567,35 +563,7 @@ class OGPoE(Estimator):
         The mean function is code, not data: it is not saved and must be given again to
         :meth:`load`.
         """
-        if not self.is_fitted:
-            raise RuntimeError("OGPoE is not fitted yet: nothing to save")
-        path = Path(path)
-        arrays = {
-            f"expert_{f}": np.stack([np.asarray(getattr(e, f)) for e in self.experts_])
-            for f in (*_STATE_FIELDS, "kzz", "jitter", "lower_bound", "n_seen")
-        }
-        meta = {
-            "format_version": FORMAT_VERSION,
-            "params": self._params(),
-            "has_mean_function": self.mean_function is not None,
-            "squeeze": bool(self._squeeze),
-            "n_batches": self.n_batches_,
-            "history": self.history_,
-            "rng": self._rng.bit_generator.state,
-        }
-        with open(path, "wb") as fh:
-            np.savez(
-                fh,
-                meta=np.array(json.dumps(meta, default=_json_default)),
-                x_mean=self.x_mean_,
-                x_scale=self.x_scale_,
-                y_mean=self.y_mean_,
-                y_scale=self.y_scale_,
-                centers=self._dp.cluster_centers_,
-                counts=self._dp.counts_,
-                **arrays,
-            )
-        return path
+        return save_model(self, path)
 
     @classmethod
     def load(cls, path, mean_function=None) -> OGPoE:
@@ -610,96 +578,7 @@ class OGPoE(Estimator):
             ValueError: the file is truncated, corrupt, of another format or version, or holds
                 inconsistent or out-of-range state; the message starts with the path.
         """
-        with read_npz(path) as f:
-            try:
-                meta = json.loads(str(f.array("meta", (), dtype="str")))
-            except json.JSONDecodeError as exc:
-                raise f.fail(f"entry 'meta' is not valid JSON ({exc})") from None
-            if not isinstance(meta, dict):
-                raise f.fail("entry 'meta' must be a JSON object")
-            check_version(f.path, meta.get("format_version"), FORMAT_VERSION)
-            for key, kind in (("params", dict), ("history", dict), ("rng", dict)):
-                if not isinstance(meta.get(key), kind):
-                    raise f.fail(f"meta[{key!r}] is missing or not a {kind.__name__}")
-            for key in ("has_mean_function", "squeeze"):
-                if not isinstance(meta.get(key), bool):
-                    raise f.fail(f"meta[{key!r}] must be true or false")
-            n_batches = meta.get("n_batches")
-            if isinstance(n_batches, bool) or not isinstance(n_batches, int) or n_batches < 1:
-                raise f.fail(f"meta['n_batches'] must be an integer >= 1, got {n_batches!r}")
-            if meta["has_mean_function"] and mean_function is None:
-                raise ValueError(
-                    f"{f.path} was saved with a mean_function; pass the same one to load()"
-                )
-            try:
-                model = cls(**meta["params"], mean_function=mean_function)
-                model._check_params()
-            except (TypeError, ValueError) as exc:
-                raise f.fail(f"meta['params'] is invalid: {exc}") from None
-
-            q_mu = f.array("expert_q_mu", (None, None, None))
-            K, M, p = q_mu.shape
-            Z = f.array("expert_inducing_inputs", (K, M, None))
-            D = Z.shape[2]
-            if K < 1 or M < 1 or p < 1 or D < 1:
-                raise f.fail(
-                    f"an OGPoE needs at least one expert, inducing input, input and "
-                    f"output; got K={K}, M={M}, D={D}, p={p}"
-                )
-            arrays = {
-                "x_mean": f.array("x_mean", (D,)),
-                "x_scale": f.array("x_scale", (D,), positive=True),
-                "y_mean": f.array("y_mean", (p,)),
-                "y_scale": f.array("y_scale", (p,), positive=True),
-                "centers": f.array("centers", (K, D)),
-                "counts": f.array("counts", (K,), dtype="int", nonnegative=True),
-                "lengthscale": f.array("expert_lengthscale", (K, D), positive=True),
-                "variance": f.array("expert_variance", (K,), positive=True),
-                "noise_variance": f.array("expert_noise_variance", (K,), positive=True),
-                "q_cov": f.array("expert_q_cov", (K, M, M)),
-                "kzz": f.array("expert_kzz", (K, M, M)),
-                "jitter": f.array("expert_jitter", (K,), nonnegative=True),
-                "lower_bound": f.array("expert_lower_bound", (K,), finite=False),
-                "n_seen": f.array("expert_n_seen", (K,), dtype="int", nonnegative=True),
-            }
-        for key in ("q_cov", "kzz"):
-            a = arrays[key]
-            if not np.allclose(a, np.swapaxes(a, -1, -2), rtol=1e-8, atol=1e-12):
-                raise ValueError(f"{f.path}: entry 'expert_{key}' must be symmetric")
-        model.x_mean_, model.x_scale_ = arrays["x_mean"], arrays["x_scale"]
-        model.y_mean_, model.y_scale_ = arrays["y_mean"], arrays["y_scale"]
-        model._dp = DPMeans(model.cluster_size, model.distance, model.max_experts)
-        model._dp.cluster_centers_, model._dp.counts_ = arrays["centers"], arrays["counts"]
-        model.experts_ = [
-            GPState(
-                inducing_inputs=Z[i],
-                lengthscale=arrays["lengthscale"][i],
-                variance=float(arrays["variance"][i]),
-                noise_variance=float(arrays["noise_variance"][i]),
-                q_mu=q_mu[i],
-                q_cov=arrays["q_cov"][i],
-                kzz=arrays["kzz"][i],
-                jitter=float(arrays["jitter"][i]),
-                lower_bound=float(arrays["lower_bound"][i]),
-                n_seen=int(arrays["n_seen"][i]),
-            )
-            for i in range(K)
-        ]
-        model.n_features_in_, model.n_outputs_ = D, p
-        model._squeeze = meta["squeeze"]
-        if model._squeeze and p != 1:
-            raise ValueError(f"{f.path}: meta['squeeze'] is set for a model with {p} outputs")
-        model.n_batches_ = n_batches
-        model.history_ = meta["history"]
-        model._rng = np.random.default_rng()
-        try:
-            model._rng.bit_generator.state = meta["rng"]
-        except (TypeError, ValueError, KeyError) as exc:
-            raise ValueError(
-                f"{f.path}: meta['rng'] is not a valid generator state ({exc})"
-            ) from None
-        model._stack = None
-        return model
+        return load_model(cls, path, mean_function)
 
 
 def _mean_std(a):
@@ -718,15 +597,3 @@ def _mean_std(a):
 
 def _identity(n):
     return np.zeros(n), np.ones(n)
-
-
-def _json_default(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if hasattr(o, "__dataclass_fields__"):
-        return asdict(o)
-    raise TypeError(f"cannot serialise {type(o).__name__}")
