@@ -14,7 +14,8 @@ spread is little more than the tracker noise, and standardising by it made the w
 deflection a ~30 sd outlier that the online bound explained as noise, with noise variances of
 3-29 standardised units where the tracker's is ~0.1 mm^2). Then an
 open-loop joint trajectory of 600 points is traversed twice. At each point the three models
-predict the tip *before* the sample is learned; the measured tip is then queued to the
+predict the tip *before* the sample is learned; the measured tips are then queued, six at a
+time (the published update's worth at 20 Hz), to the
 background :class:`~continuumkit.learning.OnlineLearner` of each model, which trains while the
 loop goes on at a 20 Hz tracker rate (predictions come from the last complete model, as on the
 real system), so the batch sizes and the exact numbers depend on the machine's speed. Errors
@@ -53,7 +54,12 @@ _LAMBDA, _M = 3.75, 25
 _QUICK_POINTS = 200  # trajectory points of a quick run (the full run: 600, as published)
 _MAX_BATCH = 64  # at most this many queued samples per background update
 _SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
-# the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz
+# the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz;
+# the real-time loop hands the learners its samples in groups of the same size: an update now
+# takes ~35 ms, so the learners would otherwise train on every single sample, and one-sample
+# updates (hyperparameters and inducing inputs optimised on one point) leave degenerate experts
+# (noise variance 1e5, or lengthscale 0.07 with noise 3e-4, in one seed's run) whose fused
+# predictions jump by up to 235 mm, where 6-sample updates give the twin's 0.6-0.7 mm
 _SYNC_EVERY = 6
 _MM = 1e3  # the models learn tips in mm (the loop and the tables keep metres)
 # forgetting factor of the extra twin (an addition to the source, which never forgets): chosen on
@@ -268,7 +274,8 @@ def learn_stream(betas, alphas, measured, n_init: int, seed: int = 0, every: int
 
 class _LearningLoop:
     """The online loop's policy: each tick predicts the tip for the next joints (analytic,
-    learned, hybrid), commands them, and queues the tracker's measurement for both learners."""
+    learned, hybrid), commands them, and queues the tracker's measurements for both learners in
+    groups of ``_SYNC_EVERY``."""
 
     def __init__(self, joints, X_traj, analytic, L_learned, L_hybrid, steps, n_traj, progress):
         self.tb, self.ta = joints
@@ -296,7 +303,7 @@ class _LearningLoop:
         return self.tb[i], self.ta[i]
 
     def observe(self, m):
-        k, i = self.k, self.k % self.n_traj
+        k = self.k
         self.meas[k], self.true_tips[k], self.contact[k] = (
             m["tip"],
             m.truth["tip"],
@@ -304,9 +311,12 @@ class _LearningLoop:
         )
         for name, learner in self.L.items():
             self.experts[name][k] = learner.snapshot.n_experts
-        x = self.X[i : i + 1]
-        for learner in self.L.values():
-            learner.submit(x, _MM * self.meas[k : k + 1])
+        # the learners get the samples in groups of _SYNC_EVERY (the published update's worth)
+        if (k + 1) % _SYNC_EVERY == 0 or k + 1 == self.steps:
+            start = k + 1 - ((k % _SYNC_EVERY) + 1)
+            rows = np.arange(start, k + 1) % self.n_traj
+            for learner in self.L.values():
+                learner.submit(self.X[rows], _MM * self.meas[start : k + 1])
         if k % 20 == 0:
             self.progress(2 + k / self.steps, 4, f"sample {k}/{self.steps}")
         self.k += 1
@@ -462,7 +472,8 @@ def _run(name, obstacle, quick, seed, progress):
             "tips in mm from a path that starts and ends at home; the learned model's outputs "
             "are standardised from the initialisation, the hybrid's residual is not (its spread "
             "there is about the tracker noise). Training runs in "
-            "background threads while the loop predicts at 20 Hz, so the batch sizes (median "
+            f"background threads on groups of {_SYNC_EVERY} samples (one-sample updates leave "
+            "degenerate experts) while the loop predicts at 20 Hz, so the batch sizes (median "
             f"{metrics['update_batch_median']:.0f} samples) and the numbers depend on the "
             f"machine (the loop overran {loop.overruns} of its {loop.n_steps} ticks). The "
             "deterministic twin replays the same measured samples with an update "
