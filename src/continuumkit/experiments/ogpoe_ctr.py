@@ -313,7 +313,7 @@ class _LearningLoop:
             self.experts[name][k] = learner.snapshot.n_experts
         # the learners get the samples in groups of _SYNC_EVERY (the published update's worth)
         if (k + 1) % _SYNC_EVERY == 0 or k + 1 == self.steps:
-            start = k + 1 - ((k % _SYNC_EVERY) + 1)
+            start = k - k % _SYNC_EVERY
             rows = np.arange(start, k + 1) % self.n_traj
             for learner in self.L.values():
                 learner.submit(self.X[rows], _MM * self.meas[start : k + 1])

@@ -409,7 +409,8 @@ class OGPoE(Estimator):
             # kept on the device: a query then moves only its inputs
             factors = prediction_factors_many(q_mu, q_cov, kzz)
             self._stack = (*(jnp.asarray(a) for a in (Z, ell, sf2)), *factors)
-            self._stack_prior = sf2[: len(self.experts_)]  # the GPoE priors, on the host
+            # the GPoE priors, on the host (read after _stacked by the prediction paths)
+            self._stack_prior = sf2[: len(self.experts_)]
         return self._stack
 
     def predict_experts(self, X):
@@ -438,7 +439,7 @@ class OGPoE(Estimator):
             var.append(np.asarray(v)[:K, :rows])
         return X, np.concatenate(means, axis=1), np.concatenate(var, axis=1)
 
-    def _nearest_scaled(self, X, k, prior_var, chunk=4096):
+    def _nearest_scaled(self, X, k, chunk=4096):
         """Predictions of each input's k nearest experts: (k, n, p), (k, n), distances, priors."""
         if not self.is_fitted:
             raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
@@ -449,31 +450,18 @@ class OGPoE(Estimator):
         stack = self._stacked()
         n = X.shape[0]
         pairs_e = idx.reshape(-1)
-        size = bucket_size(pairs_e.size, minimum=1)
-        if size <= chunk:  # the control-loop case: one call, no chunk bookkeeping
-            e = np.full(size, pairs_e[0])
-            e[: pairs_e.size] = pairs_e
-            xq = np.empty((size, Xs.shape[1]))
-            xq[: pairs_e.size] = np.repeat(Xs, k, axis=0)
-            xq[pairs_e.size :] = Xs[0]
-            m, v = predict_pairs(*stack, e, xq)
-            m, v = np.asarray(m)[: pairs_e.size, 0], np.asarray(v)[: pairs_e.size, 0]
-            means = m.reshape(n, k, -1).transpose(1, 0, 2)
-            dist = np.take_along_axis(d, idx, axis=1).T
-            return X, means, v.reshape(n, k).T, dist, prior_var[idx].T
-        pairs_x = np.repeat(np.arange(X.shape[0]), k)
+        pairs_x = np.repeat(np.arange(n), k)
         means, var = [], []
         for rows, chunk_idx in padded_chunks(
             pairs_e.size, min(chunk, bucket_size(pairs_e.size, minimum=1))
         ):
-            e, x = pairs_e[chunk_idx], pairs_x[chunk_idx]
-            m, v = predict_pairs(*stack, e, Xs[x])
+            m, v = predict_pairs(*stack, pairs_e[chunk_idx], Xs[pairs_x[chunk_idx]])
             means.append(np.asarray(m)[:rows, 0])
             var.append(np.asarray(v)[:rows, 0])
         means = np.concatenate(means).reshape(n, k, -1).transpose(1, 0, 2)
         var = np.concatenate(var).reshape(n, k).T
         dist = np.take_along_axis(d, idx, axis=1).T
-        return X, means, var, dist, prior_var[idx].T
+        return X, means, var, dist, self._stack_prior[idx].T
 
     def predict(
         self,
@@ -504,10 +492,7 @@ class OGPoE(Estimator):
         if nearest is not None:
             as_int(nearest, "nearest", minimum=1)
         if nearest is not None and self.is_fitted and nearest < len(self.experts_):
-            self._stacked()
-            X, means, var, distances, prior_var = self._nearest_scaled(
-                X, nearest, self._stack_prior
-            )
+            X, means, var, distances, prior_var = self._nearest_scaled(X, nearest)
         else:
             X, means, var = self._experts_scaled(X)
             prior_var = self._stack_prior

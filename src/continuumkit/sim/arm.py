@@ -47,10 +47,9 @@ _COM = np.array(
         [0.010517, -4.252e-3, 0.061597],
     ]
 )
-_Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
-_Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
 #: joint limits [rad] of the arm (the Panda's)
-Q_MIN, Q_MAX = _Q_MIN, _Q_MAX
+Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
+Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
 _VISCOUS = np.array([0.5, 0.5, 0.4, 0.4, 0.2, 0.2, 0.1])  # N m s / rad
 _COULOMB = np.array([0.6, 0.6, 0.5, 0.5, 0.3, 0.3, 0.2])  # N m
 _GRAVITY = 9.81
@@ -154,8 +153,8 @@ def _movements(rng, n, rate_hz, segment_s):
     q = np.zeros((n, 7))
     qd = np.zeros((n, 7))
     qdd = np.zeros((n, 7))
-    mid = 0.5 * (_Q_MIN + _Q_MAX)
-    half = 0.5 * (_Q_MAX - _Q_MIN)
+    mid = 0.5 * (Q_MIN + Q_MAX)
+    half = 0.5 * (Q_MAX - Q_MIN)
     for s in np.unique(seg):
         idx = seg == s
         tt = t[idx]
@@ -170,7 +169,7 @@ def _movements(rng, n, rate_hz, segment_s):
             qd[idx] += amp * freq * np.cos(arg)
             qdd[idx] -= amp * freq**2 * np.sin(arg)
         q[idx] += center
-    return np.clip(q, _Q_MIN, _Q_MAX), qd, qdd
+    return np.clip(q, Q_MIN, Q_MAX), qd, qdd
 
 
 def sarcos_like_stream(
