@@ -229,10 +229,55 @@ def test_factored_prediction_equals_the_cholesky_form():
     y = np.sin(x[:, 0]) * np.cos(x[:, 1]) + 0.05 * rng.standard_normal(70)
     s = fit_sgpr(x, y, x[:9], SquaredExponential([1.0, 1.0], 1.0), 0.05, max_iter=30)
     xs = rng.uniform(-4, 4, (13, 2))
-    ref_m, ref_v = predict_gp(
-        s.inducing_inputs, s.lengthscale, s.variance, s.q_mu, s.q_cov, s.kzz, xs
-    )
+    ref_m, ref_v = predict_gp(s.inducing_inputs, s.kernel, s.q_mu, s.q_cov, s.kzz, xs)
     factors = prediction_factors(s.q_mu, s.q_cov, s.kzz)
-    m, v = predict_factored(s.inducing_inputs, s.lengthscale, s.variance, *factors, xs)
+    m, v = predict_factored(s.inducing_inputs, s.kernel, *factors, xs)
     np.testing.assert_allclose(m, ref_m, rtol=1e-9, atol=1e-10)
     np.testing.assert_allclose(v, ref_v, rtol=1e-7, atol=1e-10)
+
+
+def test_the_bounds_take_any_kernel_object():
+    """The bounds use only the kernel object's gram / diag / weighted_trace: with a kernel
+    written here (a linear-plus-constant kernel, not the SE one) and Z = X, Titsias' bound
+    equals the exact log marginal likelihood, and the online bound from the prior equals it."""
+    from dataclasses import dataclass
+
+    import jax
+    import jax.numpy as jnp
+
+    from continuumkit.learning.bounds import (
+        exact_neg_log_marginal,
+        old_terms,
+        osgpr_terms,
+        sgpr_terms,
+    )
+
+    @jax.tree_util.register_dataclass
+    @dataclass
+    class Linear:
+        slope: jax.Array
+        offset: jax.Array
+
+        def gram(self, a, b):
+            return self.slope * a @ b.T + self.offset
+
+        def diag(self, x):
+            return self.slope * jnp.sum(x * x, 1) + self.offset
+
+        def weighted_trace(self, x, w):
+            return jnp.sum(w * self.diag(x))
+
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((6, 2))
+    y = rng.standard_normal((6, 1))
+    w = np.ones(6)
+    k, noise = Linear(jnp.asarray(0.7), jnp.asarray(0.4)), 0.3
+    K = np.asarray(k.gram(X, X)) + noise * np.eye(6)
+    exact = -float(exact_neg_log_marginal(jnp.asarray(K), jnp.asarray(y[:, 0])))
+    # rank 3: Z = X with jitter 1e-12 makes Q_ff = K_ff to ~1e-9
+    bound = float(sgpr_terms(X, k, noise, X, y, w, 1e-12)[0])
+    assert bound == pytest.approx(exact, abs=1e-6)
+    Kzz = np.asarray(k.gram(X, X))
+    old = old_terms(X, np.zeros((6, 1)), Kzz, Kzz, 1e-12)
+    online = float(osgpr_terms(X, k, noise, X, y, w, *old, 1e-12)[0])
+    assert online == pytest.approx(exact, abs=1e-4)

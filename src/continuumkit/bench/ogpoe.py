@@ -18,6 +18,7 @@ import numpy as np
 from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.learning import OGPoE, fit_sgpr, osgpr_update
 from continuumkit.learning.bounds import predict_gp
+from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import mix_inducing_inputs
 from continuumkit.padding import bucket_size
 
@@ -101,12 +102,13 @@ def bench(quick: bool) -> list[BenchResult]:
     many.predict(q, nearest=8)
     t_near = median_time(lambda: many.predict(q, nearest=8), repeats, 50)
     # the form before: a Cholesky of every expert's K_zz inside each query, a query padded to 8
-    old = jax.jit(jax.vmap(predict_gp, in_axes=(0, 0, 0, 0, 0, 0, None)))
+    old = jax.jit(jax.vmap(predict_gp, in_axes=(0, 0, 0, 0, 0, None)))
     pad = bucket_size(many.n_experts) - many.n_experts
     raw = [
         np.stack([getattr(e, f) for e in many.experts_] + [getattr(many.experts_[0], f)] * pad)
         for f in ("inducing_inputs", "lengthscale", "variance", "q_mu", "q_cov", "kzz")
     ]
+    raw = [raw[0], SquaredExponential.unchecked(raw[1], raw[2]), *raw[3:]]
     q8 = np.repeat(q, 8, axis=0)
     jax.block_until_ready(old(*raw, q8))
     t_old = median_time(lambda: jax.block_until_ready(old(*raw, q8)), repeats, 50)

@@ -6,6 +6,8 @@ estimates)."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from continuumkit.control import (
@@ -168,14 +170,28 @@ def reach_policy(
         start = waypoint
 
 
+#: columns of a reach run's per-target rows
+CONTROLLER, LOCALIZATION, TOTAL, LENGTH, IN_CONTACT = range(5)
+
+
+class ReachRun(NamedTuple):
+    """One run of :func:`reach_run`."""
+
+    rows: np.ndarray  # (targets, 5): controller, localization, total error [m], length [m],
+    # in contact (columns CONTROLLER .. IN_CONTACT)
+    actual: np.ndarray  # (steps, 3) the true tip path [m]
+    estimated: np.ndarray  # (steps, 3) the localized tip path [m]
+    body: np.ndarray  # (points, 3) the final body [m]
+
+
 def reach_run(
     world, kind, waypoints, is_target, q0, seed, speed, dwell, actuator_noise=True, log=None
 ):
     """One run through the waypoints; errors at the end of each target's dwell (``log``: a
     list that collects every localization, for recording the run).
 
-    Returns per-target rows (controller, localization, total error [m], length [m], in
-    contact), the actual and estimated tip paths and the final body points.
+    Returns a :class:`ReachRun`: per-target rows (controller, localization, total error [m],
+    length [m], in contact), the actual and estimated tip paths and the final body points.
     """
     robot = world.robot
     rng = np.random.default_rng(seed)
@@ -192,7 +208,7 @@ def reach_run(
     )
     run_loop(plant, policy)
     _, body = world.shape(*split_actuation(actuators.achieved_))
-    return np.array(rows, dtype=float), np.array(actual), np.array(estimated), body
+    return ReachRun(np.array(rows, dtype=float), np.array(actual), np.array(estimated), body)
 
 
 def split_actuation(q):

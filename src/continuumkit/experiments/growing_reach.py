@@ -11,9 +11,18 @@ run draws its sensor errors and noise; the three estimators see the same draws. 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from continuumkit.experiments.growing_loops import BIAS_PRESSURE, ESTIMATORS, reach_run
+from continuumkit.experiments.growing_loops import (
+    BIAS_PRESSURE,
+    ESTIMATORS,
+    IN_CONTACT,
+    LENGTH,
+    TOTAL,
+    reach_run,
+)
 from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
 from continuumkit.sim import Box, GrowingWorld, branching_channel
@@ -27,9 +36,18 @@ def _error_stats(rows):
     return r.mean(axis=0), r.std(axis=0)
 
 
+class Scenario(NamedTuple):
+    """A reaching task: waypoints (targets flagged), in a world with these walls."""
+
+    label: str
+    waypoints: list
+    is_target: list
+    walls: list
+
+
 def _reach_experiment(seed, progress, scenarios, q0, n_runs):
     """Run every estimator on every scenario (label, waypoints, is_target) and run seed."""
-    world = GrowingWorld(walls=scenarios[0][3])
+    world = GrowingWorld(walls=scenarios[0].walls)
     results = {k: {} for k in ESTIMATORS}
     total = len(ESTIMATORS) * len(scenarios) * n_runs
     done = 0
@@ -60,8 +78,8 @@ def _summary_row(name, rows):
     return {
         "estimator": name,
         **_error_columns(rows),
-        "max total [mm]": float(1e3 * rows[:, 2].max()),
-        "targets in contact": f"{int(rows[:, 4].sum())}/{len(rows)}",
+        "max total [mm]": float(1e3 * rows[:, TOTAL].max()),
+        "targets in contact": f"{int(rows[:, IN_CONTACT].sum())}/{len(rows)}",
     }
 
 
@@ -70,19 +88,19 @@ def _reach_tables(results, labels):
     per_target, summary, metrics = [], [], {}
     for label in labels:
         runs = results["corrected"][label]
-        rows = np.stack([run[0] for run in runs])  # (runs, targets, 5)
+        rows = np.stack([run.rows for run in runs])  # (runs, targets, 5)
         for j in range(rows.shape[1]):
             per_target.append(
                 {
                     "scenario": label,
                     "target": j + 1,
                     **_error_columns(rows[:, j]),
-                    "length [mm]": float(1e3 * rows[:, j, 3].mean()),
-                    "in contact": f"{int(rows[:, j, 4].sum())}/{len(runs)}",
+                    "length [mm]": float(1e3 * rows[:, j, LENGTH].mean()),
+                    "in contact": f"{int(rows[:, j, IN_CONTACT].sum())}/{len(runs)}",
                 }
             )
     for kind in ESTIMATORS:
-        rows = np.concatenate([run[0] for label in labels for run in results[kind][label]])
+        rows = np.concatenate([run.rows for label in labels for run in results[kind][label]])
         mean, sd = _error_stats(rows)
         summary.append(_summary_row(kind, rows))
         metrics[f"{kind}_total_error_mean_mm"] = float(mean[2])
@@ -93,7 +111,10 @@ def _reach_tables(results, labels):
             metrics["controller_error_mean_mm"] = float(mean[0])
             metrics["localization_error_mean_mm"] = float(mean[1])
             metrics["final_length_mm"] = float(
-                1e3 * np.mean([run[0][-1, 3] for label in labels for run in results[kind][label]])
+                1e3
+                * np.mean(
+                    [run.rows[-1, LENGTH] for label in labels for run in results[kind][label]]
+                )
             )
     return per_target, summary, metrics
 
@@ -117,7 +138,7 @@ def _reach_figure(title, scenarios, results, walls=()):
 
     colors = {"upper": "tab:red", "middle": "tab:blue", "lower": "tab:green", "free": "tab:blue"}
     # common limits from the corrected runs, so a diverging baseline does not rescale them
-    ref = np.concatenate([run[1] for runs in results["corrected"].values() for run in runs])
+    ref = np.concatenate([run.actual for runs in results["corrected"].values() for run in runs])
     lo, hi = 1e3 * ref.min(axis=0) - 20.0, 1e3 * ref.max(axis=0) + 20.0
     fig = plt.figure(figsize=(15, 5.5))
     for k, kind in enumerate(ESTIMATORS):
@@ -128,9 +149,9 @@ def _reach_figure(title, scenarios, results, walls=()):
             tg = 1e3 * np.array([w for w, t in zip(waypoints, is_target, strict=True) if t])
             ax.scatter(*tg.T, color="k", marker="x", s=30)
             for r, run in enumerate(results[kind][label]):
-                path = np.clip(1e3 * run[1], lo, hi)  # a diverged run is drawn at the box edge
+                path = np.clip(1e3 * run.actual, lo, hi)  # a diverged run is drawn at the box edge
                 ax.plot(*path.T, color=colors[label], lw=0.8 if r == 0 else 0.5, alpha=0.8)
-            body = np.clip(1e3 * results[kind][label][0][3], lo, hi)
+            body = np.clip(1e3 * results[kind][label][0].body, lo, hi)
             ax.plot(*body.T, color=colors[label], lw=5, alpha=0.25)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
@@ -159,7 +180,7 @@ _FREE_TARGETS = np.array(
 def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     n_runs = 2 if quick else 5
     q0 = np.array([BIAS_PRESSURE] * 3 + [0.15])
-    scenarios = [("free", list(_FREE_TARGETS), [True] * len(_FREE_TARGETS), [])]
+    scenarios = [Scenario("free", list(_FREE_TARGETS), [True] * len(_FREE_TARGETS), [])]
     results = _reach_experiment(seed, progress, scenarios, q0, n_runs)
     per_target, summary, metrics = _reach_tables(results, ["free"])
     # ablation: the corrected estimator with exact actuators, on the same seeds
@@ -167,13 +188,21 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     rows = np.concatenate(
         [
             reach_run(
-                world, "corrected", *scenarios[0][1:3], q0, seed * 1000 + r, _SPEED, _DWELL, False
+                world,
+                "corrected",
+                scenarios[0].waypoints,
+                scenarios[0].is_target,
+                q0,
+                seed * 1000 + r,
+                _SPEED,
+                _DWELL,
+                False,
             )[0]
             for r in range(n_runs)
         ]
     )
     summary.append(_summary_row("corrected, exact actuators", rows))
-    metrics["exact_actuators_total_error_mean_mm"] = float(1e3 * rows[:, 2].mean())
+    metrics["exact_actuators_total_error_mean_mm"] = float(1e3 * rows[:, TOTAL].mean())
     fig = _reach_figure("Reaching five targets in free space (magnet feedback)", scenarios, results)
     return Result(
         name="growing-reach-free",
@@ -224,7 +253,7 @@ def reach_free_run(seed: int, n_targets: int = 5, log=None):
         _SPEED,
         _DWELL,
         log=log,
-    )[0]
+    ).rows
     return rows
 
 
@@ -244,13 +273,13 @@ def reach_channel(quick: bool, seed: int, progress: Progress) -> Result:
     scenarios = []
     for branch in ("upper", "middle", "lower"):
         waypoints, is_target = _branch_waypoints(branch)
-        scenarios.append((branch, waypoints, is_target, walls))
+        scenarios.append(Scenario(branch, waypoints, is_target, walls))
     results = _reach_experiment(seed, progress, scenarios, q0, n_runs)
     labels = ["upper", "middle", "lower"]
     per_target, summary, metrics = _reach_tables(results, labels)
     for branch in labels:
-        rows = np.concatenate([run[0] for run in results["corrected"][branch]])
-        metrics[f"{branch}_total_error_mean_mm"] = float(1e3 * rows[:, 2].mean())
+        rows = np.concatenate([run.rows for run in results["corrected"][branch]])
+        metrics[f"{branch}_total_error_mean_mm"] = float(1e3 * rows[:, TOTAL].mean())
     fig = _reach_figure(
         "Branching channel (35 mm wide, 20 mm body): paths to three targets per branch",
         scenarios,

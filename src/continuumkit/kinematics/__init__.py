@@ -2,6 +2,7 @@
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.kinematics.concentric_tube import (
+    BatchInfo,
     ConcentricTubeRobot,
     CTRShape,
     CTRStability,
@@ -16,6 +17,7 @@ from continuumkit.kinematics.rod import RodShape, integrate_centerline, tube_sur
 from continuumkit.kinematics.vine import VineRobot
 
 __all__ = [
+    "BatchInfo",
     "CTRShape",
     "CTRStability",
     "ConcentricTubeRobot",

@@ -41,13 +41,19 @@ from collections.abc import Sequence
 from dataclasses import replace
 from functools import cached_property
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
-from continuumkit.kinematics.cosserat_ctr import Settings, compiled_programs
-from continuumkit.kinematics.ctr_types import CTRShape, CTRStability, Tube
+from continuumkit.kinematics.cosserat_ctr import (
+    BatchMember,
+    Settings,
+    compiled_programs,
+    split_state,
+)
+from continuumkit.kinematics.ctr_types import BatchInfo, CTRShape, CTRStability, Tube
 
 __all__ = ["SNAP_RATIO", "CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
 
@@ -303,36 +309,36 @@ class ConcentricTubeRobot:
         has_guess = initial_guess is not None
         out = self._solve_jit(b, a, F, M, x0, J0, has_guess, warm=warm)
         extra = 0
-        if warm and not out[1]:  # the warm start failed: the cold path from its best point
-            extra = int(out[2])
-            out = self._solve_jit(b, a, F, M, np.asarray(out[0]), J0, True, warm=False)
+        if warm and not out.root.converged:  # the warm start failed: the cold path from its best
+            extra = int(out.root.iterations)
+            out = self._solve_jit(b, a, F, M, np.asarray(out.root.x), J0, True, warm=False)
         # one np.asarray per output: several times cheaper than jax.device_get of the tuple
-        x, conv, iters, rnorm, J, states, s_nodes, n_used, rotations, tip_err = map(np.asarray, out)
-        n_used, iters = int(n_used), int(iters) + extra
-        states, s_nodes = states[: n_used + 1], s_nodes[: n_used + 1]
-        rotations = rotations[: n_used + 1]  # projected back to SO(3) in the solve
-        n = self.n_tubes
+        out = jax.tree.map(np.asarray, out)
+        n_used, iters = int(out.n_used), int(out.root.iterations) + extra
+        states, s_nodes = out.states[: n_used + 1], out.s_nodes[: n_used + 1]
+        rotations = out.rotations[: n_used + 1]  # projected back to SO(3) in the solve
+        y = split_state(states, self.n_tubes)
         shape = CTRShape(
             arclength=s_nodes,
-            positions=states[:, 0:3],
+            positions=y.position,
             rotations=rotations,
-            tube_angles=states[:, 12 : 12 + n],
-            torsion=states[:, 12 + n : 12 + 2 * n],
-            moment=states[:, 12 + 2 * n : 15 + 2 * n],
+            tube_angles=y.tube_angles,
+            torsion=y.torsion,
+            moment=y.moment,
             tip_position=states[-1, 0:3].copy(),
             tip_rotation=rotations[-1].copy(),
-            converged=bool(conv) and float(tip_err) <= self.tip_tolerance,
-            residual=float(rnorm),
+            converged=bool(out.root.converged) and float(out.tip_error) <= self.tip_tolerance,
+            residual=float(out.root.residual),
             iterations=iters,
-            shooting=x,
+            shooting=out.root.x,
             # identity placeholder when no iteration ran (the guess was already a solution)
-            jacobian=J if iters > 0 or warm else None,
+            jacobian=out.root.jacobian if iters > 0 or warm else None,
             joints=joints,
             wrench=wrench,
             previous=previous,
-            integration_error=float(tip_err),
+            integration_error=float(out.tip_error),
             n_steps=self.n_steps,
-            root_converged=bool(conv),
+            root_converged=bool(out.root.converged),
         )
         if shape.root_converged and not shape.converged:  # a root, but too coarse a grid
             shape = self._refined(shape, b, a, F, M, refine)
@@ -472,7 +478,8 @@ class ConcentricTubeRobot:
             tip_forces, tip_moments: (3,) or (B, 3) world-frame tip wrench; zero by default.
             initial_guess: (N + 2,) or (B, N + 2) shooting vectors to start from; by default
                 the lumped-model guess of :meth:`solve`, so both return the same equilibrium.
-            return_info: also return ``(converged (B,), residual (B,), shooting (B, N + 2))``.
+            return_info: also return a :class:`BatchInfo` (``converged`` (B,), ``residual``
+                (B,), ``shooting`` (B, N + 2); it unpacks as that tuple).
 
         Returns:
             (B, 3) tip positions [m] (and the info tuple). Configurations that did not converge
@@ -496,10 +503,11 @@ class ConcentricTubeRobot:
                 sub = idx[lo : lo + size]
                 pad = np.concatenate([sub, np.full(size - sub.size, sub[-1])])
                 out = fn(b[pad], a[pad], F[pad], M[pad], x0[pad], has_guess[pad])
-                out = [np.asarray(o)[: sub.size] for o in out]
-                better = out[2] | (out[3] < rnorm[sub])
+                out = BatchMember(*(np.asarray(o)[: sub.size] for o in out))
+                better = out.converged | (out.residual < rnorm[sub])
                 sub = sub[better]
-                tips[sub], x[sub], conv[sub], rnorm[sub] = (o[better] for o in out)
+                tips[sub], x[sub] = out.tip[better], out.x[better]
+                conv[sub], rnorm[sub] = out.converged[better], out.residual[better]
         # ... and any left after that get the single solve's last resort (Newton on the full grid)
         for i in np.flatnonzero(~conv):
             guess = x0[i] if initial_guess is not None else None
@@ -508,7 +516,7 @@ class ConcentricTubeRobot:
                 tips[i], x[i] = shape.tip_position, shape.shooting
                 conv[i], rnorm[i] = shape.converged, shape.residual
         if return_info:
-            return tips, (conv, rnorm, x)
+            return tips, BatchInfo(conv, rnorm, x)
         if not np.all(conv):
             warnings.warn(
                 f"{int(np.sum(~conv))} of {B} CTR solves did not converge "

@@ -17,8 +17,19 @@ import jax.numpy as jnp
 
 from continuumkit import geometry
 from continuumkit.integrators import rk4_step
+from continuumkit.roots import RootResult, broyden, newton
 
-__all__ = ["CosseratModel", "Programs", "Settings", "compiled_programs"]
+__all__ = [
+    "BatchMember",
+    "CosseratModel",
+    "Integration",
+    "Programs",
+    "RodState",
+    "Settings",
+    "Solution",
+    "compiled_programs",
+    "split_state",
+]
 
 _BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to Newton
 # the vmapped batch's first pass on the coarse grid: a few Newton iterations (damped, few
@@ -37,6 +48,59 @@ class Settings(NamedTuple):
     max_iterations: int
     n_restarts: int
     restart_budget: int
+
+
+class RodState(NamedTuple):
+    """The integrated state y = [p, vec R, psi, u_z, m] (15 + 2N entries) split by name; any
+    leading axes of y (grid nodes) are kept."""
+
+    position: jax.Array  # p (..., 3), the backbone point
+    rotation: jax.Array  # R (..., 3, 3), the material frame
+    tube_angles: jax.Array  # psi_i (..., N)
+    torsion: jax.Array  # u_z,i (..., N)
+    moment: jax.Array  # m (..., 3), internal moment in the world frame
+
+
+def split_state(y, n_tubes: int) -> RodState:
+    """:class:`RodState` of y (..., 15 + 2 n_tubes)."""
+    n = n_tubes
+    return RodState(
+        y[..., 0:3],
+        y[..., 3:12].reshape((*y.shape[:-1], 3, 3)),
+        y[..., 12 : 12 + n],
+        y[..., 12 + n : 12 + 2 * n],
+        y[..., 12 + 2 * n : 15 + 2 * n],
+    )
+
+
+class Integration(NamedTuple):
+    """One integration of the state equations along the grid."""
+
+    end: jax.Array  # y at the last grid node (the tip)
+    start: jax.Array  # y(0)
+    states: jax.Array | None  # y at every node after the first (None unless kept)
+    s_nodes: jax.Array  # arc length of every node, 0 first
+    n_used: jax.Array  # grid steps actually used (the rest are zero-length padding)
+
+
+class Solution(NamedTuple):
+    """A single solve: the root found and the shape it implies."""
+
+    root: RootResult
+    states: jax.Array  # y at every node, s = 0 first
+    s_nodes: jax.Array
+    n_used: jax.Array
+    rotations: jax.Array  # R at every node, re-orthonormalised
+    tip_error: jax.Array  # estimated integration error of the tip [m]
+
+
+class BatchMember(NamedTuple):
+    """One member of a vmapped batch."""
+
+    tip: jax.Array
+    x: jax.Array
+    converged: jax.Array
+    residual: jax.Array
 
 
 class CosseratModel:
@@ -96,12 +160,8 @@ class CosseratModel:
         # products): XLA fuses them into ~5 kernels per evaluation. Scalar-by-scalar code
         # became ~25 one-element kernels, and on the CPU the per-kernel cost, not arithmetic,
         # is the price of a step (2.4x slower).
-        n = self.n_tubes
         k, c, kappa = self._k, self._c, self._kappa
-        R = y[3:12].reshape(3, 3)
-        psi = y[12 : 12 + n]
-        uz = y[12 + n : 12 + 2 * n]
-        m = y[12 + 2 * n : 15 + 2 * n]
+        _, R, psi, uz, m = split_state(y, self.n_tubes)
         theta = psi - psi[0]
         kp = jnp.where(present, k, 0.0)
         ustar = jnp.where(curved, kappa, 0.0)  # u*_i = [ustar_i, 0, 0]
@@ -189,14 +249,12 @@ class CosseratModel:
 
         yL, ys = jax.lax.scan(step, y0, (h, present, curved), unroll=1)
         s_nodes = jnp.concatenate([jnp.zeros(1), start + h])
-        return yL, y0, ys, s_nodes, n_used
+        return Integration(yL, y0, ys, s_nodes, n_used)
 
     def _residual(self, x, beta, alpha, F, M, n_steps=None, with_tip: bool = False):
         n = self.n_tubes
-        yL, *_ = self._integrate(x, beta, alpha, F, keep_states=False, n_steps=n_steps)
-        R = yL[3:12].reshape(3, 3)
-        uz = yL[12 + n : 12 + 2 * n]
-        m = yL[12 + 2 * n : 15 + 2 * n]
+        yL = self._integrate(x, beta, alpha, F, keep_states=False, n_steps=n_steps).end
+        _, R, _, uz, m = split_state(yL, n)
         ends = beta + self._lengths
         last = jnp.argmax(ends)
         mb = R.T @ (m - M)
@@ -208,99 +266,44 @@ class CosseratModel:
 
     def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8, n_steps=None):
         res = lambda x: self._residual(x, beta, alpha, F, M, n_steps)  # noqa: E731
-        jac = jax.jacfwd(res)
-        tol = self.tol
+        return newton(res, x0, self.tol, max_it, max_halvings)
 
-        def norm_inf(r):
-            return jnp.where(jnp.all(jnp.isfinite(r)), jnp.max(jnp.abs(r)), jnp.inf)
-
-        def merit(r):  # smooth merit for the Armijo test; the Newton step descends on it
-            return jnp.where(jnp.all(jnp.isfinite(r)), 0.5 * jnp.sum(r * r), jnp.inf)
-
-        def cond(state):
-            _x, r, it, stalled, _J = state
-            return (norm_inf(r) > tol) & (it < max_it) & ~stalled
-
-        def body(state):
-            x, r, it, _, _ = state
-            J = jac(x)
-            dx = -jnp.linalg.solve(J, r)
-            dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
-            f0 = merit(r)
-
-            def ls_cond(ls):
-                a, _, r_new, tries = ls
-                # Armijo on 0.5 |r|^2 along the Newton direction: f(a) <= (1 - 2e-4 a) f0
-                return (merit(r_new) > (1.0 - 2e-4 * a) * f0) & (tries < max_halvings)
-
-            def ls_body(ls):
-                a, _, _, tries = ls
-                a = 0.5 * a
-                x_new = x + a * dx
-                return a, x_new, res(x_new), tries + 1
-
-            x1 = x + dx
-            _a, x_new, r_new, _ = jax.lax.while_loop(ls_cond, ls_body, (1.0, x1, res(x1), 0))
-            ok = merit(r_new) < f0
-            # a failed line search keeps the last finite iterate and stops
-            return (
-                jnp.where(ok, x_new, x),
-                jnp.where(ok, r_new, r),
-                it + 1,
-                ~ok,
-                J,
-            )
-
-        x0 = jnp.asarray(x0)
-        r0 = res(x0)
-        # an initial guess whose integration is not finite falls back to the zero guess
-        bad = ~jnp.all(jnp.isfinite(r0))
-        x0 = jnp.where(bad, jnp.zeros_like(x0), x0)
-        # (a cond, so a single solve integrates again only when it must; under vmap it is a select)
-        r0 = jax.lax.cond(bad, res, lambda _: r0, x0)
-        J0 = jnp.eye(x0.shape[0], dtype=x0.dtype)  # placeholder until the first iteration
-        x, r, it, _, J = jax.lax.while_loop(cond, body, (x0, r0, 0, False, J0))
-        return x, norm_inf(r) <= tol, it, norm_inf(r), J
-
-    def _newton_with_restarts(self, beta, alpha, F, M, x0, n_steps=None):
+    def _newton_with_restarts(self, beta, alpha, F, M, x0, n_steps=None) -> RootResult:
         restarts = jnp.asarray(self._restarts)
 
+        def better_of(new: RootResult, best: RootResult, iterations) -> RootResult:
+            better = new.converged | (new.residual < best.residual)
+            pick = lambda u, v: jnp.where(better, u, v)  # noqa: E731
+            return RootResult(
+                pick(new.x, best.x),
+                new.converged,
+                iterations,
+                pick(new.residual, best.residual),
+                pick(new.jacobian, best.jacobian),
+            )
+
         def cond(st):
-            _, conv, _, _, _, k = st
-            return ~conv & (k < restarts.shape[0])
+            best, k = st
+            return ~best.converged & (k < restarts.shape[0])
 
         def body(st):
-            x, _conv, it, rnorm, J, k = st
-            x2, conv2, it2, rnorm2, J2 = self._newton(
+            best, k = st
+            new = self._newton(
                 beta, alpha, F, M, restarts[k], self._restart_budget, n_steps=n_steps
             )
-            better = conv2 | (rnorm2 < rnorm)
-            return (
-                jnp.where(better, x2, x),
-                conv2,
-                it + it2,
-                jnp.where(better, rnorm2, rnorm),
-                jnp.where(better, J2, J),
-                k + 1,
-            )
+            return better_of(new, best, best.iterations + new.iterations), k + 1
 
-        x, conv, it, rnorm, J = self._newton(
-            beta, alpha, F, M, x0, self.max_iterations, n_steps=n_steps
-        )
+        first = self._newton(beta, alpha, F, M, x0, self.max_iterations, n_steps=n_steps)
         if self.n_restarts == 0:
-            return x, conv, it, rnorm, J
-        x, conv, it, rnorm, J, _ = jax.lax.while_loop(cond, body, (x, conv, it, rnorm, J, 0))
+            return first
+        best, _ = jax.lax.while_loop(cond, body, (first, 0))
 
         # a restart that ran out of budget close to a root gets the full budget to finish
         def polish(_):
-            x2, c2, it2, r2, J2 = self._newton(
-                beta, alpha, F, M, x, self.max_iterations, n_steps=n_steps
-            )
-            better = c2 | (r2 < rnorm)
-            pick = lambda u, v: jnp.where(better, u, v)  # noqa: E731
-            return pick(x2, x), c2, it + it2, pick(r2, rnorm), pick(J2, J)
+            new = self._newton(beta, alpha, F, M, best.x, self.max_iterations, n_steps=n_steps)
+            return better_of(new, best, best.iterations + new.iterations)
 
-        return jax.lax.cond(conv, lambda _: (x, conv, it, rnorm, J), polish, None)
+        return jax.lax.cond(best.converged, lambda _: best, polish, None)
 
     def _broyden(self, beta, alpha, F, M, x0, J0, max_it, n_steps=None, with_tip: bool = False):
         """Warm start: Broyden's method from the previous solution's Jacobian.
@@ -310,36 +313,10 @@ class CosseratModel:
         every iterate's states to skip the final integration was tried: storing the states
         adds about as much to the iterations as the one integration it saves.)
         """
-        tol = self.tol
-
-        def res(x):
-            # (with_tip: the batch keeps the accepted iterate's tip instead of integrating again)
-            r, tip = self._residual(x, beta, alpha, F, M, n_steps, with_tip=True)
-            return jnp.where(jnp.all(jnp.isfinite(r)), r, jnp.inf), tip
-
-        def norm_inf(r):
-            return jnp.max(jnp.abs(r))
-
-        def cond(st):
-            _x, r, _J, it, ok, _tip = st
-            return (norm_inf(r) > tol) & (it < max_it) & ok
-
-        def body(st):
-            x, r, J, it, _, tip = st
-            dx = -jnp.linalg.solve(J, r)
-            dx = jnp.where(jnp.all(jnp.isfinite(dx)), dx, 0.0)
-            x1 = x + dx
-            r1, tip1 = res(x1)
-            ok = jnp.sum(r1 * r1) < jnp.sum(r * r)
-            # "good" Broyden update: J dx = dr after the step
-            J1 = J + jnp.outer(r1 - r - J @ dx, dx) / jnp.maximum(dx @ dx, 1e-300)
-            pick = lambda u, v: jnp.where(ok, u, v)  # noqa: E731
-            return pick(x1, x), pick(r1, r), pick(J1, J), it + 1, ok, pick(tip1, tip)
-
-        r0, tip0 = res(x0)
-        x, r, J, it, _, tip = jax.lax.while_loop(cond, body, (x0, r0, J0, 0, True, tip0))
-        out = (x, norm_inf(r) <= tol, it, norm_inf(r), J)
-        return (*out, tip) if with_tip else out
+        # (with_tip: the batch keeps the accepted iterate's tip instead of integrating again)
+        res = lambda x: self._residual(x, beta, alpha, F, M, n_steps, with_tip=True)  # noqa: E731
+        out, tip = broyden(res, x0, J0, self.tol, max_it, has_aux=True)
+        return (out, tip) if with_tip else out
 
     def _coarse_root(self, beta, alpha, F, M, x0, restarts: bool):
         """Newton on the coarse grid (``coarse_steps``); the callers finish on the full grid.
@@ -363,39 +340,38 @@ class CosseratModel:
         """
         nc = self.coarse_steps
         if restarts:
-            xc, _, itc, _, Jc = self._newton_with_restarts(beta, alpha, F, M, x0, n_steps=nc)
-            return xc, itc, Jc
-        xc, _, itc, _, Jc = self._newton(
-            beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc
-        )
-        xc, _, itb, _, Jc = self._broyden(beta, alpha, F, M, xc, Jc, _BATCH_BROYDEN, n_steps=nc)
-        return xc, itc + itb, Jc
+            c = self._newton_with_restarts(beta, alpha, F, M, x0, n_steps=nc)
+            return c.x, c.iterations, c.jacobian
+        c = self._newton(beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc)
+        b = self._broyden(beta, alpha, F, M, c.x, c.jacobian, _BATCH_BROYDEN, n_steps=nc)
+        return b.x, c.iterations + b.iterations, b.jacobian
 
     def _solve(self, beta, alpha, F, M, x0, J0, has_guess, warm: bool):
         """One configuration, then its shape: Broyden from (x0, J0) when ``warm`` (a compiled
         program of its own, so the warm start carries none of the cold path's machinery: ~40 us
         per solve), else Newton on the coarse grid with restarts, then on the full grid."""
         if warm:
-            x, conv, it, rnorm, J = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
+            root = self._broyden(beta, alpha, F, M, x0, J0, _BROYDEN_BUDGET)
+            it = root.iterations
         else:
             x0 = self._start(beta, alpha, x0, has_guess)
             xc, itc, _ = self._coarse_root(beta, alpha, F, M, x0, restarts=True)
             # Newton on the full grid: its Jacobian (not the coarse one) is what the next warm
             # start's Broyden iterations should begin from, and it is the last resort when the
             # coarse grid found no root
-            x, conv, it, rnorm, J = self._newton(beta, alpha, F, M, xc, self.max_iterations)
-            it = it + itc
+            root = self._newton(beta, alpha, F, M, xc, self.max_iterations)
+            it = root.iterations + itc
         it = jnp.asarray(it, jnp.int32)
-        _, y0, ys, s_nodes, n_used = self._integrate(x, beta, alpha, F, keep_states=True)
-        states = jnp.concatenate([y0[None], ys], axis=0)
-        tip_error = self._tip_error(x, J, beta, alpha, F, M, ys[-1, 0:3])
+        run = self._integrate(root.x, beta, alpha, F, keep_states=True)
+        states = jnp.concatenate([run.start[None], run.states], axis=0)
+        tip_error = self._tip_error(root.x, root.jacobian, beta, alpha, F, M, run.states[-1, 0:3])
         # classical RK4 on the nine entries of R leaves them ~1e-9 off SO(3): two Newton
         # (Bjorck) steps of the polar decomposition, X <- X (3 I - X^T X) / 2, give the
         # closest rotation to rounding error at that distance, with static shapes
-        X = states[:, 3:12].reshape(-1, 3, 3)
+        X = split_state(states, self.n_tubes).rotation
         for _ in range(2):
             X = 0.5 * X @ (3.0 * jnp.eye(3) - jnp.swapaxes(X, 1, 2) @ X)
-        return x, conv, it, rnorm, J, states, s_nodes, n_used, X, tip_error
+        return Solution(root._replace(iterations=it), states, run.s_nodes, run.n_used, X, tip_error)
 
     def _tip_error(self, x, J, beta, alpha, F, M, tip):
         """Integration error estimate of the tip by step halving (Richardson): the solution on a
@@ -413,13 +389,10 @@ class CosseratModel:
     def _tip_conditions_along(self, x, beta, alpha, F, M):
         """The tip boundary conditions evaluated at every grid node as if the robot ended
         there: [u_z(s), (R^T (m - M))_xy / sum k], (steps, N + 2)."""
-        n = self.n_tubes
-        _, _, ys, s_nodes, _ = self._integrate(x, beta, alpha, F, keep_states=True)
-        R = ys[:, 3:12].reshape(-1, 3, 3)
-        uz = ys[:, 12 + n : 12 + 2 * n]
-        m = ys[:, 12 + 2 * n : 15 + 2 * n]
+        run = self._integrate(x, beta, alpha, F, keep_states=True)
+        _, R, _, uz, m = split_state(run.states, self.n_tubes)
         mb = jnp.einsum("kji,kj->ki", R, m - M)
-        return jnp.concatenate([uz, mb[:, :2] / jnp.sum(self._k)], axis=1), s_nodes
+        return jnp.concatenate([uz, mb[:, :2] / jnp.sum(self._k)], axis=1), run.s_nodes
 
     def _stability(self, x, beta, alpha, F, M):
         """Conjugate-point test: det of d(tip conditions at s)/d(shooting unknowns) at every
@@ -436,10 +409,8 @@ class CosseratModel:
         # to hold up the whole vmapped chunk)
         xc, _, Jc = self._coarse_root(beta, alpha, F, M, x0, restarts=robust)
         # Broyden on the full grid; the tip of its last accepted iterate comes with the result
-        x, conv, _, rnorm, _, tip = self._broyden(
-            beta, alpha, F, M, xc, Jc, _REFINE_BUDGET, with_tip=True
-        )
-        return tip, x, conv, rnorm
+        root, tip = self._broyden(beta, alpha, F, M, xc, Jc, _REFINE_BUDGET, with_tip=True)
+        return BatchMember(tip, root.x, root.converged, root.residual)
 
 
 class Programs(NamedTuple):

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from continuumkit._validation import as_scalar
 
-__all__ = ["CTRShape", "CTRStability", "Tube"]
+__all__ = ["BatchInfo", "CTRShape", "CTRStability", "Tube"]
 
 
 @dataclass(frozen=True)
@@ -167,3 +168,17 @@ class CTRStability:
     stable: bool
     min_determinant: float
     conjugate_arclength: float | None
+
+
+class BatchInfo(NamedTuple):
+    """The per-configuration verdict of ``tip_positions(..., return_info=True)``.
+
+    Attributes:
+        converged: (B,) the shooting residual met ``tol``.
+        residual: (B,) max-norm of the shooting residual [1/m].
+        shooting: (B, N + 2) the shooting unknowns found (a warm start for each configuration).
+    """
+
+    converged: np.ndarray
+    residual: np.ndarray
+    shooting: np.ndarray

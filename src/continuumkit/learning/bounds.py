@@ -3,7 +3,9 @@ bound of Bui, Nguyen & Turner (2017), the posterior q(u) each implies, and the p
 
 Every function here takes arrays and returns arrays (no validation, no NumPy): the driver in
 :mod:`continuumkit.learning.sparse_gp` validates, pads and optimises around them. Masked rows of
-a padded batch carry weight w = 0. The SE-ARD kernel is Eq. 3.1 (:func:`se_ard`).
+a padded batch carry weight w = 0. The kernel is an object passed in (``kernel``: a pytree with
+``gram``, ``diag`` and ``weighted_trace``, e.g. the SE-ARD kernel of Eq. 3.1,
+:class:`~continuumkit.learning.kernels.SquaredExponential`); nothing here assumes its form.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
-from continuumkit.learning.kernels import se_ard
+from continuumkit.learning.kernels import SquaredExponential
 
 __all__ = [
     "cholesky_jittered",
@@ -62,24 +64,24 @@ def exact_neg_log_marginal(K, y):
     return 0.5 * y @ a + jnp.sum(jnp.log(jnp.diag(L))) + 0.5 * y.shape[0] * _LOG2PI
 
 
-def unpack_params(theta, M, D):
-    """(Z, lengthscale, variance, noise) from [vec Z, log l, log sf^2, log sigma^2]."""
+def unpack_params(theta, M, D, kernel_type=SquaredExponential):
+    """(Z, kernel, noise) from [vec Z, the kernel's unconstrained parameters, log sigma^2]."""
     Z = theta[: M * D].reshape(M, D)
-    ell = jnp.exp(theta[M * D : M * D + D])
-    sf2 = jnp.exp(theta[M * D + D])
-    noise = jnp.exp(theta[M * D + D + 1])
-    return Z, ell, sf2, noise
+    k = kernel_type.n_unconstrained(D)
+    kernel = kernel_type.from_unconstrained(theta[M * D : M * D + k], checked=False)
+    noise = jnp.exp(theta[M * D + k])
+    return Z, kernel, noise
 
 
-def sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter):
+def sgpr_terms(Z, kernel, noise, X, Y, w, jitter):
     """Titsias' collapsed bound and the optimal q(u) (masked rows have w = 0)."""
     M = Z.shape[0]
     p = Y.shape[1]
     N = jnp.sum(w)
     sigma = jnp.sqrt(noise)
-    Kuu = se_ard(Z, Z, ell, sf2)
+    Kuu = kernel.gram(Z, Z)
     L = cholesky_jittered(Kuu, jitter)
-    Kuf = se_ard(Z, X, ell, sf2) * w[None, :]
+    Kuf = kernel.gram(Z, X) * w[None, :]
     Yw = Y * w[:, None]
     A = lower_solve(L, Kuf) / sigma
     AAT = A @ A.T
@@ -90,7 +92,7 @@ def sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter):
         - p * jnp.sum(jnp.log(jnp.diag(LB)))
         - 0.5 * jnp.sum(Yw * Yw) / noise
         + 0.5 * jnp.sum(c * c)
-        - 0.5 * p * (sf2 * N / noise - jnp.trace(AAT))
+        - 0.5 * p * (kernel.weighted_trace(X, w) / noise - jnp.trace(AAT))
     )
     T = lower_solve(LB, L.T)  # LB^-1 L^T: q_cov = T^T T, q_mu = T^T c
     kzz = Kuu + (jitter * jnp.mean(jnp.diag(Kuu))) * jnp.eye(M)
@@ -115,7 +117,7 @@ def old_terms(Za, ma, Sa, Kaa_old, jitter):
     return Za, Sainv_ma, P, const
 
 
-def osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
+def osgpr_terms(Z, kernel, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
     """Online VFE bound of Bui et al. (2017) in Cholesky form, and the new q(b).
 
     With W = Lb^-1 K_ba: D = I + Lb^-1 K_bf K_fb Lb^-T / sigma^2 + W P W', c = K_bf y / sigma^2 +
@@ -125,11 +127,11 @@ def osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
     p = Y.shape[1]
     N = jnp.sum(w)
     sigma = jnp.sqrt(noise)
-    Kbb = se_ard(Z, Z, ell, sf2)
+    Kbb = kernel.gram(Z, Z)
     Lb = cholesky_jittered(Kbb, jitter)
-    Kbf = se_ard(Z, X, ell, sf2) * w[None, :]
-    Kba = se_ard(Z, Za, ell, sf2)
-    Kaa_cur = se_ard(Za, Za, ell, sf2)
+    Kbf = kernel.gram(Z, X) * w[None, :]
+    Kba = kernel.gram(Z, Za)
+    Kaa_cur = kernel.gram(Za, Za)
     Yw = Y * w[:, None]
 
     c = Kbf @ Yw / noise + Kba @ Sainv_ma
@@ -147,7 +149,7 @@ def osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
         - 0.5 * jnp.sum(Yw * Yw) / noise
         + 0.5 * jnp.sum(v * v)
         - p * jnp.sum(jnp.log(jnp.diag(LD)))
-        - 0.5 * p * (sf2 * N / noise - jnp.trace(d1))
+        - 0.5 * p * (kernel.weighted_trace(X, w) / noise - jnp.trace(d1))
         - 0.5 * p * tr
         + const
     )
@@ -157,13 +159,13 @@ def osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
 
 
 def sgpr_objective(theta, X, Y, w, jitter, M, D):
-    Z, ell, sf2, noise = unpack_params(theta, M, D)
-    return -sgpr_terms(Z, ell, sf2, noise, X, Y, w, jitter)[0]
+    Z, kernel, noise = unpack_params(theta, M, D)
+    return -sgpr_terms(Z, kernel, noise, X, Y, w, jitter)[0]
 
 
 def osgpr_objective(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, D):
-    Z, ell, sf2, noise = unpack_params(theta, M, D)
-    return -osgpr_terms(Z, ell, sf2, noise, X, Y, w, Za, Sainv_ma, P, const, jitter)[0]
+    Z, kernel, noise = unpack_params(theta, M, D)
+    return -osgpr_terms(Z, kernel, noise, X, Y, w, Za, Sainv_ma, P, const, jitter)[0]
 
 
 sgpr_value_and_grad = jax.jit(jax.value_and_grad(sgpr_objective), static_argnums=(5, 6))
@@ -173,13 +175,13 @@ osgpr_terms_jit = jax.jit(osgpr_terms)
 old_terms_jit = jax.jit(old_terms)
 
 
-def predict_gp(Z, ell, sf2, q_mu, q_cov, kzz, Xs):
+def predict_gp(Z, kernel, q_mu, q_cov, kzz, Xs):
     """Latent mean (n, p) and variance (n,) of one sparse GP at Xs."""
-    Ksz = se_ard(Xs, Z, ell, sf2)
+    Ksz = kernel.gram(Xs, Z)
     Lz = jnp.linalg.cholesky(kzz)
     A = jsl.cho_solve((Lz, True), Ksz.T)  # Kzz^-1 Kzs, (M, n)
     mean = A.T @ q_mu
-    var = sf2 - jnp.sum(Ksz.T * A, 0) + jnp.sum(A * (q_cov @ A), 0)
+    var = kernel.diag(Xs) - jnp.sum(Ksz.T * A, 0) + jnp.sum(A * (q_cov @ A), 0)
     return mean, jnp.maximum(var, 0.0)
 
 
@@ -193,12 +195,12 @@ def prediction_factors(q_mu, q_cov, kzz):
     return Li, Li @ q_mu, 0.5 * (C + C.T)
 
 
-def predict_factored(Z, ell, sf2, Li, m_white, C_white, Xs):
+def predict_factored(Z, kernel, Li, m_white, C_white, Xs):
     """:func:`predict_gp` from :func:`prediction_factors`: with u = L^-1 k(Z, x), the mean is
-    u' L^-1 m and the variance sf^2 - u'u + u' (L^-1 S L^-T) u."""
-    U = se_ard(Xs, Z, ell, sf2) @ Li.T  # (n, M), rows L^-1 k(Z, x_i)
+    u' L^-1 m and the variance k(x, x) - u'u + u' (L^-1 S L^-T) u."""
+    U = kernel.gram(Xs, Z) @ Li.T  # (n, M), rows L^-1 k(Z, x_i)
     mean = U @ m_white
-    var = sf2 - jnp.sum(U * U, 1) + jnp.sum(U * (U @ C_white), 1)
+    var = kernel.diag(Xs) - jnp.sum(U * U, 1) + jnp.sum(U * (U @ C_white), 1)
     return mean, jnp.maximum(var, 0.0)
 
 
@@ -206,12 +208,13 @@ predict_jit = jax.jit(predict_gp)
 #: the factors of many posteriors at once (leading axis over experts)
 prediction_factors_many = jax.jit(jax.vmap(prediction_factors))
 #: every expert at once from its factors: leading axis over experts, shared test inputs
-predict_many = jax.jit(jax.vmap(predict_factored, in_axes=(0, 0, 0, 0, 0, 0, None)))
+predict_many = jax.jit(jax.vmap(predict_factored, in_axes=(0, 0, 0, 0, 0, None)))
 
 
 @jax.jit
-def predict_pairs(Z, ell, sf2, Li, m_white, C_white, experts, Xs):
+def predict_pairs(Z, kernel, Li, m_white, C_white, experts, Xs):
     """One (expert, test input) pair per leading index, each query fused from its own experts:
-    the stacked factors are gathered at ``experts`` (P,) on the device, Xs is (P, D)."""
-    parts = (a[experts] for a in (Z, ell, sf2, Li, m_white, C_white))
+    the stacked factors (and the stacked kernel) are gathered at ``experts`` (P,) on the device,
+    Xs is (P, D)."""
+    parts = jax.tree.map(lambda a: a[experts], (Z, kernel, Li, m_white, C_white))
     return jax.vmap(predict_factored)(*parts, Xs[:, None, :])

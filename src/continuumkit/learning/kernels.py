@@ -4,14 +4,21 @@
 
 The optimisers work on unconstrained parameters: log lengthscales and log signal variance
 (bounds such as l_i <= 2 lambda become box bounds on log l_i, which L-BFGS-B enforces).
-The traceable kernels ``se_ard`` / ``se_ard_diag`` are used inside jitted objectives; the
-dataclass :class:`SquaredExponential` is the NumPy-facing view of one set of hyperparameters.
+
+:class:`SquaredExponential` is the kernel object the sparse-GP bounds take
+(:mod:`continuumkit.learning.bounds`): a JAX pytree whose leaves are its hyperparameters, so it
+passes through ``jit`` and ``vmap`` (a stack of kernels is one object with a leading axis).
+Constructed by a user it validates its arguments; rebuilt by JAX inside a trace it does not
+(:meth:`SquaredExponential.unchecked`). A kernel for the bounds needs ``gram(x1, x2)``,
+``diag(x)``, ``weighted_trace(x, w)`` and the unconstrained parameterisation
+(``n_unconstrained``, ``from_unconstrained``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -58,9 +65,35 @@ class SquaredExponential:
         object.__setattr__(self, "lengthscale", ell)
         object.__setattr__(self, "variance", as_scalar(self.variance, "variance", positive=True))
 
+    @classmethod
+    def unchecked(cls, lengthscale, variance) -> SquaredExponential:
+        """A kernel from (possibly traced) arrays, without validation: for use inside a trace."""
+        k = object.__new__(cls)
+        object.__setattr__(k, "lengthscale", lengthscale)
+        object.__setattr__(k, "variance", variance)
+        return k
+
     @property
     def input_dim(self) -> int:
         return self.lengthscale.size
+
+    # traceable: what the bounds and predictions call
+    def gram(self, x1, x2):
+        """Gram matrix k(x1_i, x2_j), traceable (no validation)."""
+        return se_ard(x1, x2, self.lengthscale, self.variance)
+
+    def diag(self, x):
+        """k(x_i, x_i) for every row of x, traceable."""
+        return se_ard_diag(x, self.variance)
+
+    def weighted_trace(self, x, w):
+        """sum_i w_i k(x_i, x_i), traceable: the tr(K_ff) of a batch with 0/1 row weights w."""
+        return self.variance * jnp.sum(w)
+
+    @staticmethod
+    def n_unconstrained(input_dim: int) -> int:
+        """Length of the unconstrained parameter vector: D log lengthscales and log sf^2."""
+        return input_dim + 1
 
     def __call__(self, x1, x2=None) -> np.ndarray:
         """Gram matrix between the rows of x1 (n, D) and x2 (m, D) (x2 defaults to x1)."""
@@ -73,6 +106,17 @@ class SquaredExponential:
         return np.concatenate([np.log(self.lengthscale), [np.log(self.variance)]])
 
     @classmethod
-    def from_unconstrained(cls, theta) -> SquaredExponential:
+    def from_unconstrained(cls, theta, *, checked: bool = True) -> SquaredExponential:
+        """The kernel of [log l_1, ..., log l_D, log sf^2]; ``checked=False`` is traceable."""
+        if not checked:
+            return cls.unchecked(jnp.exp(theta[:-1]), jnp.exp(theta[-1]))
         theta = np.asarray(theta, dtype=float)
         return cls(np.exp(theta[:-1]), float(np.exp(theta[-1])))
+
+
+# the hyperparameters are the leaves; JAX rebuilds the kernel without validating tracers
+jax.tree_util.register_pytree_node(
+    SquaredExponential,
+    lambda k: ((k.lengthscale, k.variance), None),
+    lambda _, leaves: SquaredExponential.unchecked(*leaves),
+)

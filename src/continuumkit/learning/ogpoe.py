@@ -393,7 +393,7 @@ class OGPoE(Estimator):
     # ------------------------------------------------------------ prediction
 
     def _stacked(self):
-        """The experts' prediction arrays (Z, lengthscale, variance and the factors of
+        """The experts' prediction arrays (Z, their kernels as one stacked kernel and the factors of
         :func:`~continuumkit.learning.bounds.prediction_factors`) stacked on a leading axis padded
         to a power of two (copies of expert 0), so a growing number of experts reuses one
         compiled program per doubling. Computed once per change of the experts."""
@@ -408,7 +408,8 @@ class OGPoE(Estimator):
             )
             # kept on the device: a query then moves only its inputs
             factors = prediction_factors_many(q_mu, q_cov, kzz)
-            self._stack = (*(jnp.asarray(a) for a in (Z, ell, sf2)), *factors)
+            kernels = SquaredExponential.unchecked(jnp.asarray(ell), jnp.asarray(sf2))
+            self._stack = (jnp.asarray(Z), kernels, *factors)
             # the GPoE priors, on the host (read after _stacked by the prediction paths)
             self._stack_prior = sf2[: len(self.experts_)]
         return self._stack
@@ -429,7 +430,7 @@ class OGPoE(Estimator):
         Xs = (X - self.x_mean_) / self.x_scale_
         stack, K, n = self._stacked(), len(self.experts_), X.shape[0]
         if n == 0:
-            return X, np.zeros((K, 0, stack[3].shape[-1])), np.zeros((K, 0))
+            return X, np.zeros((K, 0, stack[3].shape[-1])), np.zeros((K, 0))  # m_white: (K, M, p)
         # static shapes: queries in chunks of PREDICT_CHUNK, a smaller batch padded to a power
         # of two with copies of its first row (rows do not interact), so no batch size compiles
         means, var = [], []

@@ -20,6 +20,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,6 +29,16 @@ from continuumkit._validation import as_float_array, as_int
 __all__ = ["OnlineLearner"]
 
 _STOP = object()
+
+
+class _Batch(NamedTuple):
+    """A submitted batch in the backlog."""
+
+    X: np.ndarray
+    y: np.ndarray
+    submitted: float  # time.monotonic() at submission
+
+
 OVERFLOW_POLICIES = ("merge", "drop_oldest")
 
 
@@ -49,15 +60,15 @@ class _Backlog:
             self._items.append(item)
             self.unfinished += 1
             if item is not _STOP:
-                self.samples += len(item[0])
+                self.samples += len(item.X)
             while max_samples is not None and self.samples > max_samples and len(self._items) > 1:
                 if self._items[0] is _STOP:
                     break
                 old = self._items.popleft()
-                self.samples -= len(old[0])
+                self.samples -= len(old.X)
                 self.unfinished -= 1
                 dropped[0] += 1
-                dropped[1] += len(old[0])
+                dropped[1] += len(old.X)
             self.cond.notify_all()
         return dropped[0], dropped[1]
 
@@ -70,11 +81,11 @@ class _Backlog:
             first = self._items.popleft()
             if first is _STOP:
                 return [first]
-            items, size = [first], len(first[0])
+            items, size = [first], len(first.X)
             while merge and self._items and size < max_samples and self._items[0] is not _STOP:
                 nxt = self._items.popleft()
                 items.append(nxt)
-                size += len(nxt[0])
+                size += len(nxt.X)
             self.samples -= size
             return items
 
@@ -82,7 +93,7 @@ class _Backlog:
         with self.cond:
             for item in self._items:
                 if item is not _STOP:
-                    return item[2]
+                    return item.submitted
             return None
 
     def done(self, n: int) -> None:
@@ -204,9 +215,9 @@ class OnlineLearner:
                 self._queue.done(1)
                 return
             with self._lock:
-                self._training_since = items[0][2]
+                self._training_since = items[0].submitted
             try:
-                self._train([(X, y) for X, y, _ in items], items[0][2])
+                self._train([(b.X, b.y) for b in items], items[0].submitted)
             finally:
                 with self._lock:
                     self._training_since = None
@@ -215,8 +226,8 @@ class OnlineLearner:
     def _train(self, items, submitted):
         """One merged update; if it fails, restore the model and train the batches singly."""
         if len(items) > 1:
-            X = np.concatenate([i[0] for i in items])
-            y = np.concatenate([i[1] for i in items])
+            X = np.concatenate([X for X, _ in items])
+            y = np.concatenate([y for _, y in items])
             backup = _backup(self.model)
             try:
                 self._update(X, y, submitted)
@@ -315,7 +326,7 @@ class OnlineLearner:
                     f"y must have {self._shape[1]} output column(s) like the earlier batches, "
                     f"got {shape[1]}"
                 )
-            batches, samples = self._queue.put((X, y, time.monotonic()), self.max_backlog)
+            batches, samples = self._queue.put(_Batch(X, y, time.monotonic()), self.max_backlog)
             if batches:
                 with self._lock:
                     self.dropped_batches += batches

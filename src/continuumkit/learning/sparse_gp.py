@@ -56,7 +56,7 @@ from continuumkit.learning.bounds import (
     sgpr_value_and_grad,
     unpack_params,
 )
-from continuumkit.learning.kernels import SquaredExponential, se_ard
+from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.optim import NONFINITE_START, lbfgs_box, minimize_lbfgsb
 from continuumkit.padding import bucket_size
 
@@ -139,6 +139,12 @@ def _pad(X, Y):
     # padded rows sit at the first sample so they stay inside the data's range
     Xp[n:] = X[0]
     return Xp, Yp, w
+
+
+def _unpacked(theta, M, D):
+    """(Z, kernel, noise) of an unconstrained vector, as NumPy arrays."""
+    Z, kern, noise = jax.tree.map(np.asarray, unpack_params(jnp.asarray(theta), M, D))
+    return Z, kern, noise
 
 
 def _pack(Z, lengthscale, variance, noise):
@@ -301,12 +307,21 @@ def fit_sgpr(
             jitter,
             check_optimizer(optimizer),
         )
-    Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in unpack_params(jnp.asarray(theta), M, D))
+    Zt, kern, noise_t = _unpacked(theta, M, D)
     bound, q_mu, q_cov, kzz, jitter = _checked_terms(
-        sgpr_terms_jit, (Zt, ell_t, sf2_t, noise_t), (Xp, Yp, w), jitter, "SGPR"
+        sgpr_terms_jit, (Zt, kern, noise_t), (Xp, Yp, w), jitter, "SGPR"
     )
     return GPState(
-        Zt, ell_t, float(sf2_t), float(noise_t), q_mu, q_cov, kzz, jitter, bound, X.shape[0]
+        Zt,
+        kern.lengthscale,
+        float(kern.variance),
+        float(noise_t),
+        q_mu,
+        q_cov,
+        kzz,
+        jitter,
+        bound,
+        X.shape[0],
     )
 
 
@@ -393,14 +408,14 @@ def osgpr_update(
             jitter,
             check_optimizer(optimizer),
         )
-    Zt, ell_t, sf2_t, noise_t = (np.asarray(a) for a in unpack_params(jnp.asarray(theta), M, D))
+    Zt, kern, noise_t = _unpacked(theta, M, D)
     bound, q_mu, q_cov, kzz, jitter = _checked_terms(
-        osgpr_terms_jit, (Zt, ell_t, sf2_t, noise_t), (Xp, Yp, w, *old), jitter, "OSGPR"
+        osgpr_terms_jit, (Zt, kern, noise_t), (Xp, Yp, w, *old), jitter, "OSGPR"
     )
     return GPState(
         Zt,
-        ell_t,
-        float(sf2_t),
+        kern.lengthscale,
+        float(kern.variance),
         float(noise_t),
         q_mu,
         q_cov,
@@ -417,7 +432,7 @@ def prior_state(inducing_inputs, kernel: SquaredExponential, noise_variance: flo
     An online update from this state is exactly the SGPR fit of the batch.
     """
     Z = as_float_array(inducing_inputs, "inducing_inputs", trailing=(kernel.input_dim,), ndim=2)
-    K = np.asarray(se_ard(Z, Z, kernel.lengthscale, kernel.variance))
+    K = np.asarray(kernel.gram(Z, Z))
     K = K + JITTER_START * np.mean(np.diag(K)) * np.eye(Z.shape[0])
     return GPState(
         Z,
@@ -435,8 +450,7 @@ def predict_state(state: GPState, X, include_noise: bool = False):
     X = as_float_array(X, "X", trailing=(state.input_dim,), ndim=2)
     mean, var = predict_jit(
         state.inducing_inputs,
-        state.lengthscale,
-        state.variance,
+        SquaredExponential.unchecked(state.lengthscale, state.variance),
         state.q_mu,
         state.q_cov,
         state.kzz,
