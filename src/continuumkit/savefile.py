@@ -1,21 +1,29 @@
-"""Reading saved state back safely: one ``.npz`` reader for every ``load`` of the package.
+"""The package's one save format: every ``save`` writes, and every ``load`` reads, one ``.npz``.
+
+Format: a NumPy ``.npz`` (never pickled objects) whose entry ``format`` names the kind of file
+(``"ogpoe"``, ``"cable-parameters"``, ``"gp-friction"``, ``"magnetometer-calibration"``) and
+whose entry ``format_version`` is the version of that kind's layout; the other entries are the
+kind's arrays. :func:`write_npz` writes atomically (a temporary file renamed into place, so a
+reader never sees half a file) and appends ``.npz`` to a path without it, as NumPy does.
 
 A saved file can be truncated, corrupt, written by another program, by a newer version, or edited
 by hand. Every problem is reported as a ``ValueError`` (``FileNotFoundError`` for a missing file)
 whose message starts with the file's path and names the entry that is wrong, before any of it is
-used: a model that loads is a model that predicts.
+used: a model that loads is a model that predicts. Files written before the ``format`` entry
+existed (same version, no kind) are still read.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import zipfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["NpzReader", "read_npz"]
+__all__ = ["NpzReader", "check_version", "read_npz", "write_npz"]
 
 
 class NpzReader:
@@ -75,6 +83,14 @@ class NpzReader:
             raise self.fail(f"entry {key!r} must be >= 0")
         return a
 
+    def header(self, kind: str, supported: int) -> int:
+        """Check the file's kind (entry ``format``, when present) and its ``format_version``."""
+        if "format" in self:
+            found = str(self.array("format", (), dtype="str"))
+            if found != kind:
+                raise self.fail(f"a continuumkit {found!r} file, not {kind!r}")
+        return self.version("format_version", supported)
+
     def version(self, key: str, supported: int) -> int:
         """The file's format version, a ValueError naming it when it is not ``supported``."""
         if key not in self._data.files:
@@ -118,3 +134,25 @@ def read_npz(path) -> Iterator[NpzReader]:
         raise ValueError(f"{path}: a single .npy array, not an .npz file of saved state")
     with data:
         yield NpzReader(path, data)
+
+
+def write_npz(path, kind: str, version: int, **arrays) -> Path:
+    """Write ``arrays`` to one ``.npz`` of the given kind and format version (module docstring).
+
+    Returns:
+        the path written (``.npz`` appended when ``path`` has another suffix or none).
+    """
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    for key in ("format", "format_version"):
+        if key in arrays:
+            raise ValueError(f"{key!r} is the header's entry, not an array of the file")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, format=np.array(kind), format_version=np.asarray(version), **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path

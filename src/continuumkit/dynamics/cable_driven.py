@@ -33,7 +33,7 @@ from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.dynamics.friction import ViscousFriction
 from continuumkit.integrators import ros2_hold
 from continuumkit.kinematics.constant_curvature import arc_tip_pose
-from continuumkit.savefile import read_npz
+from continuumkit.savefile import read_npz, write_npz
 
 #: version of the ``.npz`` written by :meth:`CableRobotParameters.save`
 FORMAT_VERSION = 1
@@ -121,10 +121,8 @@ class CableRobotParameters:
 
     def save(self, path) -> Path:
         """Write the parameters (e.g. identified ones) to one ``.npz`` with a format version."""
-        path = Path(path)
         arrays = {k: np.asarray(v) for k, v in self.to_dict().items()}
-        np.savez(path, format_version=np.asarray(FORMAT_VERSION), **arrays)
-        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+        return write_npz(path, "cable-parameters", FORMAT_VERSION, **arrays)
 
     @classmethod
     def load(cls, path) -> CableRobotParameters:
@@ -136,7 +134,7 @@ class CableRobotParameters:
                 out-of-range parameter; the message starts with the path and names it.
         """
         with read_npz(path) as f:
-            f.version("format_version", FORMAT_VERSION)
+            f.header("cable-parameters", FORMAT_VERSION)
             kw = {}
             for fld in fields(cls):
                 v = f.array(fld.name, dtype="int" if fld.name == "n_cables" else "float")

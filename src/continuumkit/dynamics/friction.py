@@ -32,6 +32,8 @@ from continuumkit.optim import minimize_lbfgsb
 
 __all__ = ["GPFriction", "ViscousFriction"]
 
+_FORMAT = "gp-friction"  # the kind of file GPFriction.save writes
+
 
 @dataclass(frozen=True)
 class ViscousFriction:
@@ -129,19 +131,18 @@ class GPFriction:
 
     def save(self, path):
         """Write the fitted model to one ``.npz`` (format version 1); :meth:`load` is exact."""
-        from pathlib import Path
+        from continuumkit.savefile import write_npz
 
-        path = Path(path)
-        np.savez(
+        return write_npz(
             path,
-            format_version=np.asarray(1),
+            _FORMAT,
+            1,
             X_mean=self.X_mean,
             X_scale=self.X_scale,
             X_train=self.X_train,
             alpha=self.alpha,
             hyper=np.array([self.lengthscale, self.variance, self.noise, self.b]),
         )
-        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
 
     @classmethod
     def load(cls, path):
@@ -150,7 +151,7 @@ class GPFriction:
         from continuumkit.savefile import read_npz
 
         with read_npz(path) as f:
-            f.version("format_version", 1)
+            f.header(_FORMAT, 1)
             X_train = f.array("X_train", (None, 3))
             n = X_train.shape[0]
             if n < 1:

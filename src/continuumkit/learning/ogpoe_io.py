@@ -1,7 +1,7 @@
-"""Saving and loading an :class:`~continuumkit.learning.OGPoE` (one ``.npz``, format version
-:data:`FORMAT_VERSION`): every expert's posterior and hyperparameters, the DP-means clusters,
-the scaling, the parameters, the history and the random generator's state, checked entry by
-entry on load."""
+"""Saving and loading an :class:`~continuumkit.learning.OGPoE` (the package's save format,
+:mod:`continuumkit.savefile`, kind ``"ogpoe"``, format version :data:`FORMAT_VERSION`): every
+expert's posterior and hyperparameters, the DP-means clusters, the scaling, the parameters, the
+history and the random generator's state, checked entry by entry on load."""
 
 from __future__ import annotations
 
@@ -13,11 +13,12 @@ import numpy as np
 
 from continuumkit.learning.dpmeans import DPMeans
 from continuumkit.learning.sparse_gp import GPState
-from continuumkit.savefile import check_version, read_npz
+from continuumkit.savefile import check_version, read_npz, write_npz
 
 __all__ = ["FORMAT_VERSION", "load_model", "save_model"]
 
 FORMAT_VERSION = 1
+_FORMAT = "ogpoe"
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
 
@@ -25,7 +26,6 @@ def save_model(model, path) -> Path:
     """The body of :meth:`OGPoE.save`."""
     if not model.is_fitted:
         raise RuntimeError("OGPoE is not fitted yet: nothing to save")
-    path = Path(path)
     arrays = {
         f"expert_{f}": np.stack([np.asarray(getattr(e, f)) for e in model.experts_])
         for f in (*_STATE_FIELDS, "kzz", "jitter", "lower_bound", "n_seen")
@@ -39,24 +39,26 @@ def save_model(model, path) -> Path:
         "history": model.history_,
         "rng": model._rng.bit_generator.state,
     }
-    with open(path, "wb") as fh:
-        np.savez(
-            fh,
-            meta=np.array(json.dumps(meta, default=_json_default)),
-            x_mean=model.x_mean_,
-            x_scale=model.x_scale_,
-            y_mean=model.y_mean_,
-            y_scale=model.y_scale_,
-            centers=model._dp.cluster_centers_,
-            counts=model._dp.counts_,
-            **arrays,
-        )
-    return path
+    return write_npz(
+        path,
+        _FORMAT,
+        FORMAT_VERSION,
+        meta=np.array(json.dumps(meta, default=_json_default)),
+        x_mean=model.x_mean_,
+        x_scale=model.x_scale_,
+        y_mean=model.y_mean_,
+        y_scale=model.y_scale_,
+        centers=model._dp.cluster_centers_,
+        counts=model._dp.counts_,
+        **arrays,
+    )
 
 
 def load_model(cls, path, mean_function=None):
     """The body of :meth:`OGPoE.load` (``cls``: the class to build)."""
     with read_npz(path) as f:
+        if "format_version" in f:  # files written before the header entries carry only meta's
+            f.header(_FORMAT, FORMAT_VERSION)
         try:
             meta = json.loads(str(f.array("meta", (), dtype="str")))
         except json.JSONDecodeError as exc:

@@ -76,17 +76,17 @@ class MagnetometerCalibration:
 
     def save(self, path) -> Path:
         """Write to one ``.npz`` (format version :data:`FORMAT_VERSION`)."""
-        path = Path(path)
-        with open(path, "wb") as fh:
-            np.savez(
-                fh,
-                format_version=np.asarray(FORMAT_VERSION),
-                gains=self.gains,
-                offsets=self.offsets,
-                earth_field=self.earth_field,
-                residual=np.asarray(self.residual),
-            )
-        return path
+        from continuumkit.savefile import write_npz
+
+        return write_npz(
+            path,
+            "magnetometer-calibration",
+            FORMAT_VERSION,
+            gains=self.gains,
+            offsets=self.offsets,
+            earth_field=self.earth_field,
+            residual=np.asarray(self.residual),
+        )
 
     @classmethod
     def load(cls, path) -> MagnetometerCalibration:
@@ -94,7 +94,7 @@ class MagnetometerCalibration:
         from continuumkit.savefile import read_npz
 
         with read_npz(path) as f:
-            f.version("format_version", FORMAT_VERSION)
+            f.header("magnetometer-calibration", FORMAT_VERSION)
             G = f.array("gains", (None, 3, 3))
             try:
                 return cls(
