@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 README = Path(__file__).resolve().parents[1] / "README.md"
+DOCS = README.parent / "docs"
 
 MODULES = [
     "continuumkit.geometry",
@@ -32,6 +33,18 @@ def test_readme_python_blocks_run():
         exec(compile(block, str(README), "exec"), {})
 
 
+def test_docs_python_blocks_run_and_pages_are_in_the_nav():
+    pages = sorted(DOCS.rglob("*.md"))
+    assert len(pages) >= 10
+    nav = (README.parent / "mkdocs.yml").read_text()
+    for page in pages:
+        assert str(page.relative_to(DOCS)) in nav, f"{page} is not in mkdocs.yml's nav"
+        for block in re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S):
+            exec(compile(block, str(page), "exec"), {})
+        # the project's docs stand on their own: no pointers to files outside the repository
+        assert "specs/" not in page.read_text() and "DESIGN.md" not in page.read_text()
+
+
 def test_readme_states_the_two_commands():
     text = README.read_text()
     assert "pip install . && continuumkit reproduce --quick" in text
@@ -43,3 +56,13 @@ def test_docstring_examples(name):
     module = importlib.import_module(name)
     failures, tried = doctest.testmod(module, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert tried > 0 and failures == 0
+
+
+def test_citation_file_matches_the_package():
+    import continuumkit
+
+    text = (README.parent / "CITATION.cff").read_text()
+    assert re.search(r"^version: (.+)$", text, flags=re.M).group(1) == continuumkit.__version__
+    assert "type: thesis" in text and "University of California San Diego" in text
+    for name in ("LICENSE", "CHANGELOG.md", "src/continuumkit/py.typed"):
+        assert (README.parent / name).is_file(), name

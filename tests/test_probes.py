@@ -7,7 +7,6 @@ the argument or file, or return a documented, correct result.
 
 import json
 import threading
-import time
 import zipfile
 
 import numpy as np
@@ -426,24 +425,52 @@ def test_on_error_callback_receives_the_failure_and_the_batch():
     assert learner.model.seen == [1.0]
 
 
+def _gated_learner(model, **kwargs):
+    """An OnlineLearner whose first update starts (``started``) and then waits until the
+    learner is being closed (the stop marker is queued): no sleeps, no timing assumptions."""
+    started, gate = threading.Event(), threading.Event()
+    original = model.partial_fit
+
+    def partial_fit(X, y):
+        if not started.is_set():
+            started.set()
+            assert gate.wait(timeout=60), "the learner was never closed"
+        return original(X, y)
+
+    model.partial_fit = partial_fit
+    learner = OnlineLearner(model, **kwargs)
+    put = learner._queue.put
+
+    def put_then_open_gate(item, *args):
+        out = put(item, *args)
+        if not isinstance(item, tuple):  # the stop marker (batches are tuples)
+            gate.set()
+        return out
+
+    learner._queue.put = put_then_open_gate
+    return learner, started
+
+
 def test_a_with_block_that_raises_still_trains_the_queued_batches():
     model = _FailsOnce()
-    original = model.partial_fit
-    model.partial_fit = lambda X, y: (time.sleep(0.05), original(X, y))[1]
-    with pytest.raises(KeyError), OnlineLearner(model) as learner:
-        for v in range(5):
+    learner, started = _gated_learner(model)
+    with pytest.raises(KeyError), learner:
+        learner.submit(np.zeros((1, 1)), [0.0])
+        assert started.wait(timeout=60)  # batch 0 in training, the others queued behind it
+        for v in range(1, 5):
             learner.submit(np.zeros((1, 1)), [float(v)])
         raise KeyError("user code failed")
     assert sorted(model.seen) == [0.0, 1.0, 2.0, 3.0, 4.0]
-    # unless told otherwise
+    # unless told otherwise: the queued batches are dropped, the one in training finishes
     model2 = _FailsOnce()
-    original2 = model2.partial_fit
-    model2.partial_fit = lambda X, y: (time.sleep(0.2), original2(X, y))[1]
-    with pytest.raises(KeyError), OnlineLearner(model2, drain_on_exit=False) as learner:
-        for v in range(5):
-            learner.submit(np.zeros((1, 1)), [float(v)])
+    learner2, started2 = _gated_learner(model2, drain_on_exit=False)
+    with pytest.raises(KeyError), learner2:
+        learner2.submit(np.zeros((1, 1)), [0.0])
+        assert started2.wait(timeout=60)
+        for v in range(1, 5):
+            learner2.submit(np.zeros((1, 1)), [float(v)])
         raise KeyError("user code failed")
-    assert len(model2.seen) < 5
+    assert model2.seen == [0.0]
 
 
 def test_ogpoe_input_scale_from_a_fitted_scaler_and_round_trip(tmp_path):

@@ -1,7 +1,6 @@
 """OGPoE estimator: streaming, experts, hybrid mean function, persistence, background learner."""
 
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -104,13 +103,25 @@ def test_online_learner_serves_predictions_while_training():
     model = OGPoE(num_inducing=8, cluster_size=0.5, standardize=False, max_iter=50)
     model.partial_fit(X[:25], y[:25])
     served = []
+    # the first update holds until released: predictions are asked for while it is training
+    training, release = threading.Event(), threading.Event()
+    original = model.partial_fit
+
+    def gated(X, y):
+        training.set()
+        assert release.wait(timeout=120)
+        return original(X, y)
+
+    model.partial_fit = gated
     with OnlineLearner(model) as learner:
         for i in range(25, 200, 25):
             learner.submit(X[i : i + 25], y[i : i + 25])
+        assert training.wait(timeout=120)
         # predictions answer at once from the last complete snapshot, while training runs
-        t0 = time.perf_counter()
-        while learner.pending and time.perf_counter() - t0 < 60:
+        for _ in range(5):
             served.append(learner.predict([[0.0]])[0])
+        assert learner.pending  # still training: nothing waited for it
+        release.set()
         assert learner.wait(timeout=120)
         final = learner.predict([[0.0]])[0]
     assert len(served) > 0 and np.all(np.isfinite(served))
