@@ -12,20 +12,21 @@ from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.sim import scenes
 from continuumkit.vision import ColorRangeBackground, segment_robot
 from continuumkit.vision import segmentation as seg
+from continuumkit.vision.pyramid import PyramidLevel
 
 
 def _energy_eval_time(frame, camera, background, band, repeats):
     """Median time of one energy + gradient evaluation at full resolution with a given band."""
     prior = frame.prior
     rgb = frame.image.astype(float) / 255.0 * (~background)[..., None]
-    level = seg._Level(rgb, background, camera, 0)
+    level = PyramidLevel(rgb, background, camera, 0)
     basis = jnp.asarray(prior.basis(4))
     gram = jnp.asarray(prior.gram(4) * prior.length)
     radius = jnp.asarray(prior.radius)
     arrays = prior.jax_arrays()
     C = jnp.zeros((4, 2))
     _, centres, radii, _ = (
-        np.asarray(a) for a in seg._project_prior(arrays, basis, C, radius, level.cam)
+        np.asarray(a) for a in seg.project_prior(arrays, basis, C, radius, level.cam)
     )
     d, nearest = seg.distance_image(camera, centres, radii, band + 2.0, segments=True)
     band_arrays, n = level.band(d, nearest, band)
@@ -41,8 +42,8 @@ def _energy_eval_time(frame, camera, background, band, repeats):
         band_arrays,
         1.0,
     )
-    seg._energy_and_grad(*args)[0].block_until_ready()
-    return median_time(lambda: seg._energy_and_grad(*args)[0].block_until_ready(), repeats, 20), n
+    seg.energy_and_grad(*args)[0].block_until_ready()
+    return median_time(lambda: seg.energy_and_grad(*args)[0].block_until_ready(), repeats, 20), n
 
 
 @register("segmentation")

@@ -30,15 +30,15 @@ import time
 import warnings
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.learning.aggregation import AGGREGATIONS, fuse
-from continuumkit.learning.bounds import predict_many, predict_pairs, prediction_factors_many
 from continuumkit.learning.dpmeans import DISTANCES, DPMeans
+from continuumkit.learning.expert_stack import ExpertStack
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.ogpoe_io import FORMAT_VERSION, load_model, save_model
+from continuumkit.learning.scaling import check_scaled, given_scale, identity_scale, mean_std
 from continuumkit.learning.sparse_gp import (
     GPState,
     check_forgetting,
@@ -48,7 +48,6 @@ from continuumkit.learning.sparse_gp import (
     mix_inducing_inputs,
     osgpr_update,
 )
-from continuumkit.padding import bucket_size, padded_chunks
 from continuumkit.params import Estimator
 
 __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
@@ -58,8 +57,6 @@ __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
 #: predictions of any batch size reuse a few compiled programs (one per power of two)
 PREDICT_CHUNK = 256
 _STANDARDIZE = (True, False, "inputs", "outputs")
-#: standardised data beyond this are refused (their squares and products must stay finite)
-_MAX_SCALED = 1e100
 #: a later batch this many first-batch standard deviations out warns that the scaling is off
 _SCALE_WARNING = 10.0
 
@@ -174,31 +171,7 @@ class OGPoE(Estimator):
 
     def _given_input_scale(self, n_features):
         """``input_scale`` as (mean, std) float arrays (None when not given), checked."""
-        scale = self.input_scale
-        if scale is None:
-            return None
-        if hasattr(scale, "mean_") and hasattr(scale, "scale_"):
-            scale = (scale.mean_, scale.scale_)
-        if not isinstance(scale, (tuple, list)) or len(scale) != 2:
-            raise ValueError(
-                "input_scale must be (mean, std) or a fitted scaler with mean_ and scale_"
-            )
-        if not (self.standardize is True or self.standardize == "inputs"):
-            raise ValueError(
-                f"input_scale needs standardize=True or 'inputs', got {self.standardize!r}"
-            )
-        mean = as_float_array(scale[0], "input_scale mean", ndim=1)
-        std = as_float_array(scale[1], "input_scale std", ndim=1)
-        if mean.shape != std.shape:
-            raise ValueError(f"input_scale mean and std differ in shape: {mean.shape}, {std.shape}")
-        if np.any(std <= 0):
-            raise ValueError("input_scale std must be > 0")
-        if n_features is not None and mean.shape != (n_features,):
-            raise ValueError(
-                f"input_scale must have {n_features} entries (one per column of X), "
-                f"got {mean.shape[0]}"
-            )
-        return mean, std
+        return given_scale(self.input_scale, self.standardize, n_features)
 
     @property
     def _lengthscale_max(self):
@@ -234,9 +207,9 @@ class OGPoE(Estimator):
         if given is not None:
             self.x_mean_, self.x_scale_ = given
         else:
-            self.x_mean_, self.x_scale_ = _mean_std(X) if inputs else _identity(X.shape[1])
+            self.x_mean_, self.x_scale_ = mean_std(X) if inputs else identity_scale(X.shape[1])
         self._scale_from_batch = given is None and inputs
-        self.y_mean_, self.y_scale_ = _mean_std(R) if outputs else _identity(R.shape[1])
+        self.y_mean_, self.y_scale_ = mean_std(R) if outputs else identity_scale(R.shape[1])
 
     @property
     def is_fitted(self) -> bool:
@@ -279,7 +252,6 @@ class OGPoE(Estimator):
             "_dp",
             "x_mean_",
             "_stack",
-            "_stack_prior",
             "history_",
             "_scale_from_batch",
             "_warned_scale",
@@ -327,13 +299,7 @@ class OGPoE(Estimator):
 
     def _scale(self, X, R):
         Xs, Rs = (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_
-        for name, a in (("X", Xs), ("y", Rs)):
-            peak = float(np.max(np.abs(a)))
-            if not peak < _MAX_SCALED:  # the GP squares these: keep far from overflow
-                raise ValueError(
-                    f"{name} is too large after scaling (max |{name}| = {peak:.3g} in the "
-                    "model's units; the GP squares it): use standardize=True or rescale it"
-                )
+        check_scaled(X=Xs, y=Rs)
         if getattr(self, "_scale_from_batch", False) and not getattr(self, "_warned_scale", False):
             spread = float(np.max(np.abs(Xs)))
             if spread > _SCALE_WARNING:
@@ -392,26 +358,11 @@ class OGPoE(Estimator):
 
     # ------------------------------------------------------------ prediction
 
-    def _stacked(self):
-        """The experts' prediction arrays (Z, their kernels as one stacked kernel and the factors of
-        :func:`~continuumkit.learning.bounds.prediction_factors`) stacked on a leading axis padded
-        to a power of two (copies of expert 0), so a growing number of experts reuses one
-        compiled program per doubling. Computed once per change of the experts."""
+    def _stacked(self) -> ExpertStack:
+        """The experts stacked for prediction (:class:`ExpertStack`), built once per change of
+        the experts."""
         if getattr(self, "_stack", None) is None:
-            stack = [
-                np.stack([getattr(e, f) for e in self.experts_])
-                for f in ("inducing_inputs", "lengthscale", "variance", "q_mu", "q_cov", "kzz")
-            ]
-            pad = bucket_size(len(self.experts_)) - len(self.experts_)
-            Z, ell, sf2, q_mu, q_cov, kzz = (
-                np.concatenate([a, np.repeat(a[:1], pad, axis=0)]) for a in stack
-            )
-            # kept on the device: a query then moves only its inputs
-            factors = prediction_factors_many(q_mu, q_cov, kzz)
-            kernels = SquaredExponential.unchecked(jnp.asarray(ell), jnp.asarray(sf2))
-            self._stack = (jnp.asarray(Z), kernels, *factors)
-            # the GPoE priors, on the host (read after _stacked by the prediction paths)
-            self._stack_prior = sf2[: len(self.experts_)]
+            self._stack = ExpertStack(self.experts_)
         return self._stack
 
     def predict_experts(self, X):
@@ -428,17 +379,8 @@ class OGPoE(Estimator):
             raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
         X = as_float_array(X, "X", trailing=(self.n_features_in_,), ndim=2)
         Xs = (X - self.x_mean_) / self.x_scale_
-        stack, K, n = self._stacked(), len(self.experts_), X.shape[0]
-        if n == 0:
-            return X, np.zeros((K, 0, stack[3].shape[-1])), np.zeros((K, 0))  # m_white: (K, M, p)
-        # static shapes: queries in chunks of PREDICT_CHUNK, a smaller batch padded to a power
-        # of two with copies of its first row (rows do not interact), so no batch size compiles
-        means, var = [], []
-        for rows, idx in padded_chunks(n, min(PREDICT_CHUNK, bucket_size(n, minimum=1))):
-            m, v = predict_many(*stack, Xs[idx])
-            means.append(np.asarray(m)[:K, :rows])
-            var.append(np.asarray(v)[:K, :rows])
-        return X, np.concatenate(means, axis=1), np.concatenate(var, axis=1)
+        means, var = self._stacked().predict_all(Xs, PREDICT_CHUNK)
+        return X, means, var
 
     def _nearest_scaled(self, X, k, chunk=4096):
         """Predictions of each input's k nearest experts: (k, n, p), (k, n), distances, priors."""
@@ -448,21 +390,13 @@ class OGPoE(Estimator):
         Xs = (X - self.x_mean_) / self.x_scale_
         d = self._dp.distances(Xs)  # (n, K)
         idx = np.argpartition(d, k - 1, axis=1)[:, :k]  # (n, k)
-        stack = self._stacked()
-        n = X.shape[0]
-        pairs_e = idx.reshape(-1)
+        stack, n = self._stacked(), X.shape[0]
         pairs_x = np.repeat(np.arange(n), k)
-        means, var = [], []
-        for rows, chunk_idx in padded_chunks(
-            pairs_e.size, min(chunk, bucket_size(pairs_e.size, minimum=1))
-        ):
-            m, v = predict_pairs(*stack, pairs_e[chunk_idx], Xs[pairs_x[chunk_idx]])
-            means.append(np.asarray(m)[:rows, 0])
-            var.append(np.asarray(v)[:rows, 0])
-        means = np.concatenate(means).reshape(n, k, -1).transpose(1, 0, 2)
-        var = np.concatenate(var).reshape(n, k).T
+        means, var = stack.predict_pairs(idx.reshape(-1), Xs[pairs_x], chunk)
+        means = means.reshape(n, k, -1).transpose(1, 0, 2)
+        var = var.reshape(n, k).T
         dist = np.take_along_axis(d, idx, axis=1).T
-        return X, means, var, dist, self._stack_prior[idx].T
+        return X, means, var, dist, stack.prior_variance[idx].T
 
     def predict(
         self,
@@ -496,7 +430,7 @@ class OGPoE(Estimator):
             X, means, var, distances, prior_var = self._nearest_scaled(X, nearest)
         else:
             X, means, var = self._experts_scaled(X)
-            prior_var = self._stack_prior
+            prior_var = self._stacked().prior_variance
             distances = None
             if method in ("nle", "moe"):
                 distances = self._dp.distances((X - self.x_mean_) / self.x_scale_).T
@@ -565,21 +499,3 @@ class OGPoE(Estimator):
                 inconsistent or out-of-range state; the message starts with the path.
         """
         return load_model(cls, path, mean_function)
-
-
-def _mean_std(a):
-    """Column mean and standard deviation (1 where constant), exact for values near the float
-    range (the columns are divided by their peak first, so squares do not overflow)."""
-    peak = np.max(np.abs(a), axis=0)
-    if np.all(peak < 1e150):  # the plain formulas (squares cannot overflow)
-        sd = a.std(axis=0) if a.shape[0] > 1 else np.zeros(a.shape[1])
-        return a.mean(axis=0), np.where(sd > 0, sd, 1.0)
-    peak = np.where(peak > 0, peak, 1.0)
-    b = a / peak
-    mean = b.mean(axis=0)
-    sd = np.sqrt(np.mean((b - mean) ** 2, axis=0)) if a.shape[0] > 1 else np.zeros(a.shape[1])
-    return mean * peak, np.where(sd > 0, sd * peak, 1.0)
-
-
-def _identity(n):
-    return np.zeros(n), np.ones(n)

@@ -53,11 +53,10 @@ from continuumkit.optim import minimize_lbfgsb
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
+from continuumkit.vision.pyramid import PyramidLevel
 from continuumkit.vision.silhouette import capsule_distance_band, distance_image, project_tube
 
 __all__ = ["SegmentationResult", "SegmentationWeights", "segment_robot", "segment_sequence"]
-
-_BUCKET = 1024  # band sizes are padded to multiples of this (static shapes, few compilations)
 
 
 @dataclass(frozen=True)
@@ -128,7 +127,7 @@ class SegmentationResult:
 def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, width) -> jax.Array:
     """Eq. (5.5) for the knot values c (2 n_knots,), over the band plus fixed sums."""
     base, twists, ds = prior_arrays
-    px, seg, data, sums = band  # see _Level.band
+    px, seg, data, sums = band  # see PyramidLevel.band
     n_knots = basis.shape[1]
     C = c.reshape(n_knots, 2)
     frames = prior_frames(base, twists, ds, basis @ C)
@@ -158,7 +157,9 @@ def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, w
     )
 
 
-_energy_and_grad = jax.jit(jax.value_and_grad(_energy))
+#: the traceable kernel of the segmentation: Eq. (5.5) and its gradient with respect to the
+#: correction's coefficients, on one pyramid level's band (jitted; arrays in and out)
+energy_and_grad = jax.jit(jax.value_and_grad(_energy))
 
 #: evidence with a background model: the share of non-background pixels must be at least this
 #: much larger just inside the contour than just outside it. Measured on the synthetic scenes
@@ -199,92 +200,18 @@ def _centre_jacobian(prior_arrays, basis, C, radius, cam):
     """d centres / d C, (n + 1, 2, 2 n_knots): pixels per unit of every knot value."""
 
     def centres(x):
-        return _project_prior(prior_arrays, basis, x.reshape(C.shape), radius, cam)[1]
+        return project_prior(prior_arrays, basis, x.reshape(C.shape), radius, cam)[1]
 
     return jax.jacfwd(centres)(C.ravel())
 
 
 @jax.jit
-def _project_prior(prior_arrays, basis, C, radius, cam):
+def project_prior(prior_arrays, basis, C, radius, cam):
+    """The corrected prior's frames along s, and its projection: centres, pixel radii, depths
+    (traceable; ``C`` the (knots, 2) correction coefficients)."""
     frames = prior_frames(*prior_arrays, basis @ C)
     centres, radii, depth = project_tube(cam, frames[:, :3, 3], radius)
     return frames, centres, radii, depth
-
-
-def _bucket(n: int) -> int:
-    """Padded band size: 1024 x 1, 1.25, 1.5, 1.75, 2, 2.5, 3, 3.5, 4, 5, ... (four sizes per
-    octave: at most 25 % padding, few compilations)."""
-    octave = _BUCKET
-    while 2 * octave < n:
-        octave *= 2
-    return next(octave * q // 4 for q in (4, 5, 6, 7, 8) if n <= octave * q // 4)
-
-
-def _pyramid(image: np.ndarray, background: np.ndarray, level: int):
-    """Block means over 2^level x 2^level pixels (the image cropped to whole blocks)."""
-    f = 2**level
-    if f == 1:
-        return image, background
-    h, w = (image.shape[0] // f) * f, (image.shape[1] // f) * f
-    # a sum of f^2 strided views: several times faster than a mean over a 5-D reshape
-    im = np.zeros((h // f, w // f, 3))
-    bg = np.zeros((h // f, w // f))
-    for i in range(f):
-        for j in range(f):
-            im += image[i:h:f, j:w:f]
-            bg += background[i:h:f, j:w:f]
-    return im / f**2, bg / f**2 > 0.5
-
-
-class _Level:
-    """One pyramid level: image, background, camera and the fixed sums of Eq. (5.5)."""
-
-    def __init__(self, image, background, camera: PinholeCamera, level: int):
-        self.image, self.background = _pyramid(image, background, level)
-        self.area = 4.0**level  # full-resolution pixels per pixel of this level
-        h, w = self.image.shape[:2]
-        self.camera = camera.scaled(2.0**-level).replace(image_size=(w, h))
-        self.cam = tuple(jnp.asarray(a) for a in self.camera.params())
-        self.keep = ~self.background
-        I = self.image
-        flat = I.reshape(-1, 3)
-        self.I2 = ((flat * flat) @ np.ones(3)).reshape(I.shape[:2])
-        w = self.keep.ravel().astype(float)  # masked sums as BLAS products, no copies
-        self.total = self.area * np.array([w.sum(), *(w @ flat), float(w @ self.I2.ravel())])
-
-    def band(self, d: np.ndarray, segment: np.ndarray, half_width: float):
-        """Band arrays (pixels, nearest segment, per-pixel data, fixed and total sums) for the
-        signed distance image d (level pixels) and the nearest segment of every pixel, padded to
-        a bucket size; and the number of band pixels."""
-        in_band = np.abs(d) <= half_width
-        inside = (d < -half_width) & np.isfinite(d)
-        keep, I, I2, bg = self.keep, self.image, self.I2, self.background
-        fixed_in = inside & keep
-        fixed = self.area * np.array(
-            [
-                fixed_in.sum(),
-                *(I[fixed_in].sum(axis=0)),
-                I2[fixed_in].sum(),
-                (inside & bg).sum(),
-            ]
-        )
-        v, u = np.nonzero(in_band)
-        n = u.size
-        size = _bucket(n)
-        px = np.zeros((2, size), dtype=np.float32)  # pixel centres: exact in float32
-        px[0, :n], px[1, :n] = u, v
-        seg = np.zeros(size, dtype=np.int64)
-        seg[:n] = segment[v, u]
-        # per band pixel: area x data weight, area x background, colour (3), |colour|^2; the
-        # padding is all zero, so it adds nothing to any sum
-        data = np.zeros((size, 6))
-        data[:n, 0] = self.area * keep[v, u]
-        data[:n, 1] = self.area * bg[v, u]
-        data[:n, 2:5] = I[v, u]
-        data[:n, 5] = I2[v, u]
-        sums = np.concatenate([fixed, self.total])
-        # four leaves: one transfer each, and a short argument list for the jitted energy
-        return (jnp.asarray(px), jnp.asarray(seg), jnp.asarray(data), jnp.asarray(sums)), n
 
 
 def _check_background(background, image: np.ndarray) -> np.ndarray:
@@ -370,7 +297,7 @@ def segment_robot(
     def silhouette(level_cam, camera_obj, coeffs, margin):
         frames, centres, radii, depth = (
             np.asarray(a)
-            for a in _project_prior(arrays, basis, jnp.asarray(coeffs), radius, level_cam)
+            for a in project_prior(arrays, basis, jnp.asarray(coeffs), radius, level_cam)
         )
         if np.any(depth <= 0):
             raise ValueError("the shape prior lies (partly) behind the camera")
@@ -394,7 +321,7 @@ def segment_robot(
     energies, energy_levels, band_sizes = [], [], []
     iterations, converged, message = 0, True, ""
     for lv in levels:
-        level = _Level(rgb, B, camera, lv)
+        level = PyramidLevel(rgb, B, camera, lv)
         margin = band + 2.0
         d, seg, _ = silhouette(level.cam, level.camera, c, margin)
         for _ in range(max_rounds):
@@ -411,7 +338,7 @@ def segment_robot(
                 # L-BFGS-B starts by evaluating x0, which record() has just done: reuse it
                 if "x" in last and np.array_equal(last["x"], x):
                     return last["f"], last["g"].copy()
-                val, grad = _energy_and_grad(
+                val, grad = energy_and_grad(
                     np.asarray(x, dtype=float),  # numpy in: no eager jnp conversion per call
                     arrays,
                     radius,

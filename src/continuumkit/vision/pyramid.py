@@ -1,0 +1,95 @@
+"""The image pyramid of the segmentation and the pixel band it evaluates (chapter 5).
+
+A level holds the image and background set as block means over 2^level pixels, the camera scaled
+to it, and the fixed sums of Eq. (5.5) over the whole image; :meth:`PyramidLevel.band` gives the
+arrays of the band of pixels around the current contour (where the soft silhouette changes),
+padded to one of a few sizes so a new frame reuses the compiled energy.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from continuumkit.vision.camera import PinholeCamera
+
+__all__ = ["BAND_QUANTUM", "PyramidLevel", "band_size", "block_means"]
+
+#: band sizes are padded to multiples of this (static shapes, few compilations)
+BAND_QUANTUM = 1024
+
+
+def band_size(n: int) -> int:
+    """Padded band size: 1024 x 1, 1.25, 1.5, 1.75, 2, 2.5, 3, 3.5, 4, 5, ... (four sizes per
+    octave: at most 25 % padding, few compilations)."""
+    octave = BAND_QUANTUM
+    while 2 * octave < n:
+        octave *= 2
+    return next(octave * q // 4 for q in (4, 5, 6, 7, 8) if n <= octave * q // 4)
+
+
+def block_means(image: np.ndarray, background: np.ndarray, level: int):
+    """Block means over 2^level x 2^level pixels (the image cropped to whole blocks)."""
+    f = 2**level
+    if f == 1:
+        return image, background
+    h, w = (image.shape[0] // f) * f, (image.shape[1] // f) * f
+    # a sum of f^2 strided views: several times faster than a mean over a 5-D reshape
+    im = np.zeros((h // f, w // f, 3))
+    bg = np.zeros((h // f, w // f))
+    for i in range(f):
+        for j in range(f):
+            im += image[i:h:f, j:w:f]
+            bg += background[i:h:f, j:w:f]
+    return im / f**2, bg / f**2 > 0.5
+
+
+class PyramidLevel:
+    """One pyramid level: image, background, camera and the fixed sums of Eq. (5.5)."""
+
+    def __init__(self, image, background, camera: PinholeCamera, level: int):
+        self.image, self.background = block_means(image, background, level)
+        self.area = 4.0**level  # full-resolution pixels per pixel of this level
+        h, w = self.image.shape[:2]
+        self.camera = camera.scaled(2.0**-level).replace(image_size=(w, h))
+        self.cam = tuple(jnp.asarray(a) for a in self.camera.params())
+        self.keep = ~self.background
+        I = self.image
+        flat = I.reshape(-1, 3)
+        self.I2 = ((flat * flat) @ np.ones(3)).reshape(I.shape[:2])
+        w = self.keep.ravel().astype(float)  # masked sums as BLAS products, no copies
+        self.total = self.area * np.array([w.sum(), *(w @ flat), float(w @ self.I2.ravel())])
+
+    def band(self, d: np.ndarray, segment: np.ndarray, half_width: float):
+        """Band arrays (pixels, nearest segment, per-pixel data, fixed and total sums) for the
+        signed distance image d (level pixels) and the nearest segment of every pixel, padded to
+        a bucket size; and the number of band pixels."""
+        in_band = np.abs(d) <= half_width
+        inside = (d < -half_width) & np.isfinite(d)
+        keep, I, I2, bg = self.keep, self.image, self.I2, self.background
+        fixed_in = inside & keep
+        fixed = self.area * np.array(
+            [
+                fixed_in.sum(),
+                *(I[fixed_in].sum(axis=0)),
+                I2[fixed_in].sum(),
+                (inside & bg).sum(),
+            ]
+        )
+        v, u = np.nonzero(in_band)
+        n = u.size
+        size = band_size(n)
+        px = np.zeros((2, size), dtype=np.float32)  # pixel centres: exact in float32
+        px[0, :n], px[1, :n] = u, v
+        seg = np.zeros(size, dtype=np.int64)
+        seg[:n] = segment[v, u]
+        # per band pixel: area x data weight, area x background, colour (3), |colour|^2; the
+        # padding is all zero, so it adds nothing to any sum
+        data = np.zeros((size, 6))
+        data[:n, 0] = self.area * keep[v, u]
+        data[:n, 1] = self.area * bg[v, u]
+        data[:n, 2:5] = I[v, u]
+        data[:n, 5] = I2[v, u]
+        sums = np.concatenate([fixed, self.total])
+        # four leaves: one transfer each, and a short argument list for the jitted energy
+        return (jnp.asarray(px), jnp.asarray(seg), jnp.asarray(data), jnp.asarray(sums)), n
