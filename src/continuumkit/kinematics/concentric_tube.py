@@ -1,37 +1,18 @@
-"""Concentric tube robots: the Cosserat-rod model with torsion and a tip wrench.
+"""Concentric tube robots: the robot (tubes, joint limits, inputs), its solves and batches.
 
-The model of Rucker, Jones & Webster (IEEE T-RO 2010) and Dupont et al. (IEEE T-RO 2010), in
-the form below. Tube i (1 = innermost) has bending stiffness
-k_i = E_i I_i and torsional stiffness c_i = G_i J_i with I = pi (OD^4 - ID^4) / 64 and J = 2 I; it
-is straight for ``straight_length`` and then has the constant precurvature u*_i = [kappa_i, 0, 0]
-(about its body x axis, so a positive kappa bends toward -y) for ``curved_length``.
+The model is the Cosserat rod with torsion and a tip wrench of Rucker, Jones & Webster (IEEE T-RO
+2010) and Dupont et al. (IEEE T-RO 2010); its equations, the shooting formulation and the
+solvers are in :mod:`continuumkit.kinematics.cosserat_ctr`. Tube i (1 = innermost) has bending
+stiffness k_i = E_i I_i and torsional stiffness c_i = G_i J_i with I = pi (OD^4 - ID^4) / 64 and
+J = 2 I; it is straight for ``straight_length`` and then has the constant precurvature
+u*_i = [kappa_i, 0, 0] (about its body x axis, so a positive kappa bends toward -y) for
+``curved_length``. Joint values: beta_i <= 0 is where tube i's base sits on the backbone axis
+(behind the robot base at s = 0), alpha_i its base rotation; tube i occupies
+s in [beta_i, beta_i + ls_i + lc_i].
 
-Joint values: beta_i <= 0 is where tube i's base sits on the backbone axis (behind the robot base
-at s = 0), alpha_i its base rotation. Tube i occupies s in [beta_i, beta_i + ls_i + lc_i].
-
-Along s in [0, L] the state is p, R (material frame of tube 1), the absolute tube angles psi_i,
-the torsional curvatures u_iz and the internal moment m (world frame). With theta_i = psi_i - psi_1
-and P the set of tubes present at s,
-
-    (u_1)_xy = ((R^T m)_xy + sum_P k_i Rz(theta_i) u*_i,xy) / sum_P k_i,   (u_1)_z = u_1z
-    p' = R e3,  R' = R u_1^,  psi_i' = u_iz,  m' = -p' x F
-    u_iz' = (k_i / c_i) (u_ix u*_iy - u_iy u*_ix),  (u_ix, u_iy) = Rz(theta_i)^T (u_1)_xy,
-
-with u_iz' = 0 where tube i is straight or absent. At s = 0: p = 0,
-psi_i = alpha_i - beta_i u_iz(0), R = Rz(psi_1), m = [m_x0, m_y0, sum_i c_i u_iz(0)]. The shooting
-unknowns are u_iz(0) for every tube and (m_x0, m_y0); the residuals are u_iz = 0 at the end of
-every tube except the one that reaches s = L, where c u_z = (R^T M)_z, and (R^T (m - M))_xy = 0
-at s = L (F, M: tip force and moment in the world frame).
-
-Numerics: fixed-step classical RK4 in ``jax.lax.scan`` on a grid with a static number of steps
-whose nodes are aligned to every transition point (tube ends and starts of curved sections), so
-the right-hand side is smooth within each step and a new joint value never recompiles; Newton's
-method on the shooting residual with a ``jax.jacfwd`` Jacobian and a backtracking line search,
-started from the torsion of a lumped energy model (``CosseratModel._torsion_guess`` in
-:mod:`continuumkit.kinematics.cosserat_ctr`): where
-large relative rotations give the BVP several solutions, this selects the one reached by relaxing
-the tubes from their untwisted state (lower energy than what Newton from zero torsion finds).
-Moments are scaled by the total bending stiffness so that every unknown and residual is in 1/m.
+:class:`ConcentricTubeRobot` validates inputs, calls the compiled programs, certifies each
+answer (shooting residual and the tip's integration error; the conjugate-point stability test;
+snap detection along a trajectory) and returns NumPy results (:class:`CTRShape`).
 """
 
 from __future__ import annotations

@@ -4,6 +4,31 @@ traced arrays, so one compilation serves every robot of that configuration.
 :class:`~continuumkit.kinematics.ConcentricTubeRobot` validates inputs and calls the programs of
 :func:`compiled_programs`; the model itself (equations, integration, Newton with restarts,
 Broyden, the lumped torsion guess, stability) is :class:`CosseratModel`.
+
+Along s in [0, L] the state is p, R (material frame of tube 1), the absolute tube angles psi_i,
+the torsional curvatures u_iz and the internal moment m (world frame). With theta_i = psi_i - psi_1
+and P the set of tubes present at s,
+
+    (u_1)_xy = ((R^T m)_xy + sum_P k_i Rz(theta_i) u*_i,xy) / sum_P k_i,   (u_1)_z = u_1z
+    p' = R e3,  R' = R u_1^,  psi_i' = u_iz,  m' = -p' x F
+    u_iz' = (k_i / c_i) (u_ix u*_iy - u_iy u*_ix),  (u_ix, u_iy) = Rz(theta_i)^T (u_1)_xy,
+
+with u_iz' = 0 where tube i is straight or absent. At s = 0: p = 0,
+psi_i = alpha_i - beta_i u_iz(0), R = Rz(psi_1), m = [m_x0, m_y0, sum_i c_i u_iz(0)]. The shooting
+unknowns are u_iz(0) for every tube and (m_x0, m_y0); the residuals are u_iz = 0 at the end of
+every tube except the one that reaches s = L, where c u_z = (R^T M)_z, and (R^T (m - M))_xy = 0
+at s = L (F, M: tip force and moment in the world frame).
+
+Numerics: fixed-step classical RK4 in ``jax.lax.scan`` on a grid with a static number of steps
+whose nodes are aligned to every transition point (tube ends and starts of curved sections), so
+the right-hand side is smooth within each step and a new joint value never recompiles; Newton's
+method (:func:`continuumkit.roots.newton`) on the shooting residual with a ``jax.jacfwd``
+Jacobian and a backtracking line search, started from the torsion of a lumped energy model
+(``CosseratModel._torsion_guess``): where large relative rotations give the BVP several
+solutions, this selects the one reached by relaxing the tubes from their untwisted state (lower
+energy than what Newton from zero torsion finds); warm starts along a trajectory use Broyden's
+method (:func:`continuumkit.roots.broyden`) from the previous Jacobian.
+Moments are scaled by the total bending stiffness so that every unknown and residual is in 1/m.
 """
 
 from __future__ import annotations
