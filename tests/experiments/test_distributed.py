@@ -20,6 +20,7 @@ def _serial(tmp_path):
     return _run_many(TASKS, True, 1, None, str(tmp_path / "serial-logs"))
 
 
+@pytest.mark.slow
 def test_cluster_results_equal_the_serial_run_and_survive_a_killed_worker(tmp_path):
     serial = _serial(tmp_path)
     with (

@@ -1,6 +1,7 @@
 """CTR online learning: the hybrid prior before data, and the quick obstacle run."""
 
 import numpy as np
+import pytest
 
 import continuumkit as ck
 from continuumkit.experiments.ogpoe_ctr import _HOME_BETA, _CachedModel, _features, trajectory
@@ -32,6 +33,7 @@ def test_trajectory_respects_the_joint_limits():
     assert np.max(np.abs(alphas[0] - alphas[-1])) <= 1.01 * step
 
 
+@pytest.mark.slow
 def test_quick_obstacle_run():
     r = ck.experiments.run("ogpoe-ctr-obstacle", quick=True, seed=0)
     m = r.metrics

@@ -21,6 +21,7 @@ def test_quick_sinc():
     assert r.figures["sinc_experts"][:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_quick_sarcos_runs_on_the_simulated_arm_without_faking_sarcos():
     r = ck.experiments.run("ogpoe-sarcos", quick=True, seed=0)
     assert "SARCOS files not found" in r.notes

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 import continuumkit as ck
 from continuumkit.experiments import ogpoe_trajectories as ot
@@ -18,6 +19,7 @@ def test_trajectory_derivatives_and_limits():
     assert np.all(np.abs(q - centre) <= 0.25 * (Q_MAX - Q_MIN) + 1e-12)
 
 
+@pytest.mark.slow
 def test_quick_run_scores_every_method_on_every_test_trajectory():
     r = ck.experiments.run("ogpoe-trajectories", quick=True, seed=0)
     m = r.metrics
