@@ -35,6 +35,7 @@ from continuumkit.kinematics.cosserat_ctr import (
     split_state,
 )
 from continuumkit.kinematics.ctr_types import BatchInfo, CTRShape, CTRStability, Tube
+from continuumkit.padding import padded_chunks
 
 __all__ = ["SNAP_RATIO", "CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
 
@@ -480,9 +481,8 @@ class ConcentricTubeRobot:
         stages = ((np.arange(B), _CHUNK, self._batch_jit), (None, _ROBUST_CHUNK, self._robust_jit))
         for idx, size, fn in stages:
             idx = np.flatnonzero(~conv) if idx is None else idx
-            for lo in range(0, idx.size, size):
-                sub = idx[lo : lo + size]
-                pad = np.concatenate([sub, np.full(size - sub.size, sub[-1])])
+            for rows, j in padded_chunks(idx.size, size):
+                sub, pad = idx[j[:rows]], idx[j]
                 out = fn(b[pad], a[pad], F[pad], M[pad], x0[pad], has_guess[pad])
                 out = BatchMember(*(np.asarray(o)[: sub.size] for o in out))
                 better = out.converged | (out.residual < rnorm[sub])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from continuumkit.padding import fine_bucket_size
 from continuumkit.vision.camera import PinholeCamera
 
 __all__ = ["BAND_QUANTUM", "PyramidLevel", "band_size", "block_means"]
@@ -20,12 +21,9 @@ BAND_QUANTUM = 1024
 
 
 def band_size(n: int) -> int:
-    """Padded band size: 1024 x 1, 1.25, 1.5, 1.75, 2, 2.5, 3, 3.5, 4, 5, ... (four sizes per
+    """Padded band size: :data:`BAND_QUANTUM` x 1, 1.25, 1.5, 1.75, 2, 2.5, ... (four sizes per
     octave: at most 25 % padding, few compilations)."""
-    octave = BAND_QUANTUM
-    while 2 * octave < n:
-        octave *= 2
-    return next(octave * q // 4 for q in (4, 5, 6, 7, 8) if n <= octave * q // 4)
+    return fine_bucket_size(n, BAND_QUANTUM)
 
 
 def block_means(image: np.ndarray, background: np.ndarray, level: int):
