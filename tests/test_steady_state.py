@@ -3,6 +3,7 @@ XLA program for any input size up to their documented limits (counted with JAX's
 events through :class:`continuumkit.runtime.CompileCounter`)."""
 
 import numpy as np
+import pytest
 
 import continuumkit as ck
 from continuumkit.learning.ogpoe import PREDICT_CHUNK
@@ -142,3 +143,24 @@ def test_ogpoe_predict_any_batch_size_and_a_growing_number_of_experts():
         buckets_seen.add(bucket)
     assert model.n_experts > 8  # the stream crossed at least one power of two
     assert len(compiled_at) == len(buckets_seen)
+
+
+@pytest.mark.slow
+def test_segment_robot_frames_of_a_warmed_image_size():
+    """After one frame of a size and the band warm-up up to that image's pixel count, new frames
+    (other robot shapes, views and occluders, so other band sizes) compile nothing."""
+    from continuumkit.sim.scenes import make_dataset
+    from continuumkit.vision import ColorRangeBackground, segment_robot
+    from continuumkit.vision.segmentation import warm_up_bands
+
+    size = (160, 120)
+    datasets = [make_dataset(n, n_images=4, image_size=size) for n in ("orthogonal", "endoscopic")]
+    first = datasets[0].frames[0]
+    bg = ColorRangeBackground()
+    segment_robot(first.image, first.prior, datasets[0].camera, background=bg)
+    assert warm_up_bands(first.prior, datasets[0].camera, max_pixels=size[0] * size[1]) >= 10
+    for ds in datasets:
+        for frame in ds.frames[1:]:
+            with CompileCounter() as c:
+                segment_robot(frame.image, frame.prior, ds.camera, background=bg)
+            assert c.programs == 0, f"{ds.name}: {c.programs} new programs"

@@ -118,14 +118,23 @@ def _ogpoe() -> None:
         model.predict(X[:n])
 
 
+#: image sizes (width, height) whose segmentation programs ``warmup`` compiles
+SEGMENTATION_IMAGE_SIZES = ((640, 480), (320, 240))
+
+
 def _segmentation() -> None:
     from continuumkit.sim import scenes
     from continuumkit.vision import ColorRangeBackground, segment_robot
+    from continuumkit.vision.segmentation import warm_up_bands
 
-    ds = scenes.make_dataset("orthogonal", n_images=2, seed=0)
     bg = ColorRangeBackground()
-    for frame in ds.frames:
-        segment_robot(frame.image, frame.prior, ds.camera, background=bg.mask(frame.image))
+    # the documented image sizes: their per-size programs, then every band size any image of
+    # up to 640 x 480 pixels can need (so a later frame compiles nothing)
+    for size in SEGMENTATION_IMAGE_SIZES:
+        ds = scenes.make_dataset("orthogonal", n_images=2, seed=0, image_size=size)
+        for frame in ds.frames:
+            segment_robot(frame.image, frame.prior, ds.camera, background=bg.mask(frame.image))
+    warm_up_bands(ds.frames[0].prior, ds.camera)
 
 
 _LIBRARY: dict[str, Callable[[], None]] = {

@@ -8,6 +8,7 @@ padded to one of a few sizes so a new frame reuses the compiled energy.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -90,4 +91,5 @@ class PyramidLevel:
         data[:n, 5] = I2[v, u]
         sums = np.concatenate([fixed, self.total])
         # four leaves: one transfer each, and a short argument list for the jitted energy
-        return (jnp.asarray(px), jnp.asarray(seg), jnp.asarray(data), jnp.asarray(sums)), n
+        # (device_put: a plain transfer; jnp.asarray would compile a staging copy per size)
+        return tuple(jax.device_put(a) for a in (px, seg, data, sums)), n

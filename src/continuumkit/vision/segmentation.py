@@ -53,10 +53,18 @@ from continuumkit.optim import minimize_lbfgsb
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
-from continuumkit.vision.pyramid import PyramidLevel
+from continuumkit.vision.pyramid import PyramidLevel, band_size
 from continuumkit.vision.silhouette import capsule_distance_band, distance_image, project_tube
 
-__all__ = ["SegmentationResult", "SegmentationWeights", "segment_robot", "segment_sequence"]
+__all__ = [
+    "MAX_WARM_BAND",
+    "SegmentationResult",
+    "SegmentationWeights",
+    "band_sizes",
+    "segment_robot",
+    "segment_sequence",
+    "warm_up_bands",
+]
 
 
 @dataclass(frozen=True)
@@ -221,6 +229,58 @@ def _check_background(background, image: np.ndarray) -> np.ndarray:
     if hasattr(background, "mask") and not isinstance(background, np.ndarray):
         return as_mask(background.mask(image), "background.mask(image)", shape)
     return as_mask(background, "background", shape)
+
+
+#: the largest pixel band whose energy :func:`warm_up_bands` compiles by default: the pixel
+#: count of a 640 x 480 image, which no band of an image of at most that many pixels exceeds
+#: (at the default width a tube crossing a whole 640 x 480 image has ~25,000 band pixels)
+MAX_WARM_BAND = 640 * 480
+
+
+def band_sizes(max_pixels: int = MAX_WARM_BAND) -> list[int]:
+    """The padded band sizes (:func:`~continuumkit.vision.pyramid.band_size`) up to the first one
+    >= ``max_pixels``: each is one compiled program of the energy."""
+    max_pixels = as_int(max_pixels, "max_pixels", minimum=1)
+    sizes = [band_size(1)]
+    while sizes[-1] < max_pixels:
+        sizes.append(band_size(sizes[-1] + 1))
+    return sizes
+
+
+def warm_up_bands(
+    shape_prior: ShapePrior,
+    camera: PinholeCamera,
+    knots: int = 4,
+    softness: float = 1.0,
+    max_pixels: int = MAX_WARM_BAND,
+) -> int:
+    """Compile the energy of Eq. (5.5) for every band size up to ``max_pixels``, for priors with
+    ``shape_prior``'s static sizes (its grid: every prior of one robot has the same) and
+    ``knots``, so that segmenting later frames compiles nothing new for their bands.
+    Returns the number of band sizes (programs)."""
+    if not isinstance(shape_prior, ShapePrior):
+        raise TypeError(f"shape_prior must be a ShapePrior, got {type(shape_prior).__name__}")
+    knots = as_int(knots, "knots", minimum=2)
+    softness = as_scalar(softness, "softness", positive=True)
+    basis = jnp.asarray(shape_prior.basis(knots))
+    gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)
+    radius = jnp.asarray(shape_prior.radius)
+    arrays = shape_prior.jax_arrays()
+    cam = tuple(jnp.asarray(a) for a in camera.params())
+    w_arr = jnp.asarray(SegmentationWeights().array())
+    norms = jnp.asarray([1.0, 1.0])
+    sizes = band_sizes(max_pixels)
+    for size in sizes:
+        # the dtypes and shapes of PyramidLevel.band; an all-zero (padding-only) band
+        band_arrays = (
+            jnp.zeros((2, size), jnp.float32),
+            jnp.zeros(size, jnp.int64),
+            jnp.zeros((size, 6)),
+            jnp.zeros(11),
+        )
+        x = np.zeros(2 * knots)
+        energy_and_grad(x, arrays, radius, cam, basis, gram_L, w_arr, norms, band_arrays, softness)
+    return len(sizes)
 
 
 def segment_robot(
