@@ -281,3 +281,65 @@ def test_the_bounds_take_any_kernel_object():
     old = old_terms(X, np.zeros((6, 1)), Kzz, Kzz, 1e-12)
     online = float(osgpr_terms(X, k, noise, X, y, w, *old, 1e-12)[0])
     assert online == pytest.approx(exact, abs=1e-4)
+
+
+def test_the_online_bounds_hand_gradient_equals_autodiff():
+    """osgpr_objective_and_grad: the value of the Cholesky form and its autodiff gradient (to
+    1e-6 relative: both are float64 through ill-conditioned K_bb), at several parameter points,
+    with and without padded rows and for two outputs."""
+    import jax
+    import jax.numpy as jnp
+
+    from continuumkit.learning import SquaredExponential, fit_sgpr
+    from continuumkit.learning import bounds as bd
+    from continuumkit.learning.sparse_gp import _pack, _pad
+
+    rng = np.random.default_rng(1)
+    D, M = 3, 12
+    X = rng.standard_normal((150, D))
+    Y = np.c_[np.sin(X[:, 0]) + 0.1 * rng.standard_normal(150), np.cos(X[:, 1])]
+    st = fit_sgpr(X[:60], Y[:60], X[:M], SquaredExponential(np.ones(D), 1.0), 0.1, max_iter=20)
+    old = bd.old_terms(st.inducing_inputs, st.q_mu, st.q_cov, st.kzz, 1e-8)
+    autodiff = jax.value_and_grad(bd.osgpr_objective)
+    for n, p, scale in ((50, 2, 1.0), (37, 1, 1.7), (90, 2, 0.6)):
+        Xp, Yp, w = _pad(X[60 : 60 + n], Y[60 : 60 + n, :p])
+        Z = np.concatenate([st.inducing_inputs[:6], X[60:66]])
+        theta = jnp.asarray(
+            _pack(Z, scale * st.lengthscale, 1.3 * st.variance, 0.7 * scale * st.noise_variance)
+        )
+        o = (old[0], old[1][:, :p], old[2], old[3])
+        args = (Xp, Yp, w, *o, 1e-8, M, D)
+        f_ad, g_ad = autodiff(theta, *args)
+        f_an, g_an = bd.osgpr_objective_and_grad(theta, *args)
+        assert float(f_an) == pytest.approx(float(f_ad), rel=1e-9)
+        np.testing.assert_allclose(g_an, g_ad, rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(g_ad))))
+
+
+def test_expert_updates_with_the_hand_gradient_reach_autodiffs_bound():
+    from continuumkit.learning import SquaredExponential, fit_sgpr, osgpr_update
+
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-3, 3, (160, 2))
+    y = np.sin(x[:, 0]) * np.cos(x[:, 1]) + 0.05 * rng.standard_normal(160)
+    st = fit_sgpr(x[:80], y[:80], x[:10], SquaredExponential([1.0, 1.0], 1.0), 0.05, max_iter=40)
+    a = osgpr_update(st, x[80:], y[80:], max_iter=200)
+    b = osgpr_update(st, x[80:], y[80:], max_iter=200, optimizer="jax-autodiff")
+    assert a.lower_bound == pytest.approx(b.lower_bound, rel=1e-4, abs=1e-3)
+
+
+def test_the_se_kernels_closed_form_vjp_equals_autodiff():
+    import jax
+    import jax.numpy as jnp
+
+    from continuumkit.learning.kernels import se_ard, se_ard_gram
+
+    rng = np.random.default_rng(4)
+    x1, x2 = rng.standard_normal((7, 3)), rng.standard_normal((5, 3))
+    ell, sf2 = jnp.asarray([0.7, 1.3, 2.0]), jnp.asarray(1.7)
+    G = rng.standard_normal((7, 7))
+    for a, b in ((x1, x2), (x1, x1)):  # a cross Gram and a symmetric one (zero distances)
+        ref = jax.vjp(se_ard, a, b, ell, sf2)[1](G[: len(a), : len(b)])
+        got = jax.vjp(se_ard_gram, a, b, ell, sf2)[1](G[: len(a), : len(b)])
+        np.testing.assert_array_equal(se_ard_gram(a, b, ell, sf2), se_ard(a, b, ell, sf2))
+        for r, g in zip(ref, got, strict=True):
+            np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-12)

@@ -60,6 +60,14 @@ def bench(quick: bool) -> list[BenchResult]:
 
     bound_scipy = scipy_update().lower_bound  # compiles its value-and-gradient
     t_scipy = median_time(scipy_update, repeats)
+
+    def autodiff_update():
+        return osgpr_update(
+            state, Xb, yb, Z, lengthscale_max=7.0, max_iter=100, optimizer="jax-autodiff"
+        )
+
+    bound_autodiff = autodiff_update().lower_bound  # compiles
+    t_autodiff = median_time(autodiff_update, repeats)
     t_refit = median_time(
         lambda: fit_sgpr(
             X[:1100],
@@ -133,9 +141,19 @@ def bench(quick: bool) -> list[BenchResult]:
             baseline_value=t_refit,
             repeats=repeats,
             notes=(
-                f"published 0.3 s; bound after 100 iterations {bound_jax:.1f} "
-                f"(SciPy L-BFGS-B: {bound_scipy:.1f})"
+                f"published 0.3 s; the online bound's gradient by hand; bound after 100 "
+                f"iterations {bound_jax:.1f} (autodiff gradient: {bound_autodiff:.1f}; SciPy "
+                f"L-BFGS-B: {bound_scipy:.1f})"
             ),
+        ),
+        BenchResult(
+            "OGPoE expert update, autodiff gradient (the jitted update before)",
+            t_autodiff,
+            "s",
+            higher_is_better=False,
+            baseline="the gradient by hand",
+            baseline_value=t_update,
+            repeats=repeats,
         ),
         BenchResult(
             "OGPoE expert update, SciPy L-BFGS-B (the optimiser before)",

@@ -24,7 +24,9 @@ __all__ = [
     "lower_solve",
     "old_terms",
     "old_terms_jit",
+    "osgpr_grams",
     "osgpr_objective",
+    "osgpr_objective_and_grad",
     "osgpr_terms",
     "osgpr_terms_jit",
     "osgpr_value_and_grad",
@@ -156,6 +158,100 @@ def osgpr_terms(Z, kernel, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
     T = lower_solve(LD, Lb.T)  # LD^-1 Lb^T: q_cov = T^T T, q_mu = T^T v
     kzz = Kbb + (jitter * jnp.mean(jnp.diag(Kbb))) * jnp.eye(M)
     return bound, T.T @ v, T.T @ T, kzz
+
+
+def osgpr_grams(theta, X, w, Za, jitter, M, D):
+    """The matrices the online bound depends on, as functions of the unconstrained parameters:
+    K_bb with its jitter, K_bf (masked), K_ba, K_aa under the new hyperparameters, the noise
+    and the kernel's trace term (the pullback of :func:`jax.vjp` takes their cotangents)."""
+    Z, kernel, noise = unpack_params(theta, M, D)
+    Kbb = kernel.gram(Z, Z)
+    Kbb_j = Kbb + (jitter * jnp.mean(jnp.diag(Kbb))) * jnp.eye(M, dtype=Kbb.dtype)
+    Kbf = kernel.gram(Z, X) * w[None, :]
+    return Kbb_j, Kbf, kernel.gram(Z, Za), kernel.gram(Za, Za), noise, kernel.weighted_trace(X, w)
+
+
+def osgpr_objective_and_grad(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, D):
+    """The negative online bound of :func:`osgpr_terms` and its gradient, the gradient derived by
+    hand with respect to the matrices (autodiff runs through the kernels only).
+
+    With Sigma = K_bb + K_bf K_fb / sigma^2 + K_ba P K_ab, S = Sigma^-1, c as in
+    :func:`osgpr_terms` and alpha = S c, the bound is
+
+        F = 1/2 c' S c - p/2 (log|Sigma| - log|K_bb|) + p/2 tr(K_bb^-1 K_bf K_fb) / sigma^2
+            + p/2 tr(P K_ab K_bb^-1 K_ba) - p/2 tr(P K_aa) + terms in sigma^2 and tr K_ff alone,
+
+    so with G = -alpha alpha' / 2 - p S / 2, B = K_bb^-1 K_bf, C = K_bb^-1 K_ba:
+
+        dF/dK_bb = G + p K_bb^-1 / 2 - p B B' / (2 sigma^2) - p C P C' / 2
+        dF/dK_bf = 2 G K_bf / sigma^2 + alpha y' / sigma^2 + p B / sigma^2
+        dF/dK_ba = 2 G K_ba P + alpha (S_a^-1 m_a)' + p C P,       dF/dK_aa = -p P / 2
+
+    and the noise's derivative from the same terms; the jitter on D (relative to its diagonal's
+    mean, which moves with K_bf, K_ba and sigma^2) is differentiated too. The value is the
+    Cholesky form's; a test compares value and gradient with autodiff of
+    :func:`osgpr_objective`.
+    """
+    (Kbb_j, Kbf, Kba, Kaa, noise, trace), pullback = jax.vjp(
+        lambda t: osgpr_grams(t, X, w, Za, jitter, M, D), theta
+    )
+    p = Y.shape[1]
+    N = jnp.sum(w)
+    sigma = jnp.sqrt(noise)
+    eye = jnp.eye(M, dtype=Kbb_j.dtype)
+    Yw = Y * w[:, None]
+    Lb = jnp.linalg.cholesky(Kbb_j)
+    KfY = Kbf @ Yw
+    c = KfY / noise + Kba @ Sainv_ma
+    Lbinv = lower_solve(Lb, eye)  # Lb^-1: every solve with Lb below is a product with it
+    W = Lbinv @ Kba
+    Lbinv_Kbf = Lbinv @ Kbf / sigma
+    d1 = Lbinv_Kbf @ Lbinv_Kbf.T
+    WP = W @ P
+    Dm = eye + d1 + WP @ W.T
+    eps = jitter * jnp.mean(jnp.diag(Dm))
+    LD = jnp.linalg.cholesky(Dm + eps * eye)
+    T = lower_solve(LD, Lbinv)  # LD^-1 Lb^-1: S = T' T
+    v = T @ c
+    tr = jnp.sum(P * Kaa) - jnp.sum(WP * W)
+    tr_d1 = jnp.trace(d1)
+    bound = (
+        -0.5 * N * p * (_LOG2PI + jnp.log(noise))
+        - 0.5 * jnp.sum(Yw * Yw) / noise
+        + 0.5 * jnp.sum(v * v)
+        - p * jnp.sum(jnp.log(jnp.diag(LD)))
+        - 0.5 * p * (trace / noise - tr_d1)
+        - 0.5 * p * tr
+        + const
+    )
+    alpha = T.T @ v
+    # alpha times [alpha, y, S_a^-1 m_a]' in one product
+    a_all = alpha @ jnp.concatenate([alpha, Yw, Sainv_ma]).T
+    M_, n = alpha.shape[0], Yw.shape[0]
+    a_alpha, a_y, a_m = a_all[:, :M_], a_all[:, M_ : M_ + n], a_all[:, M_ + n :]
+    G = -0.5 * a_alpha - 0.5 * p * (T.T @ T)
+    B = Lbinv.T @ (Lbinv_Kbf * sigma)
+    C = Lbinv.T @ W
+    CP = C @ P
+    # Sigma with D's jitter is (1 + eps) K_bb + K_bf K_fb / sigma^2 + K_ba P K_ab, and
+    # eps = jitter (1 + tr(K_bb^-1 (K_bf K_fb / sigma^2 + K_ba P K_ab)) / M) moves with them:
+    # gamma = dF/d eps * d eps / d tr(...)
+    gamma = jnp.sum(G * Kbb_j) * jitter / M
+    quad = B @ B.T / noise + CP @ C.T
+    g_bb = (1.0 + eps) * G + 0.5 * p * (Lbinv.T @ Lbinv) - (0.5 * p + gamma) * quad
+    GKbf = G @ Kbf
+    g_bf = (2.0 * GKbf + a_y + (p + 2.0 * gamma) * B) / noise
+    g_ba = 2.0 * (G @ Kba) @ P + a_m + (p + 2.0 * gamma) * CP
+    g_aa = -0.5 * p * P
+    g_noise = (
+        -0.5 * N * p / noise
+        + (0.5 * jnp.sum(Yw * Yw) - jnp.sum(GKbf * Kbf) - jnp.sum(alpha * KfY)) / noise**2
+        + 0.5 * p * trace / noise**2
+        - (0.5 * p + gamma) * tr_d1 / noise
+    )
+    g_trace = -0.5 * p / noise
+    (g_theta,) = pullback((g_bb, g_bf, g_ba, g_aa, g_noise, g_trace))
+    return -bound, -g_theta
 
 
 def sgpr_objective(theta, X, Y, w, jitter, M, D):

@@ -24,7 +24,7 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_scalar
 
-__all__ = ["SquaredExponential", "se_ard", "se_ard_diag"]
+__all__ = ["SquaredExponential", "se_ard", "se_ard_diag", "se_ard_gram"]
 
 
 def se_ard(x1, x2, lengthscale, variance):
@@ -34,6 +34,38 @@ def se_ard(x1, x2, lengthscale, variance):
     # |a - b|^2 by expansion; clipped at 0 because round-off can make it slightly negative
     sq = jnp.sum(a * a, 1)[:, None] + jnp.sum(b * b, 1)[None, :] - 2.0 * a @ b.T
     return variance * jnp.exp(-0.5 * jnp.maximum(sq, 0.0))
+
+
+@jax.custom_vjp
+def se_ard_gram(x1, x2, lengthscale, variance):
+    """:func:`se_ard` with its reverse-mode derivative written out: with E = G o K for the
+    cotangent G, a = x1 / l, b = x2 / l, r = E 1 and c = E' 1,
+
+        dx1 = -(a r - E b) / l,   dx2 = -(b c - E' a) / l,   dsf^2 = sum(E) / sf^2,
+        dl_d = (sum_i r_i a_id^2 + sum_j c_j b_jd^2 - 2 sum_i a_id (E b)_id) / l_d
+
+    (two products instead of autodiff's graph through the expansion; about half its cost).
+    Reverse mode only: forward-mode callers use :func:`se_ard`."""
+    return se_ard(x1, x2, lengthscale, variance)
+
+
+def _se_ard_fwd(x1, x2, lengthscale, variance):
+    K = se_ard(x1, x2, lengthscale, variance)
+    return K, (x1 / lengthscale, x2 / lengthscale, K, lengthscale, variance)
+
+
+def _se_ard_bwd(res, G):
+    a, b, K, lengthscale, variance = res
+    E = G * K
+    r, c = jnp.sum(E, 1), jnp.sum(E, 0)
+    Eb, Ea = E @ b, E.T @ a
+    dx1 = -(a * r[:, None] - Eb) / lengthscale
+    dx2 = -(b * c[:, None] - Ea) / lengthscale
+    dl = (r @ (a * a) + c @ (b * b) - 2.0 * jnp.sum(a * Eb, 0)) / lengthscale
+    return dx1, dx2, dl, jnp.sum(E) / variance
+
+
+se_ard_gram.defvjp(_se_ard_fwd, _se_ard_bwd)
 
 
 def se_ard_diag(x, variance):
@@ -79,8 +111,9 @@ class SquaredExponential:
 
     # traceable: what the bounds and predictions call
     def gram(self, x1, x2):
-        """Gram matrix k(x1_i, x2_j), traceable (no validation)."""
-        return se_ard(x1, x2, self.lengthscale, self.variance)
+        """Gram matrix k(x1_i, x2_j), traceable (no validation); reverse-mode derivatives by
+        :func:`se_ard_gram`'s closed form."""
+        return se_ard_gram(x1, x2, self.lengthscale, self.variance)
 
     def diag(self, x):
         """k(x_i, x_i) for every row of x, traceable."""

@@ -48,6 +48,7 @@ from continuumkit.errors import ConvergenceError
 from continuumkit.learning.bounds import (
     old_terms_jit,
     osgpr_objective,
+    osgpr_objective_and_grad,
     osgpr_terms_jit,
     osgpr_value_and_grad,
     predict_jit,
@@ -161,21 +162,35 @@ def _bounds(M, D, lengthscale_max, min_noise_variance, min_signal_variance):
     )
 
 
-def _compile_fit(objective):
-    """One jitted program: projected L-BFGS on ``objective`` (the negative bound) to the end."""
+def _compile_fit(value_and_grad_fn):
+    """One jitted program: projected L-BFGS on ``value_and_grad_fn`` (the negative bound and its
+    gradient) to the end."""
 
     def run(theta0, lower, upper, max_iter, args, jitter, M, D):
-        vg = jax.value_and_grad(lambda t: objective(t, *args, jitter, M, D))
+        vg = lambda t: value_and_grad_fn(t, *args, jitter, M, D)  # noqa: E731
         return lbfgs_box(vg, theta0, lower, upper, max_iter)
 
     return jax.jit(run, static_argnums=(6, 7))
 
 
-_FITS = {"sgpr": _compile_fit(sgpr_objective), "osgpr": _compile_fit(osgpr_objective)}
+_FITS = {
+    # the expert update's gradient by hand (bounds.osgpr_objective_and_grad: ~2/3 of the cost)
+    "jax": {
+        "sgpr": _compile_fit(jax.value_and_grad(sgpr_objective)),
+        "osgpr": _compile_fit(osgpr_objective_and_grad),
+    },
+    # autodiff through the Cholesky form: the same-run baseline of the benchmark
+    "jax-autodiff": {
+        "sgpr": _compile_fit(jax.value_and_grad(sgpr_objective)),
+        "osgpr": _compile_fit(jax.value_and_grad(osgpr_objective)),
+    },
+}
 _VALUE_AND_GRADS = {"sgpr": sgpr_value_and_grad, "osgpr": osgpr_value_and_grad}
-#: the optimisers an update may use: the jitted projected L-BFGS (default) and SciPy's L-BFGS-B
-#: with one host round trip per evaluation (the method before, kept as the benchmark baseline)
-OPTIMIZERS = ("jax", "scipy")
+#: the optimisers an update may use: the jitted projected L-BFGS (default; the online bound's
+#: gradient derived by hand), the same with autodiff gradients ("jax-autodiff"), and SciPy's
+#: L-BFGS-B with one host round trip per evaluation (the method before); the last two are kept
+#: as benchmark baselines
+OPTIMIZERS = ("jax", "jax-autodiff", "scipy")
 
 
 def check_optimizer(value) -> str:
@@ -196,7 +211,7 @@ def _optimize(bound, theta0, args, static, bounds, max_iter, jitter, optimizer="
         )
     lower = np.array([-np.inf if b[0] is None else b[0] for b in bounds])
     upper = np.array([np.inf if b[1] is None else b[1] for b in bounds])
-    fit = _FITS[bound]
+    fit = _FITS[optimizer][bound]
     while True:
         res = fit(theta0, lower, upper, max_iter, args, jitter, *static)
         if int(res.status) != NONFINITE_START or jitter * 10 > JITTER_MAX * (1 + 1e-9):
@@ -284,7 +299,8 @@ def fit_sgpr(
 
     ``optimize=False`` keeps Z and the hyperparameters and only computes the posterior;
     ``optimizer`` picks the optimiser (:data:`OPTIMIZERS`: "jax", one jitted projected L-BFGS
-    program, or "scipy", SciPy's L-BFGS-B with a host round trip per evaluation).
+    program; "jax-autodiff", the same with autodiff gradients of the online bound; or "scipy",
+    SciPy's L-BFGS-B with a host round trip per evaluation).
     """
     X, Y = check_xy(X, Y)
     Z = as_float_array(inducing_inputs, "inducing_inputs", trailing=(X.shape[1],), ndim=2)
@@ -371,7 +387,8 @@ def osgpr_update(
             data seen so far count as if their noise variance were sigma^2 / gamma, so after k
             updates an old batch weighs gamma^k, as in exponentially weighted recursive least
             squares. An addition to the source, for targets that change (a removed obstacle).
-        optimizer: "jax" (default) or "scipy", as in :func:`fit_sgpr`.
+        optimizer: "jax" (default, the bound's gradient derived by hand), "jax-autodiff" or
+            "scipy", as in :func:`fit_sgpr`.
     """
     gamma = check_forgetting(forgetting)
     X, Y = check_xy(X, Y, state.input_dim)
