@@ -123,14 +123,11 @@ def fuse(method, means, variances, prior_variances, distances=None, cluster_size
         total = beta.sum(axis=0, keepdims=True)
         informed = total[0] > 0
         beta = np.where(informed[None, :], beta / np.where(total > 0, total, 1.0), 0.0)
-        prec = np.sum(beta / var, axis=0)
-        safe = np.where(informed, prec, 1.0)
-        fused_var = np.where(informed, 1.0 / safe, prior_mean_var)
-        mean = (
-            np.einsum("kn,knp->np", beta / var, means)
-            * np.where(informed, 1.0 / safe, 0.0)[:, None]
-        )
-        return mean, fused_var, beta
+        bv = beta / var
+        prec = np.sum(bv, axis=0)
+        inv = np.where(informed, 1.0 / np.where(informed, prec, 1.0), 0.0)
+        fused_var = inv if informed.all() else np.where(informed, inv, prior_mean_var)
+        return np.einsum("kn,knp->np", bv, means) * inv[:, None], fused_var, beta
 
     if method == "poe":
         w = np.ones_like(var)

@@ -282,35 +282,36 @@ def predict_gp(Z, kernel, q_mu, q_cov, kzz, Xs):
 
 
 def prediction_factors(q_mu, q_cov, kzz):
-    """What a prediction needs beyond the kernel, computed once per posterior: L^-1, L^-1 m and
-    L^-1 S L^-T, with L L' = K_zz. Then a query costs two matrix-vector products per expert
-    (:func:`predict_factored`) instead of a Cholesky factorisation."""
+    """What a prediction needs beyond the kernel, computed once per posterior: a = K_zz^-1 m and
+    V = K_zz^-1 - K_zz^-1 S K_zz^-1 (as L^-T (I - L^-1 S L^-T) L^-1, L L' = K_zz). Then a query
+    costs one matrix-vector product per expert (:func:`predict_factored`) instead of a Cholesky
+    factorisation and two triangular solves."""
     L = jnp.linalg.cholesky(kzz)
     Li = jsl.solve_triangular(L, jnp.eye(L.shape[0], dtype=L.dtype), lower=True)
     C = Li @ q_cov @ Li.T
-    return Li, Li @ q_mu, 0.5 * (C + C.T)
+    V = Li.T @ (jnp.eye(L.shape[0], dtype=L.dtype) - 0.5 * (C + C.T)) @ Li
+    return Li.T @ (Li @ q_mu), 0.5 * (V + V.T)
 
 
-def predict_factored(Z, kernel, Li, m_white, C_white, Xs):
-    """:func:`predict_gp` from :func:`prediction_factors`: with u = L^-1 k(Z, x), the mean is
-    u' L^-1 m and the variance k(x, x) - u'u + u' (L^-1 S L^-T) u."""
-    U = kernel.gram(Xs, Z) @ Li.T  # (n, M), rows L^-1 k(Z, x_i)
-    mean = U @ m_white
-    var = kernel.diag(Xs) - jnp.sum(U * U, 1) + jnp.sum(U * (U @ C_white), 1)
-    return mean, jnp.maximum(var, 0.0)
+def predict_factored(Z, kernel, a, V, Xs):
+    """:func:`predict_gp` from :func:`prediction_factors`: with k = k(Z, x), the mean is k' a and
+    the variance k(x, x) - k' V k."""
+    K = kernel.gram(Xs, Z)  # (n, M)
+    var = kernel.diag(Xs) - jnp.sum((K @ V) * K, 1)
+    return K @ a, jnp.maximum(var, 0.0)
 
 
 predict_jit = jax.jit(predict_gp)
 #: the factors of many posteriors at once (leading axis over experts)
 prediction_factors_many = jax.jit(jax.vmap(prediction_factors))
 #: every expert at once from its factors: leading axis over experts, shared test inputs
-predict_many = jax.jit(jax.vmap(predict_factored, in_axes=(0, 0, 0, 0, 0, None)))
+predict_many = jax.jit(jax.vmap(predict_factored, in_axes=(0, 0, 0, 0, None)))
 
 
 @jax.jit
-def predict_pairs(Z, kernel, Li, m_white, C_white, experts, Xs):
+def predict_pairs(Z, kernel, a, V, experts, Xs):
     """One (expert, test input) pair per leading index, each query fused from its own experts:
     the stacked factors (and the stacked kernel) are gathered at ``experts`` (P,) on the device,
     Xs is (P, D)."""
-    parts = jax.tree.map(lambda a: a[experts], (Z, kernel, Li, m_white, C_white))
+    parts = jax.tree.map(lambda x: x[experts], (Z, kernel, a, V))
     return jax.vmap(predict_factored)(*parts, Xs[:, None, :])

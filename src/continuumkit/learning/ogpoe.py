@@ -395,7 +395,7 @@ class OGPoE(Estimator):
         means, var = stack.predict_pairs(idx.reshape(-1), Xs[pairs_x], chunk)
         means = means.reshape(n, k, -1).transpose(1, 0, 2)
         var = var.reshape(n, k).T
-        dist = np.take_along_axis(d, idx, axis=1).T
+        dist = d[np.arange(n)[:, None], idx].T
         return X, means, var, dist, stack.prior_variance[idx].T
 
     def predict(
