@@ -3,13 +3,13 @@ import pytest
 
 import continuumkit as ck
 from continuumkit.experiments import ogpoe_trajectories as ot
-from continuumkit.sim.arm import Q_MAX, Q_MIN
+from continuumkit.sim.arm import MULTISINE_RATE_HZ, Q_MAX, Q_MIN, multisine_trajectory
 
 
 def test_trajectory_derivatives_and_limits():
     rng = np.random.default_rng(0)
-    q, qd, qdd = ot._trajectory(4000, rng, freq_scale=1.3, posture_shift=0.1)
-    dt = 1.0 / ot._RATE_HZ
+    q, qd, qdd = multisine_trajectory(4000, rng, freq_scale=1.3, posture_shift=0.1)
+    dt = 1.0 / MULTISINE_RATE_HZ
     # central differences of the analytic trajectory match its analytic derivatives
     np.testing.assert_allclose((q[2:] - q[:-2]) / (2 * dt), qd[1:-1], atol=2e-4 * np.abs(qd).max())
     np.testing.assert_allclose(

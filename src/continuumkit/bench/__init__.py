@@ -101,6 +101,7 @@ def _load() -> None:
         jacobian_control,
         localization,
         ogpoe,
+        ogpoe_stream,
         online_learner,
         segmentation,
         startup,

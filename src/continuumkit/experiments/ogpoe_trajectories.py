@@ -36,34 +36,10 @@ import numpy as np
 from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
 from continuumkit.learning import SGPR, OGPoE, SquaredExponential
-from continuumkit.sim.arm import Q_MAX, Q_MIN, inverse_dynamics
+from continuumkit.sim.arm import MULTISINE_FREQS, MULTISINE_RATE_HZ, multisine_stream
 
-_RATE_HZ = 100.0
 _M, _LAMBDA, _BATCH = 50, 3.5, 100
-_FREQS = np.array([0.11, 0.23, 0.37])  # Hz, shared by the joints (three sines per joint)
-_NOISE_NM = 0.05
 _TESTS = ("phase", "frequency", "region")
-
-
-def _trajectory(n, rng_phase, freq_scale=1.0, posture_shift=0.0, phase_shift=0.0, t0=0.0):
-    """q, qd, qdd (n, 7) of a multi-sine trajectory about the middle of the joint range."""
-    t = t0 + np.arange(n) / _RATE_HZ
-    centre = 0.5 * (Q_MIN + Q_MAX) + posture_shift
-    amp = 0.25 * (Q_MAX - Q_MIN) / len(_FREQS)  # (7,): stays inside the limits
-    phases = rng_phase.uniform(0, 2 * np.pi, (len(_FREQS), 7)) + phase_shift
-    w = 2 * np.pi * _FREQS * freq_scale  # (k,)
-    arg = w[:, None, None] * t[None, :, None] + phases[:, None, :]  # (k, n, 7)
-    q = centre + amp * np.sin(arg).sum(0)
-    qd = amp * (w[:, None, None] * np.cos(arg)).sum(0)
-    qdd = -amp * (w[:, None, None] ** 2 * np.sin(arg)).sum(0)
-    return q, qd, qdd
-
-
-def _stream(n, seed, **kw):
-    rng = np.random.default_rng(seed)
-    q, qd, qdd = _trajectory(n, rng, **kw)
-    tau = inverse_dynamics(q, qd, qdd)[:, 0] + _NOISE_NM * rng.standard_normal(n)
-    return np.hstack([q, qd, qdd]), tau
 
 
 def _nmse(pred, y):
@@ -86,13 +62,13 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     n_train = 1500 if quick else 6000
     n_test = 500 if quick else 2000
     n_subset = 500 if quick else 1500
-    X, y = _stream(n_train, seed)
+    X, y = multisine_stream(n_train, seed)
     # test trajectories start where the training one ended (no shared time samples)
-    t_end = n_train / _RATE_HZ
+    t_end = n_train / MULTISINE_RATE_HZ
     tests = {
-        "phase": _stream(n_test, seed, phase_shift=0.5, t0=t_end),
-        "frequency": _stream(n_test, seed, freq_scale=1.3, t0=t_end),
-        "region": _stream(n_test, seed, posture_shift=0.3, t0=t_end),
+        "phase": multisine_stream(n_test, seed, phase_shift=0.5, t0=t_end),
+        "frequency": multisine_stream(n_test, seed, freq_scale=1.3, t0=t_end),
+        "region": multisine_stream(n_test, seed, posture_shift=0.3, t0=t_end),
     }
     mx, sx = X.mean(0), X.std(0)
     sx = np.where(sx > 0, sx, 1.0)
@@ -154,7 +130,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         tables={"normalised MSE on trajectories off the training one": rows},
         notes=(
             f"Simulated 7-DoF arm, joint-1 torque; training: one multi-sine trajectory of "
-            f"{n_train} samples at {_RATE_HZ:.0f} Hz (frequencies {_FREQS.tolist()} Hz) in "
+            f"{n_train} samples at {MULTISINE_RATE_HZ:.0f} Hz (frequencies "
+            f"{MULTISINE_FREQS.tolist()} Hz) in "
             f"batches of {_BATCH}, time order; tests: {n_test} samples each. OGPoE M = {_M}, "
             f"lambda = {_LAMBDA} (published settings), GPoE over all experts; offline SGPR "
             f"M = {_M} on all {n_train} training samples; exact GP on {len(idx)} random "

@@ -275,7 +275,12 @@ class OGPoE(Estimator):
             Xs, Rs = self._scale(X, R)
             self._dp.add_cluster(Xs)
             self.experts_ = [self._initial_expert(Xs, Rs)]
-            self.history_ = {"n_experts": [1], "update_s": [], "n_seen": [X.shape[0]]}
+            self.history_ = {
+                "n_experts": [1],
+                "update_s": [],
+                "n_seen": [X.shape[0]],
+                "experts_updated": [1],
+            }
             self.n_batches_ = 1
         else:
             X, Y = self._check_xy(X, y)
@@ -287,10 +292,13 @@ class OGPoE(Estimator):
                 # a new expert inherits the posterior of the nearest existing one
                 d = np.linalg.norm(centers_before - self._dp.cluster_centers_[k], axis=1)
                 self.experts_.append(self.experts_[int(np.argmin(d))])
-            for k in np.unique(labels):
+            touched = np.unique(labels)
+            for k in touched:
                 mask = labels == k
                 self.experts_[k] = self._update_expert(self.experts_[k], Xs[mask], Rs[mask])
             self.n_batches_ += 1
+            # (files saved before this entry existed lack it)
+            self.history_.setdefault("experts_updated", []).append(int(touched.size))
             self.history_["n_experts"].append(self.n_experts)
             self.history_["n_seen"].append(self.history_["n_seen"][-1] + X.shape[0])
         self.history_["update_s"].append(time.perf_counter() - t0)

@@ -29,7 +29,17 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 
-__all__ = ["Q_MAX", "Q_MIN", "ArmDataset", "inverse_dynamics", "sarcos_like_stream"]
+__all__ = [
+    "MULTISINE_FREQS",
+    "MULTISINE_RATE_HZ",
+    "Q_MAX",
+    "Q_MIN",
+    "ArmDataset",
+    "inverse_dynamics",
+    "multisine_stream",
+    "multisine_trajectory",
+    "sarcos_like_stream",
+]
 
 # modified DH (Craig): a_{i-1}, d_i, alpha_{i-1}
 _A = np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088])
@@ -198,3 +208,35 @@ def sarcos_like_stream(
     test = np.zeros(n, dtype=bool)
     test[rng.choice(n, n_test, replace=False)] = True
     return ArmDataset(X[~test], tau[~test], X[test], tau[test])
+
+
+#: sample rate [Hz] and sine frequencies [Hz] (three per joint, shared) of the multi-sine stream
+MULTISINE_RATE_HZ = 100.0
+MULTISINE_FREQS = np.array([0.11, 0.23, 0.37])
+
+
+def multisine_trajectory(n, rng_phase, freq_scale=1.0, posture_shift=0.0, phase_shift=0.0, t0=0.0):
+    """q, qd, qdd (n, 7) of a smooth multi-sine trajectory about the middle of the joint range
+    (amplitudes keep it inside the limits), sampled at :data:`MULTISINE_RATE_HZ` from time t0;
+    ``rng_phase`` draws the phases, ``phase_shift`` / ``freq_scale`` / ``posture_shift`` give
+    the off-trajectory variants."""
+    t = t0 + np.arange(n) / MULTISINE_RATE_HZ
+    centre = 0.5 * (Q_MIN + Q_MAX) + posture_shift
+    amp = 0.25 * (Q_MAX - Q_MIN) / len(MULTISINE_FREQS)  # (7,): stays inside the limits
+    phases = rng_phase.uniform(0, 2 * np.pi, (len(MULTISINE_FREQS), 7)) + phase_shift
+    w = 2 * np.pi * MULTISINE_FREQS * freq_scale  # (k,)
+    arg = w[:, None, None] * t[None, :, None] + phases[:, None, :]  # (k, n, 7)
+    q = centre + amp * np.sin(arg).sum(0)
+    qd = amp * (w[:, None, None] * np.cos(arg)).sum(0)
+    qdd = -amp * (w[:, None, None] ** 2 * np.sin(arg)).sum(0)
+    return q, qd, qdd
+
+
+def multisine_stream(n, seed, noise_std: float = 0.05, **kw):
+    """A time-ordered inverse-dynamics stream along :func:`multisine_trajectory`: inputs
+    [q, qd, qdd] (n, 21) and the joint-1 torque (n,) with sensor noise [N m] (``kw``: the
+    trajectory's variants)."""
+    rng = np.random.default_rng(seed)
+    q, qd, qdd = multisine_trajectory(n, rng, **kw)
+    tau = inverse_dynamics(q, qd, qdd)[:, 0] + noise_std * rng.standard_normal(n)
+    return np.hstack([q, qd, qdd]), tau

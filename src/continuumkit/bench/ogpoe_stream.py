@@ -1,0 +1,67 @@
+"""OGPoE's cost per batch over a long time-ordered stream: does ``partial_fit`` stay bounded?
+
+The stream is the simulated arm's multi-sine trajectory (:func:`continuumkit.sim.arm.
+multisine_stream`: 21-D inputs q, qd, qdd, the joint-1 torque), 6,000 samples in batches of 100
+in time order (the ``ogpoe-trajectories`` setting: M = 50, lambda = 3.5, inputs standardised with
+the stream's statistics). Each batch's ``partial_fit`` is timed after a first pass over the same
+stream has compiled every program it needs, so the figures are steady-state costs; reported: the
+median and 99th-percentile batch, the worst, and the number of experts a batch updates (k: one
+expert update per cluster the batch's samples fall into).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from continuumkit.bench import BenchResult, register
+from continuumkit.learning import OGPoE
+from continuumkit.sim.arm import multisine_stream
+
+
+def _stream_times(X, y, batch):
+    model = OGPoE(num_inducing=50, cluster_size=3.5, standardize=False)
+    times = []
+    for lo in range(0, len(X), batch):
+        t0 = time.perf_counter()
+        model.partial_fit(X[lo : lo + batch], y[lo : lo + batch])
+        times.append(time.perf_counter() - t0)
+    return np.array(times), model
+
+
+@register("ogpoe-stream")
+def bench(quick: bool) -> list[BenchResult]:
+    n, batch = (2000 if quick else 6000), 100
+    X, y = multisine_stream(n, 0)
+    X = (X - X.mean(0)) / X.std(0)
+    y = (y - y.mean()) / y.std()
+    _stream_times(X, y, batch)  # compiles every padded size the stream meets
+    times, model = _stream_times(X, y, batch)
+    k = np.array(model.history_["experts_updated"][1:])
+    later = times[1:]  # the first batch fits the initial SGPR expert
+    note = (
+        f"{n} samples, batches of {batch}, {model.n_experts} experts at the end; experts updated "
+        f"per batch: median {np.median(k):.0f}, max {k.max()}; worst batch "
+        f"{1e3 * later.max():.0f} ms"
+    )
+    return [
+        BenchResult(
+            f"OGPoE partial_fit over a {n}-sample trajectory stream, median batch",
+            float(np.median(later)),
+            "s",
+            higher_is_better=False,
+            repeats=len(later),
+            notes=note,
+        ),
+        BenchResult(
+            f"OGPoE partial_fit over a {n}-sample trajectory stream, 99th percentile",
+            float(np.percentile(later, 99)),
+            "s",
+            higher_is_better=False,
+            baseline="median batch",
+            baseline_value=float(np.median(later)),
+            repeats=len(later),
+            notes=note,
+        ),
+    ]
