@@ -204,3 +204,50 @@ def test_fusing_only_the_nearest_experts(fitted):
     assert m.shape == (1,) and s.shape == (1,) and s[0] > 0
     with pytest.raises(ValueError, match="nearest"):
         model.predict(xt, nearest=0)
+
+
+def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
+    """A batch over four clusters with max_batch_updates=2: two experts are updated (the two
+    with most samples), the others' samples wait and are learned by a later batch; a save with
+    waiting samples round-trips exactly."""
+    rng = np.random.default_rng(0)
+    centres = np.array([-6.0, -2.0, 2.0, 6.0])
+
+    def batch(sizes):
+        x = np.concatenate(
+            [c + 0.3 * rng.standard_normal(n) for c, n in zip(centres, sizes, strict=True)]
+        )
+        return x[:, None], np.sin(x)
+
+    model = OGPoE(
+        num_inducing=5, cluster_size=1.0, standardize=False, max_iter=10, max_batch_updates=2
+    )
+    model.partial_fit(*batch([10, 10, 10, 10]))  # first batch: one SGPR expert on all of it
+    model.partial_fit(*batch([10, 10, 10, 10]))
+    assert model.history_["experts_updated"][-1] == 2
+    assert model._pending.n_samples > 0
+    seen_before = sum(e.n_seen for e in model.experts_)
+    # a save with samples waiting round-trips them
+    import tempfile
+    from pathlib import Path
+
+    path = model.save(Path(tempfile.mkdtemp()) / "m.npz")
+    again = OGPoE.load(path)
+    assert again._pending.items.keys() == model._pending.items.keys()
+    for c, (X, R) in model._pending.items.items():
+        np.testing.assert_array_equal(again._pending.items[c][0], X)
+        np.testing.assert_array_equal(again._pending.items[c][1], R)
+    # a batch on the waiting clusters only: they are updated with their waiting samples too
+    waiting = sorted(model._pending.items)
+    sizes = [5 if k in waiting else 0 for k in range(4)]
+    total_waiting = model._pending.n_samples
+    model.partial_fit(*batch(sizes))
+    assert model.history_["experts_updated"][-1] == 2 and model._pending.n_samples == 0
+    assert sum(e.n_seen for e in model.experts_) == seen_before + total_waiting + sum(sizes)
+    assert sum(model.history_["dropped_samples"]) == 0
+    # the same stream without a bound updates every touched expert at once
+    free = OGPoE(num_inducing=5, cluster_size=1.0, standardize=False, max_iter=10)
+    rng = np.random.default_rng(0)
+    free.partial_fit(*batch([10, 10, 10, 10]))
+    free.partial_fit(*batch([10, 10, 10, 10]))
+    assert free.history_["experts_updated"][-1] == 4

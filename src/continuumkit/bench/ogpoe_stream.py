@@ -6,7 +6,8 @@ in time order (the ``ogpoe-trajectories`` setting: M = 50, lambda = 3.5, inputs 
 the stream's statistics). Each batch's ``partial_fit`` is timed after a first pass over the same
 stream has compiled every program it needs, so the figures are steady-state costs; reported: the
 median and 99th-percentile batch, the worst, and the number of experts a batch updates (k: one
-expert update per cluster the batch's samples fall into).
+expert update per cluster the batch's samples fall into); then the same stream with
+``max_batch_updates=2``.
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ from continuumkit.learning import OGPoE
 from continuumkit.sim.arm import multisine_stream
 
 
-def _stream_times(X, y, batch):
-    model = OGPoE(num_inducing=50, cluster_size=3.5, standardize=False)
+def _stream_times(X, y, batch, max_batch_updates=None):
+    model = OGPoE(
+        num_inducing=50, cluster_size=3.5, standardize=False, max_batch_updates=max_batch_updates
+    )
     times = []
     for lo in range(0, len(X), batch):
         t0 = time.perf_counter()
@@ -45,6 +48,13 @@ def bench(quick: bool) -> list[BenchResult]:
         f"per batch: median {np.median(k):.0f}, max {k.max()}; worst batch "
         f"{1e3 * later.max():.0f} ms"
     )
+    _stream_times(X, y, batch, 2)
+    times2, model2 = _stream_times(X, y, batch, 2)
+    later2 = times2[1:]
+    note2 = (
+        f"max_batch_updates=2: {model2.n_experts} experts; samples dropped "
+        f"{sum(model2.history_['dropped_samples'])}; worst batch {1e3 * later2.max():.0f} ms"
+    )
     return [
         BenchResult(
             f"OGPoE partial_fit over a {n}-sample trajectory stream, median batch",
@@ -63,5 +73,15 @@ def bench(quick: bool) -> list[BenchResult]:
             baseline_value=float(np.median(later)),
             repeats=len(later),
             notes=note,
+        ),
+        BenchResult(
+            "the same, at most 2 expert updates per batch, 99th percentile",
+            float(np.percentile(later2, 99)),
+            "s",
+            higher_is_better=False,
+            baseline="median batch",
+            baseline_value=float(np.median(later2)),
+            repeats=len(later2),
+            notes=note2,
         ),
     ]

@@ -48,6 +48,7 @@ from continuumkit.learning.sparse_gp import (
     mix_inducing_inputs,
     osgpr_update,
 )
+from continuumkit.learning.update_plan import PendingSamples
 from continuumkit.params import Estimator
 
 __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
@@ -94,6 +95,13 @@ class OGPoE(Estimator):
             ``mean_`` and ``scale_`` (a fitted ``StandardScaler``): the input standardisation to
             use instead of estimating it from the data. Needs ``standardize`` True or
             ``"inputs"``.
+        max_batch_updates: at most this many expert updates per batch (None: every expert
+            the batch touches, as published): the experts with the most samples are updated and
+            the others' samples wait for their next update (at most ``4 * num_inducing`` per
+            expert, the newest; older ones are dropped and counted in
+            ``history_["dropped_samples"]``), so a batch costs at most this many updates of at
+            most batch + 4 M samples (:mod:`continuumkit.learning.update_plan`). An addition to
+            the source.
         forgetting: gamma in (0, 1]: at each update of an expert its old data are down-weighted
             by gamma (their noise variance divided by it; see
             :func:`~continuumkit.learning.sparse_gp.osgpr_update`), so the model can unlearn a
@@ -126,6 +134,7 @@ class OGPoE(Estimator):
         seed: int = 0,
         forgetting: float = 1.0,
         input_scale=None,
+        max_batch_updates: int | None = None,
     ):
         self.num_inducing = num_inducing
         self.cluster_size = cluster_size
@@ -142,6 +151,7 @@ class OGPoE(Estimator):
         self.seed = seed
         self.forgetting = forgetting
         self.input_scale = input_scale
+        self.max_batch_updates = max_batch_updates
 
     # ------------------------------------------------------------ parameters
 
@@ -167,6 +177,8 @@ class OGPoE(Estimator):
         if r.ndim > 1 or r.size == 0 or np.any(r < 0) or np.any(r > 1):
             raise ValueError(f"inducing_refresh must be fraction(s) in [0, 1], got {r}")
         check_forgetting(self.forgetting)
+        if self.max_batch_updates is not None:
+            as_int(self.max_batch_updates, "max_batch_updates", minimum=1)
         self._given_input_scale(None)
 
     def _given_input_scale(self, n_features):
@@ -252,6 +264,7 @@ class OGPoE(Estimator):
             "_dp",
             "x_mean_",
             "_stack",
+            "_pending",
             "history_",
             "_scale_from_batch",
             "_warned_scale",
@@ -275,11 +288,13 @@ class OGPoE(Estimator):
             Xs, Rs = self._scale(X, R)
             self._dp.add_cluster(Xs)
             self.experts_ = [self._initial_expert(Xs, Rs)]
+            self._pending = PendingSamples(4 * int(self.num_inducing))
             self.history_ = {
                 "n_experts": [1],
                 "update_s": [],
                 "n_seen": [X.shape[0]],
                 "experts_updated": [1],
+                "dropped_samples": [0],
             }
             self.n_batches_ = 1
         else:
@@ -292,13 +307,15 @@ class OGPoE(Estimator):
                 # a new expert inherits the posterior of the nearest existing one
                 d = np.linalg.norm(centers_before - self._dp.cluster_centers_[k], axis=1)
                 self.experts_.append(self.experts_[int(np.argmin(d))])
-            touched = np.unique(labels)
-            for k in touched:
-                mask = labels == k
-                self.experts_[k] = self._update_expert(self.experts_[k], Xs[mask], Rs[mask])
+            if not hasattr(self, "_pending"):  # (a model loaded from an older file)
+                self._pending = PendingSamples(4 * int(self.num_inducing))
+            updates, dropped = self._pending.plan(labels, Xs, Rs, self.max_batch_updates)
+            for k, Xk, Rk in updates:
+                self.experts_[k] = self._update_expert(self.experts_[k], Xk, Rk)
             self.n_batches_ += 1
-            # (files saved before this entry existed lack it)
-            self.history_.setdefault("experts_updated", []).append(int(touched.size))
+            # (files saved before these entries existed lack them)
+            self.history_.setdefault("experts_updated", []).append(len(updates))
+            self.history_.setdefault("dropped_samples", []).append(int(dropped))
             self.history_["n_experts"].append(self.n_experts)
             self.history_["n_seen"].append(self.history_["n_seen"][-1] + X.shape[0])
         self.history_["update_s"].append(time.perf_counter() - t0)
@@ -462,6 +479,8 @@ class OGPoE(Estimator):
             other._dp = copy.deepcopy(self._dp)
             other.history_ = {k: list(v) for k, v in self.history_.items()}
             other._rng = copy.deepcopy(self._rng)
+            if hasattr(self, "_pending"):
+                other._pending = self._pending.copy()
         return other
 
     # ------------------------------------------------------------ persistence

@@ -13,11 +13,13 @@ import numpy as np
 
 from continuumkit.learning.dpmeans import DPMeans
 from continuumkit.learning.sparse_gp import GPState
+from continuumkit.learning.update_plan import PendingSamples
 from continuumkit.savefile import check_version, read_npz, write_npz
 
 __all__ = ["FORMAT_VERSION", "load_model", "save_model"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the samples waiting for their expert's update (max_batch_updates)
+_READABLE = (1, 2)
 _FORMAT = "ogpoe"
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
@@ -39,11 +41,17 @@ def save_model(model, path) -> Path:
         "history": model.history_,
         "rng": model._rng.bit_generator.state,
     }
+    pending_experts, pending_X, pending_R = model._pending.arrays(
+        model.n_features_in_, model.n_outputs_
+    )
     return write_npz(
         path,
         _FORMAT,
         FORMAT_VERSION,
         meta=np.array(json.dumps(meta, default=_json_default)),
+        pending_experts=pending_experts,
+        pending_X=pending_X,
+        pending_R=pending_R,
         x_mean=model.x_mean_,
         x_scale=model.x_scale_,
         y_mean=model.y_mean_,
@@ -58,14 +66,16 @@ def load_model(cls, path, mean_function=None):
     """The body of :meth:`OGPoE.load` (``cls``: the class to build)."""
     with read_npz(path) as f:
         if "format_version" in f:  # files written before the header entries carry only meta's
-            f.header(_FORMAT, FORMAT_VERSION)
+            top = int(f.array("format_version", (), dtype="int"))
+            f.header(_FORMAT, top if top in _READABLE else FORMAT_VERSION)
         try:
             meta = json.loads(str(f.array("meta", (), dtype="str")))
         except json.JSONDecodeError as exc:
             raise f.fail(f"entry 'meta' is not valid JSON ({exc})") from None
         if not isinstance(meta, dict):
             raise f.fail("entry 'meta' must be a JSON object")
-        check_version(f.path, meta.get("format_version"), FORMAT_VERSION)
+        version = meta.get("format_version")
+        check_version(f.path, version, version if version in _READABLE else FORMAT_VERSION)
         for key, kind in (("params", dict), ("history", dict), ("rng", dict)):
             if not isinstance(meta.get(key), kind):
                 raise f.fail(f"meta[{key!r}] is missing or not a {kind.__name__}")
@@ -110,6 +120,14 @@ def load_model(cls, path, mean_function=None):
             "lower_bound": f.array("expert_lower_bound", (K,), finite=False),
             "n_seen": f.array("expert_n_seen", (K,), dtype="int", nonnegative=True),
         }
+        f_pending = None
+        if version >= 2:
+            experts = f.array("pending_experts", (None,), dtype="int")
+            f_pending = {
+                "experts": experts,
+                "X": f.array("pending_X", (experts.size, D)),
+                "R": f.array("pending_R", (experts.size, p)),
+            }
     for key in ("q_cov", "kzz"):
         a = arrays[key]
         if not np.allclose(a, np.swapaxes(a, -1, -2), rtol=1e-8, atol=1e-12):
@@ -145,6 +163,14 @@ def load_model(cls, path, mean_function=None):
     except (TypeError, ValueError, KeyError) as exc:
         raise ValueError(f"{f.path}: meta['rng'] is not a valid generator state ({exc})") from None
     model._stack = None
+    model._pending = PendingSamples(4 * int(model.num_inducing))
+    if version >= 2:
+        experts = f_pending["experts"]
+        if experts.size and (experts.min() < 0 or experts.max() >= K):
+            raise ValueError(f"{f.path}: entry 'pending_experts' names experts outside 0..{K - 1}")
+        model._pending = PendingSamples.from_arrays(
+            4 * int(model.num_inducing), experts, f_pending["X"], f_pending["R"]
+        )
     return model
 
 
