@@ -12,10 +12,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from continuumkit._validation import as_int
 from continuumkit.padding import fine_bucket_size
 from continuumkit.vision.camera import PinholeCamera
 
-__all__ = ["BAND_QUANTUM", "PyramidLevel", "band_size", "block_means"]
+__all__ = [
+    "BAND_QUANTUM",
+    "MAX_WARM_BAND",
+    "PyramidLevel",
+    "band_size",
+    "band_sizes",
+    "block_means",
+]
 
 #: band sizes are padded to multiples of this (static shapes, few compilations)
 BAND_QUANTUM = 1024
@@ -93,3 +101,19 @@ class PyramidLevel:
         # four leaves: one transfer each, and a short argument list for the jitted energy
         # (device_put: a plain transfer; jnp.asarray would compile a staging copy per size)
         return tuple(jax.device_put(a) for a in (px, seg, data, sums)), n
+
+
+#: the largest pixel band whose energy ``segmentation.warm_up_bands`` compiles by default: the
+#: pixel count of a 640 x 480 image, which no band of an image of at most that many pixels
+#: exceeds (at the default width a tube crossing a whole 640 x 480 image has ~25,000 band pixels)
+MAX_WARM_BAND = 640 * 480
+
+
+def band_sizes(max_pixels: int = MAX_WARM_BAND) -> list[int]:
+    """The padded band sizes (:func:`~continuumkit.vision.pyramid.band_size`) up to the first one
+    >= ``max_pixels``: each is one compiled program of the energy."""
+    max_pixels = as_int(max_pixels, "max_pixels", minimum=1)
+    sizes = [band_size(1)]
+    while sizes[-1] < max_pixels:
+        sizes.append(band_size(sizes[-1] + 1))
+    return sizes

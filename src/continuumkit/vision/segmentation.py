@@ -53,7 +53,7 @@ from continuumkit.optim import minimize_lbfgsb
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
-from continuumkit.vision.pyramid import PyramidLevel, band_size
+from continuumkit.vision.pyramid import MAX_WARM_BAND, PyramidLevel, band_sizes
 from continuumkit.vision.silhouette import capsule_distance_band, distance_image, project_tube
 
 __all__ = [
@@ -231,22 +231,6 @@ def _check_background(background, image: np.ndarray) -> np.ndarray:
     return as_mask(background, "background", shape)
 
 
-#: the largest pixel band whose energy :func:`warm_up_bands` compiles by default: the pixel
-#: count of a 640 x 480 image, which no band of an image of at most that many pixels exceeds
-#: (at the default width a tube crossing a whole 640 x 480 image has ~25,000 band pixels)
-MAX_WARM_BAND = 640 * 480
-
-
-def band_sizes(max_pixels: int = MAX_WARM_BAND) -> list[int]:
-    """The padded band sizes (:func:`~continuumkit.vision.pyramid.band_size`) up to the first one
-    >= ``max_pixels``: each is one compiled program of the energy."""
-    max_pixels = as_int(max_pixels, "max_pixels", minimum=1)
-    sizes = [band_size(1)]
-    while sizes[-1] < max_pixels:
-        sizes.append(band_size(sizes[-1] + 1))
-    return sizes
-
-
 def warm_up_bands(
     shape_prior: ShapePrior,
     camera: PinholeCamera,
@@ -378,7 +362,7 @@ def segment_robot(
         var = 1.0
     norms = jnp.asarray([1.0 / (area_ref * max(var, 1e-12)), 1.0 / area_ref])
 
-    energies, energy_levels, band_sizes = [], [], []
+    energies, energy_levels, band_pixels = [], [], []
     iterations, converged, message = 0, True, ""
     for lv in levels:
         level = PyramidLevel(rgb, B, camera, lv)
@@ -386,7 +370,7 @@ def segment_robot(
         d, seg, _ = silhouette(level.cam, level.camera, c, margin)
         for _ in range(max_rounds):
             band_arrays, n_band = level.band(d, seg, band)
-            band_sizes.append(n_band)
+            band_pixels.append(n_band)
             if n_band == 0:
                 message = f"the prior's silhouette is outside the image at level {lv}"
                 converged = False
@@ -470,7 +454,7 @@ def segment_robot(
         converged=verdict == "segmented",
         time_s=time.perf_counter() - t0,
         message=message,
-        band_pixels=band_sizes,
+        band_pixels=band_pixels,
         verdict=verdict,
         contrast=float(contrast),
         separation=float(separation),
