@@ -64,6 +64,14 @@ def _scores(model, xt, yt):
     means, _ = model.predict_experts(xt)
     out["rmse_best_expert"] = min(rmse(m[:, 0]) for m in means)
     out["n_experts"] = float(model.n_experts)
+    # why a bound fails: lengthscales pinned at it, noise absorbing the signal (true 0.04)
+    cap = float(model.lengthscale_bound) * float(model.cluster_size)
+    out["lengthscale_at_bound"] = float(
+        np.mean([np.all(e.lengthscale >= 0.95 * cap) for e in model.experts_])
+    )
+    out["noise_variance"] = float(
+        np.mean([e.noise_variance for e in model.experts_]) * np.mean(model.y_scale_**2)
+    )
     return out
 
 
@@ -158,9 +166,16 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
                 "best expert RMSE": _mean_sd([r["rmse_best_expert"] for r in res]),
                 "experts": _mean_sd([r["n_experts"] for r in res]),
                 "seeds with GPoE RMSE > 0.15": int(sum(r["rmse_gpoe"] > 0.15 for r in res)),
+                "experts with lengthscale at the bound": _mean_sd(
+                    [r["lengthscale_at_bound"] for r in res]
+                ),
+                "fitted noise variance (true 0.04)": _mean_sd([r["noise_variance"] for r in res]),
             }
         )
     metrics["rmse_gpoe_published_bound"] = float(np.mean([r["rmse_gpoe"] for r in published_bound]))
+    for key in ("noise_variance", "lengthscale_at_bound"):
+        metrics[key] = float(np.mean([r[key] for r in per_seed]))
+        metrics[f"{key}_published_bound"] = float(np.mean([r[key] for r in published_bound]))
 
     conv_rows = []
     for std, dist in ((True, "squared"), (False, "euclidean"), (False, "squared")):
@@ -208,7 +223,14 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "bounded by lambda, not 2 lambda; with 2 lambda the first expert, which only sees "
             "the noise-level tail near x = -4, converges to a long lengthscale with a large "
             "noise, and experts that inherit its posterior stay there (table 'lengthscale "
-            "bound'). The number of experts is compared two-sided (25% tolerance)."
+            "bound': with 2 lambda the experts' lengthscales sit at the bound, "
+            f"{metrics['lengthscale_at_bound_published_bound']:.2f} of them against "
+            f"{metrics['lengthscale_at_bound']:.2f} with lambda, and their mean noise variance "
+            f"is {metrics['noise_variance_published_bound']:.3f} against "
+            f"{metrics['noise_variance']:.3f} with lambda and 0.04 in the data: the sinc's "
+            "oscillations are explained as noise, a local optimum of the bound on batches of "
+            "20 sorted samples, each spanning a fraction of one oscillation). The number of "
+            "experts is compared two-sided (25% tolerance)."
         ),
         params={"seeds": seeds, "lambda": _LAMBDA, "M": _M, "batch": _BATCH},
     )
