@@ -139,6 +139,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     # where the error comes from, compensated runs: observer error |x^ - J# (l - h)| and the
     # gap between the arc the cables imply and the arc through the tip |J# (l - h) - x|
     observer_err, shape_gap, cable_err = [], [], []
+    # the same in tip distance [mm]: the tip the cables imply (the arc at J# (l - h)) against the
+    # true tip (what no cable-length observer can see), and against the target's tip
+    unseen_tip, cable_tip = [], []
     shown = {}
     done = 1
     for k, target in enumerate(targets):
@@ -154,6 +157,13 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
                 )
                 shape_gap.append(np.linalg.norm(rec.x_cables[last] - rec.x[last], axis=1).mean())
                 cable_err.append(np.linalg.norm(rec.x_cables[last] - target, axis=1).mean())
+                implied = model.tip_position(rec.x_cables[last])
+                unseen_tip.append(
+                    1e3 * np.linalg.norm(implied - rec.tip_position[last], axis=1).mean()
+                )
+                cable_tip.append(
+                    1e3 * np.linalg.norm(implied - model.tip_position(target), axis=1).mean()
+                )
             if k == 0:
                 shown[name] = rec
             done += 1
@@ -176,6 +186,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     metrics["viscous_observer_error_rad"] = float(np.mean(observer_err))
     metrics["viscous_cable_configuration_error_rad"] = float(np.mean(cable_err))
     metrics["viscous_shape_gap_rad"] = float(np.mean(shape_gap))
+    metrics["viscous_unobservable_tip_error_mm"] = float(np.mean(unseen_tip))
+    metrics["viscous_cable_arc_tip_error_mm"] = float(np.mean(cable_tip))
     # per-target values are in the table: the published targets are hardware targets, not ours
     published["mean_without_mm"] = float(np.mean(PUBLISHED_WITHOUT))
     published["mean_with_gp_mm"] = float(np.mean(PUBLISHED_WITH))
@@ -204,8 +216,12 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         "published compensated error (GP friction). Diagnostics (compensated, viscous, last "
         "second): observer error |x^ - J#(l - h)|, configuration error of the cable lengths "
         "|J#(l - h) - x*|, and the gap |J#(l - h) - x| between the arc the cables imply and the "
-        "arc through the tip, which no cable-length observer can see. Published means over "
-        "the six: without "
+        "arc through the tip, which no cable-length observer can see; in tip distance, "
+        f"{metrics['viscous_unobservable_tip_error_mm']:.1f} mm between the tip the cables "
+        "imply and the true tip, against "
+        f"{metrics['viscous_cable_arc_tip_error_mm']:.1f} mm between the cables' arc and the "
+        f"target (the compensated error: {mean['compensated (viscous)']:.1f} mm). Published "
+        "means over the six: without "
         f"{np.mean(PUBLISHED_WITHOUT):.2f} mm, with {np.mean(PUBLISHED_WITH):.2f} mm."
     )
     figures = {
