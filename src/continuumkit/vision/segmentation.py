@@ -330,7 +330,7 @@ def segment_robot(
             raise ValueError(f"initial_correction must have shape ({knots}, 2), got {c.shape}")
         c = c.copy()
     B = _check_background(background, rgb)
-    rgb[B] = 0.0  # I' = I o M (as_image returned a new array)
+    np.multiply(rgb, ~B[..., None], out=rgb)  # I' = I o M (as_image returned a new array)
 
     basis = jnp.asarray(shape_prior.basis(knots))
     gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)  # mean of (du L)^2
