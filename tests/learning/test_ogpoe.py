@@ -233,6 +233,9 @@ def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
 
     path = model.save(Path(tempfile.mkdtemp()) / "m.npz")
     again = OGPoE.load(path)
+    # every constructor parameter survives the save (inducing_refresh comes back as a list)
+    want = {**model.get_params(), "inducing_refresh": [0.5]}
+    assert again.get_params() == want
     assert again._pending.items.keys() == model._pending.items.keys()
     for c, (X, R) in model._pending.items.items():
         np.testing.assert_array_equal(again._pending.items[c][0], X)

@@ -502,6 +502,7 @@ class OGPoE(Estimator):
             "seed": self.seed,
             "forgetting": self.forgetting,
             "input_scale": None if scale is None else [a.tolist() for a in scale],
+            "max_batch_updates": self.max_batch_updates,
         }
 
     def save(self, path) -> Path:
