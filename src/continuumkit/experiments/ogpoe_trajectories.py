@@ -16,7 +16,9 @@ torque on three other trajectories:
   outside the trained region).
 
 Methods: OGPoE with the published settings (M = 50, lambda = 3.5, GPoE fusion over all experts),
-the same model fused over its 8 nearest experts, an offline SGPR (M = 50) fitted on the whole
+the same model fused over its 8 nearest experts, the same stream learned with at most two expert
+updates per batch (``max_batch_updates=2``, ``ogpoe_k2``: a bounded cost per batch, an
+addition), an offline SGPR (M = 50) fitted on the whole
 training stream at once, and an exact GP on a random subset of it. Inputs and target are
 standardised with the training stream's statistics; the score is the normalised MSE (MSE over
 the test target's variance). Also reported: the number of experts, the median and
@@ -87,6 +89,17 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         progress(start / n_train, 4, f"OGPoE stream, {model.n_experts} experts")
     steady = np.array(latencies[2:] or latencies)  # the first batches compile
 
+    # the same stream with at most 2 expert updates per batch (an addition: a bounded cost)
+    bounded = OGPoE(
+        num_inducing=_M, cluster_size=_LAMBDA, standardize=False, seed=seed, max_batch_updates=2
+    )
+    latencies_k2 = []
+    for start in range(0, n_train, _BATCH):
+        t0 = time.perf_counter()
+        bounded.partial_fit(Xs[start : start + _BATCH], ys[start : start + _BATCH])
+        latencies_k2.append(time.perf_counter() - t0)
+    steady_k2 = np.array(latencies_k2[2:] or latencies_k2)
+
     progress(1, 4, "offline SGPR")
     sgpr = SGPR(num_inducing=_M, max_iter=200, seed=seed).fit(Xs, ys)
     progress(2, 4, "exact GP on a subset")
@@ -100,13 +113,14 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         scores = {
             "ogpoe": _nmse(model.predict(Xt), yt),
             "ogpoe_nearest8": _nmse(model.predict(Xt, nearest=8), yt),
+            "ogpoe_k2": _nmse(bounded.predict(Xt), yt),
             "offline_sgpr": _nmse(sgpr.predict(Xt), yt),
             "exact_gp_subset": _nmse(exact[i], yt),
         }
         for method, v in scores.items():
             metrics[f"nmse_{method}_{name}"] = v
         rows.append({"test trajectory": name, **{f"nMSE {k}": v for k, v in scores.items()}})
-    for method in ("ogpoe", "ogpoe_nearest8", "offline_sgpr", "exact_gp_subset"):
+    for method in ("ogpoe", "ogpoe_nearest8", "ogpoe_k2", "offline_sgpr", "exact_gp_subset"):
         metrics[f"nmse_{method}_mean"] = float(
             np.mean([metrics[f"nmse_{method}_{t}"] for t in _TESTS])
         )
@@ -120,6 +134,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         n_experts=float(model.n_experts),
         partial_fit_median_s=float(np.median(steady)),
         partial_fit_p99_s=float(np.percentile(steady, 99)),
+        partial_fit_k2_median_s=float(np.median(steady_k2)),
+        partial_fit_k2_p99_s=float(np.percentile(steady_k2, 99)),
         prediction_rate_hz=float(rate),
         nmse_ratio_ogpoe_to_sgpr=metrics["nmse_ogpoe_mean"] / metrics["nmse_offline_sgpr_mean"],
     )
@@ -135,8 +151,10 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             f"batches of {_BATCH}, time order; tests: {n_test} samples each. OGPoE M = {_M}, "
             f"lambda = {_LAMBDA} (published settings), GPoE over all experts; offline SGPR "
             f"M = {_M} on all {n_train} training samples; exact GP on {len(idx)} random "
-            "training samples (hyperparameters from an SGPR on them). Latencies after the "
-            "first two batches (compilation)."
+            "training samples (hyperparameters from an SGPR on them); ogpoe_k2: the same OGPoE "
+            "with at most 2 expert updates per batch (max_batch_updates=2; samples of the "
+            "other touched experts wait for their next update). Latencies after the first two "
+            "batches (compilation)."
         ),
         params={"n_train": n_train, "n_test": n_test, "n_subset": len(idx)},
     )
