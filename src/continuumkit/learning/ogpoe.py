@@ -288,7 +288,7 @@ class OGPoE(Estimator):
             Xs, Rs = self._scale(X, R)
             self._dp.add_cluster(Xs)
             self.experts_ = [self._initial_expert(Xs, Rs)]
-            self._pending = PendingSamples(4 * int(self.num_inducing))
+            self._pending = PendingSamples(self.num_inducing)
             self.history_ = {
                 "n_experts": [1],
                 "update_s": [],
@@ -307,8 +307,6 @@ class OGPoE(Estimator):
                 # a new expert inherits the posterior of the nearest existing one
                 d = np.linalg.norm(centers_before - self._dp.cluster_centers_[k], axis=1)
                 self.experts_.append(self.experts_[int(np.argmin(d))])
-            if not hasattr(self, "_pending"):  # (a model loaded from an older file)
-                self._pending = PendingSamples(4 * int(self.num_inducing))
             updates, dropped = self._pending.plan(labels, Xs, Rs, self.max_batch_updates)
             for k, Xk, Rk in updates:
                 self.experts_[k] = self._update_expert(self.experts_[k], Xk, Rk)
@@ -479,8 +477,7 @@ class OGPoE(Estimator):
             other._dp = copy.deepcopy(self._dp)
             other.history_ = {k: list(v) for k, v in self.history_.items()}
             other._rng = copy.deepcopy(self._rng)
-            if hasattr(self, "_pending"):
-                other._pending = self._pending.copy()
+            other._pending = self._pending.copy()
         return other
 
     # ------------------------------------------------------------ persistence

@@ -163,13 +163,13 @@ def load_model(cls, path, mean_function=None):
     except (TypeError, ValueError, KeyError) as exc:
         raise ValueError(f"{f.path}: meta['rng'] is not a valid generator state ({exc})") from None
     model._stack = None
-    model._pending = PendingSamples(4 * int(model.num_inducing))
+    model._pending = PendingSamples(model.num_inducing)
     if version >= 2:
         experts = f_pending["experts"]
         if experts.size and (experts.min() < 0 or experts.max() >= K):
             raise ValueError(f"{f.path}: entry 'pending_experts' names experts outside 0..{K - 1}")
         model._pending = PendingSamples.from_arrays(
-            4 * int(model.num_inducing), experts, f_pending["X"], f_pending["R"]
+            model.num_inducing, experts, f_pending["X"], f_pending["R"]
         )
     return model
 

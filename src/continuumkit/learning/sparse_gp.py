@@ -173,17 +173,12 @@ def _compile_fit(value_and_grad_fn):
     return jax.jit(run, static_argnums=(6, 7))
 
 
+_SGPR_FIT = _compile_fit(jax.value_and_grad(sgpr_objective))  # one program for both
 _FITS = {
     # the expert update's gradient by hand (bounds.osgpr_objective_and_grad: ~2/3 of the cost)
-    "jax": {
-        "sgpr": _compile_fit(jax.value_and_grad(sgpr_objective)),
-        "osgpr": _compile_fit(osgpr_objective_and_grad),
-    },
+    "jax": {"sgpr": _SGPR_FIT, "osgpr": _compile_fit(osgpr_objective_and_grad)},
     # autodiff through the Cholesky form: the same-run baseline of the benchmark
-    "jax-autodiff": {
-        "sgpr": _compile_fit(jax.value_and_grad(sgpr_objective)),
-        "osgpr": _compile_fit(jax.value_and_grad(osgpr_objective)),
-    },
+    "jax-autodiff": {"sgpr": _SGPR_FIT, "osgpr": _compile_fit(jax.value_and_grad(osgpr_objective))},
 }
 _VALUE_AND_GRADS = {"sgpr": sgpr_value_and_grad, "osgpr": osgpr_value_and_grad}
 #: the optimisers an update may use: the jitted projected L-BFGS (default; the online bound's
@@ -262,6 +257,27 @@ def _checked_terms(terms_fn, theta_or_parts, args, jitter, what):
     return float(bound), q_mu, 0.5 * (q_cov + q_cov.T), kzz, jitter
 
 
+def _final_state(terms_fn, theta, M, D, args, jitter, what, n_seen) -> GPState:
+    """The state at the optimum theta: the bound and q(u) evaluated there (jitter escalated if a
+    factor fails)."""
+    Zt, kern, noise_t = _unpacked(theta, M, D)
+    bound, q_mu, q_cov, kzz, jitter = _checked_terms(
+        terms_fn, (Zt, kern, noise_t), args, jitter, what
+    )
+    return GPState(
+        Zt,
+        kern.lengthscale,
+        float(kern.variance),
+        float(noise_t),
+        q_mu,
+        q_cov,
+        kzz,
+        jitter,
+        bound,
+        n_seen,
+    )
+
+
 def check_xy(X, Y, input_dim=None):
     """Validate training data: X (n, D) and y (n,) or (n, p) as float64, y returned 2-D."""
     X = as_float_array(X, "X", ndim=2)
@@ -323,22 +339,7 @@ def fit_sgpr(
             jitter,
             check_optimizer(optimizer),
         )
-    Zt, kern, noise_t = _unpacked(theta, M, D)
-    bound, q_mu, q_cov, kzz, jitter = _checked_terms(
-        sgpr_terms_jit, (Zt, kern, noise_t), (Xp, Yp, w), jitter, "SGPR"
-    )
-    return GPState(
-        Zt,
-        kern.lengthscale,
-        float(kern.variance),
-        float(noise_t),
-        q_mu,
-        q_cov,
-        kzz,
-        jitter,
-        bound,
-        X.shape[0],
-    )
+    return _final_state(sgpr_terms_jit, theta, M, D, (Xp, Yp, w), jitter, "SGPR", X.shape[0])
 
 
 def check_forgetting(value) -> float:
@@ -425,22 +426,8 @@ def osgpr_update(
             jitter,
             check_optimizer(optimizer),
         )
-    Zt, kern, noise_t = _unpacked(theta, M, D)
-    bound, q_mu, q_cov, kzz, jitter = _checked_terms(
-        osgpr_terms_jit, (Zt, kern, noise_t), (Xp, Yp, w, *old), jitter, "OSGPR"
-    )
-    return GPState(
-        Zt,
-        kern.lengthscale,
-        float(kern.variance),
-        float(noise_t),
-        q_mu,
-        q_cov,
-        kzz,
-        jitter,
-        bound,
-        state.n_seen + X.shape[0],
-    )
+    n_seen = state.n_seen + X.shape[0]
+    return _final_state(osgpr_terms_jit, theta, M, D, (Xp, Yp, w, *old), jitter, "OSGPR", n_seen)
 
 
 def prior_state(inducing_inputs, kernel: SquaredExponential, noise_variance: float, n_outputs=1):

@@ -4,23 +4,29 @@ A batch's samples fall into k of OGPoE's clusters and each of those experts is u
 a batch costs k expert updates. With ``OGPoE(max_batch_updates=K)`` at most K are: the experts
 with the most samples (their waiting samples included) are updated, and the samples of the
 others wait for their expert's next update, in arrival order. Each expert keeps at most
-``capacity`` waiting samples (the newest; older ones are dropped and counted), so the cost of a
-batch is bounded whatever the stream: at most K updates of at most batch + capacity samples.
+:data:`PENDING_PER_INDUCING` x M waiting samples (the newest; older ones are dropped and
+counted), so the cost of a batch is bounded whatever the stream: at most K updates of at most
+batch + 4 M samples.
 Without a bound every touched expert is updated with its samples at once (the published method).
 """
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
-__all__ = ["PendingSamples"]
+__all__ = ["PENDING_PER_INDUCING", "PendingSamples"]
+
+#: waiting samples an expert keeps, per inducing input (OGPoE's capacity: 4 M)
+PENDING_PER_INDUCING = 4
 
 
 class PendingSamples:
     """Per-expert samples (scaled inputs and outputs) waiting for their expert's next update."""
 
-    def __init__(self, capacity: int):
-        self.capacity = int(capacity)
+    def __init__(self, num_inducing: int):
+        self.capacity = PENDING_PER_INDUCING * int(num_inducing)
         self.items: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
@@ -28,7 +34,7 @@ class PendingSamples:
         return sum(len(X) for X, _ in self.items.values())
 
     def copy(self) -> PendingSamples:
-        other = PendingSamples(self.capacity)
+        other = copy.copy(self)
         other.items = dict(self.items)  # the arrays are never written in place
         return other
 
@@ -68,8 +74,8 @@ class PendingSamples:
         return experts.astype(np.int64), X, R
 
     @classmethod
-    def from_arrays(cls, capacity, experts, X, R) -> PendingSamples:
-        out = cls(capacity)
+    def from_arrays(cls, num_inducing, experts, X, R) -> PendingSamples:
+        out = cls(num_inducing)
         for c in np.unique(experts):
             mask = experts == c
             out.items[int(c)] = (X[mask], R[mask])
