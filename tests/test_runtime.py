@@ -70,11 +70,11 @@ def test_every_jax_module_is_behind_the_runtime_settings():
 
 
 def test_cache_folder_from_the_environment(tmp_path):
-    assert runtime._requested_dir({}) == runtime.default_cache_dir()
-    assert runtime._requested_dir({"CONTINUUMKIT_CACHE_DIR": str(tmp_path)}) == tmp_path
+    assert runtime.requested_dir({}) == runtime.default_cache_dir()
+    assert runtime.requested_dir({"CONTINUUMKIT_CACHE_DIR": str(tmp_path)}) == tmp_path
     for off in ("off", "OFF", "0", "false", "none", ""):
-        assert runtime._requested_dir({"CONTINUUMKIT_CACHE_DIR": off}) is None
-    assert runtime._requested_dir({"XDG_CACHE_HOME": "/x"}) == runtime.default_cache_dir()
+        assert runtime.requested_dir({"CONTINUUMKIT_CACHE_DIR": off}) is None
+    assert runtime.requested_dir({"XDG_CACHE_HOME": "/x"}) == runtime.default_cache_dir()
     if sys.platform.startswith("linux"):
         assert runtime.default_cache_dir().parts[-2:] == ("continuumkit", "jax")
 

@@ -55,7 +55,9 @@ def test_cable_observer_and_controller_steps():
 
 
 def test_ctr_solves_and_batches_of_any_size():
-    robot = ck.kinematics.ConcentricTubeRobot.reference()
+    # the JAX backend (the default, numba, compiles nothing with JAX; its kernels' single
+    # specialization is tested in tests/kinematics/test_ctr_backends.py)
+    robot = ck.kinematics.ConcentricTubeRobot.reference(backend="jax")
     b, a = robot.sample_joints(12, rng=1)
     shape = robot.solve(b[0], a[0])
     robot.solve(b[1], a[1], initial_guess=shape)

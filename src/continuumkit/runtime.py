@@ -19,41 +19,18 @@ the cache ahead of time.
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import jax
 
+from continuumkit.cachedir import CACHE_ENV, default_cache_dir, requested_dir
+
 __all__ = ["CACHE_ENV", "CompileCounter", "cache_dir", "configure", "default_cache_dir"]
 
-#: environment variable that moves (a path) or disables (``off``) the compilation cache
-CACHE_ENV = "CONTINUUMKIT_CACHE_DIR"
-
-_OFF = {"", "off", "0", "false", "no", "none"}
 # Programs that compile faster than this are not written to disk. JAX's default, 1 s, skips most
 # of this library's programs, which compile in 0.01-1 s each and add up at start-up: the 127
 # programs of ``continuumkit warmup --only 'lib:*'`` take 3 MB on disk with every one cached.
 _MIN_COMPILE_TIME_S = 0.0
-
-
-def default_cache_dir() -> Path:
-    """The platform's per-user cache folder for continuumkit's compiled programs."""
-    if sys.platform == "win32":
-        base = Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local")
-    elif sys.platform == "darwin":
-        base = Path.home() / "Library" / "Caches"
-    else:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "continuumkit" / "jax"
-
-
-def _requested_dir(environ) -> Path | None:
-    value = environ.get(CACHE_ENV)
-    if value is None:
-        return default_cache_dir()
-    if value.strip().lower() in _OFF:
-        return None
-    return Path(value).expanduser()
 
 
 def cache_dir() -> Path | None:
@@ -79,7 +56,7 @@ def configure(environ=None) -> Path | None:
     _configured = True
     if jax.config.jax_compilation_cache_dir:  # the user configured JAX's cache: keep theirs
         return cache_dir()
-    folder = _requested_dir(environ)
+    folder = requested_dir(environ)
     if folder is None:
         return None
     try:

@@ -1,5 +1,6 @@
 """Compile ahead of time: run the library's real-time entry points and the experiments once, so
-their XLA programs land in the persistent compilation cache (see :mod:`continuumkit.runtime`).
+their XLA programs land in the persistent compilation cache (see :mod:`continuumkit.runtime`)
+and the numba kernels in theirs (see :mod:`continuumkit.native`).
 
 ``continuumkit warmup`` runs every task; ``--only PATTERN`` a shell-style selection of names
 (``"lib:*"``, ``"exp:ogpoe-*"``). A ``lib:`` task calls one part of the library on the shapes
@@ -32,13 +33,16 @@ def _constant_curvature() -> None:
 
 def _ctr() -> None:
     from continuumkit.kinematics import ConcentricTubeRobot
+    from continuumkit.kinematics.concentric_tube import KERNELS
 
-    robot = ConcentricTubeRobot.reference()
-    shape = robot.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0])
-    robot.solve(
-        [-0.12, -0.10, -0.08], [0.0, 0.5, -0.5], tip_force=[0, 0.05, 0], initial_guess=shape
-    )
-    robot.tip_positions(*robot.sample_joints(8, rng=0))
+    KERNELS.wait()  # the numba kernels (the default backend), compiled or loaded
+    for backend in ("numba", "jax"):
+        robot = ConcentricTubeRobot.reference(backend=backend)
+        shape = robot.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0])
+        robot.solve(
+            [-0.12, -0.10, -0.08], [0.0, 0.5, -0.5], tip_force=[0, 0.05, 0], initial_guess=shape
+        )
+        robot.tip_positions(*robot.sample_joints(8, rng=0))
     robot.stability(shape)
 
 

@@ -13,9 +13,10 @@ HOME_BETA = np.array([-0.12, -0.10, -0.08])
 HOME_TIP = np.array([0.0, -0.0557090412, 0.1030038017])
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return ConcentricTubeRobot.reference()
+@pytest.fixture(scope="module", params=["auto", "jax"])
+def robot(request):
+    """The reference robot on the default backend (numba kernels) and on JAX."""
+    return ConcentricTubeRobot.reference(backend=request.param)
 
 
 def _reference(robot, beta, alpha, F=None, M=None, x0=None):
@@ -154,7 +155,7 @@ def test_rotating_all_tubes_together_rotates_the_shape_rigidly(robot):
 
 
 def test_aligned_tubes_form_the_planar_arc_chain(robot):
-    fine = ConcentricTubeRobot(robot.tubes, n_steps=512)
+    fine = ConcentricTubeRobot(robot.tubes, n_steps=512, backend=robot.backend)
     rng = np.random.default_rng(14)
     betas, _ = robot.sample_joints(3, rng)
     for beta in [*betas, HOME_BETA]:
@@ -177,7 +178,7 @@ def test_aligned_tubes_form_the_planar_arc_chain(robot):
 
 
 def test_tip_converges_with_the_step_count(robot):
-    double = ConcentricTubeRobot(robot.tubes, n_steps=2 * robot.n_steps)
+    double = ConcentricTubeRobot(robot.tubes, n_steps=2 * robot.n_steps, backend=robot.backend)
     for beta, alpha in _random_configs(robot, 3, 15):
         a, b = robot.solve(beta, alpha), double.solve(beta, alpha)
         assert a.converged and b.converged
@@ -301,7 +302,7 @@ def test_batched_tip_positions_equal_single_solves(robot):
 
 
 def test_non_convergence_is_reported_never_nan(robot):
-    stingy = ConcentricTubeRobot(robot.tubes, max_iterations=1, n_restarts=1)
+    stingy = ConcentricTubeRobot(robot.tubes, max_iterations=1, n_restarts=1, backend=robot.backend)
     beta, alpha = np.array([-0.045, -0.0235, -0.0043]), np.array([1.61, -2.41, -1.59])
     shape = stingy.solve(beta, alpha)
     assert not shape.converged
@@ -405,7 +406,9 @@ def test_integration_error_is_estimated_and_certified(robot):
     the fine-grid solution; the estimate sees it, converged says so, and the default solve
     refines the grid until the estimate meets tip_tolerance."""
     beta, alpha, M = [-0.12, -0.10, -0.08], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]
-    fine = ConcentricTubeRobot(robot.tubes, n_steps=1024).solve(beta, alpha, tip_moment=M)
+    fine = ConcentricTubeRobot(robot.tubes, n_steps=1024, backend=robot.backend).solve(
+        beta, alpha, tip_moment=M
+    )
     coarse = robot.solve(beta, alpha, tip_moment=M, refine=False)
     true_error = np.linalg.norm(coarse.tip_position - fine.tip_position)
     assert true_error > 5e-4  # the probe: the 64-step tip is ~1 mm off
@@ -420,7 +423,7 @@ def test_integration_error_is_estimated_and_certified(robot):
 def test_the_estimate_tracks_the_true_integration_error(robot):
     rng = np.random.default_rng(4)
     betas, alphas = robot.sample_joints(6, rng)
-    fine = ConcentricTubeRobot(robot.tubes, n_steps=512)
+    fine = ConcentricTubeRobot(robot.tubes, n_steps=512, backend=robot.backend)
     for b, a in zip(betas, alphas, strict=True):
         s = robot.solve(b, a)
         t = fine.solve(b, a, initial_guess=s.shooting)

@@ -4,8 +4,9 @@ that run left behind.
 
 - ``continuumkit --help`` (baseline: importing what the CLI imported before it was made lazy:
   every subpackage and experiment module);
-- import + first CTR solve of the reference robot (baseline: the cache turned off, which is
-  what every process paid before the cache was on by default);
+- import + first CTR solve of the reference robot, default backend (numba kernels; with an
+  empty cache the first solve runs interpreted while they compile) against the JAX backend
+  (XLA programs, from the same empty or filled cache);
 - the README's Python examples (full run only: minutes with a cold cache);
 - an OGPoE stream of 60 batches with sizes drawn from 1..128 (21-D simulated-arm inputs,
   M = 50) after ``continuumkit warmup``'s OGPoE task in the same process: the 99th percentile
@@ -38,9 +39,11 @@ _EAGER_IMPORTS = (
 
 _CTR_FIRST_SOLVE = (
     "import continuumkit as ck\n"
-    "r = ck.kinematics.ConcentricTubeRobot.reference()\n"
-    "assert r.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0]).converged\n"
+    "r = ck.kinematics.ConcentricTubeRobot.reference({backend})\n"
+    "assert r.solve([-0.12, -0.10, -0.08], [0.3, -0.5, 1.0]).converged\n"
 )
+# what a process whose background compilation finished leaves in the cache
+_CTR_FILL = "from continuumkit.kinematics.concentric_tube import KERNELS\nKERNELS.wait()\n"
 
 _OGPOE_STREAM = """
 import json, time
@@ -75,12 +78,15 @@ def _run(code: str, cache: str | Path) -> float:
     return time.perf_counter() - t0
 
 
-def _cold_and_warm(code: str, repeats: int) -> tuple[float, float]:
-    """Medians over repeats of (empty cache, the cache the empty-cache run filled)."""
+def _cold_and_warm(code: str, repeats: int, fill: str | None = None) -> tuple[float, float]:
+    """Medians over repeats of (empty cache, the cache the empty-cache run filled, and ``fill``
+    after it, untimed, where given)."""
     cold, warm = [], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as folder:
             cold.append(_run(code, folder))
+            if fill is not None:
+                _run(fill, folder)
             warm.append(_run(code, folder))
     return statistics.median(cold), statistics.median(warm)
 
@@ -112,9 +118,18 @@ def bench(quick: bool) -> list[BenchResult]:
             repeats=3 * repeats,
         )
     )
-    cold, warm = _cold_and_warm(_CTR_FIRST_SOLVE, repeats)
-    off = statistics.median(_run(_CTR_FIRST_SOLVE, "off") for _ in range(repeats))
-    for label, value, target in (("cold", cold, 5.0), ("warm", warm, 1.5)):
+    default = _CTR_FIRST_SOLVE.format(backend="")
+    cold, warm = _cold_and_warm(default, repeats, fill=_CTR_FILL)
+    jax_cold, jax_warm = _cold_and_warm(_CTR_FIRST_SOLVE.format(backend="backend='jax'"), repeats)
+    notes = {
+        "cold": "the first solve interpreted while the numba kernels compile in the background",
+        "warm": "the numba kernels loaded from the cache (filled by a process that waited for "
+        "the compilation, untimed)",
+    }
+    for label, value, target, base in (
+        ("cold", cold, 5.0, jax_cold),
+        ("warm", warm, 1.5, jax_warm),
+    ):
         out.append(
             BenchResult(
                 f"import + first CTR solve, {label} cache",
@@ -122,9 +137,10 @@ def bench(quick: bool) -> list[BenchResult]:
                 "s",
                 target=target,
                 higher_is_better=False,
-                baseline="cache off",
-                baseline_value=off,
+                baseline=f"JAX backend, {label} cache",
+                baseline_value=base,
                 repeats=repeats,
+                notes=notes[label],
             )
         )
     tour = None if quick else _readme_code()

@@ -1,32 +1,40 @@
-"""Models of shape: deterministic maps from actuation to backbone shape (no time, no noise)."""
+"""Models of shape: deterministic maps from actuation to backbone shape (no time, no noise).
 
-import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
-from continuumkit.kinematics.concentric_tube import (
-    BatchInfo,
-    ConcentricTubeRobot,
-    CTRShape,
-    CTRStability,
-    Tube,
-)
-from continuumkit.kinematics.constant_curvature import (
-    ConstantCurvatureSegment,
-    PiecewiseConstantCurvatureRobot,
-    arc_from_cable_lengths,
-)
-from continuumkit.kinematics.rod import RodShape, integrate_centerline, tube_surface
-from continuumkit.kinematics.vine import VineRobot
+Names load on first use: the concentric-tube robot (:class:`ConcentricTubeRobot`) runs on
+numba kernels and does not import JAX, so a script that only solves tubes starts in a
+fraction of a second; the other models are JAX (float64 and the compile cache of
+:mod:`continuumkit.runtime` are applied when they load).
+"""
 
-__all__ = [
-    "BatchInfo",
-    "CTRShape",
-    "CTRStability",
-    "ConcentricTubeRobot",
-    "ConstantCurvatureSegment",
-    "PiecewiseConstantCurvatureRobot",
-    "RodShape",
-    "Tube",
-    "VineRobot",
-    "arc_from_cable_lengths",
-    "integrate_centerline",
-    "tube_surface",
-]
+from __future__ import annotations
+
+import importlib
+
+_WHERE = {
+    "BatchInfo": "ctr_types",
+    "CTRShape": "ctr_types",
+    "CTRStability": "ctr_types",
+    "Tube": "ctr_types",
+    "ConcentricTubeRobot": "concentric_tube",
+    "ConstantCurvatureSegment": "constant_curvature",
+    "PiecewiseConstantCurvatureRobot": "constant_curvature",
+    "arc_from_cable_lengths": "constant_curvature",
+    "RodShape": "rod",
+    "integrate_centerline": "rod",
+    "tube_surface": "rod",
+    "VineRobot": "vine",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+        globals()[name] = value  # later lookups skip this hook
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))

@@ -17,27 +17,26 @@ snap detection along a trajectory) and returns NumPy results (:class:`CTRShape`)
 
 from __future__ import annotations
 
+import itertools
+import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import replace
 from functools import cached_property
+from typing import Any, NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from continuumkit import native
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
-from continuumkit.kinematics.cosserat_ctr import (
-    BatchMember,
-    Settings,
-    compiled_programs,
-    split_state,
-)
-from continuumkit.kinematics.ctr_types import BatchInfo, CTRShape, CTRStability, Tube
+from continuumkit.kinematics.ctr_types import BatchInfo, CTRShape, CTRStability, Tube, split_state
 from continuumkit.padding import padded_chunks
 
-__all__ = ["SNAP_RATIO", "CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
+__all__ = ["BACKENDS", "SNAP_RATIO", "CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
+
+#: the solver implementations (see ConcentricTubeRobot's ``backend``)
+BACKENDS = ("auto", "numba", "python", "jax")
 
 #: a continuation step whose shooting unknowns move this many times faster per unit joint step
 #: than on the step before is a snap (a jump between equilibria). Along a sweep of tube 2's
@@ -47,6 +46,92 @@ SNAP_RATIO = 8.0
 _RESTART_BUDGET = 8  # Newton iterations per restart
 _CHUNK = 16  # configurations per vmapped batch solve (fixed size: compiled once)
 _ROBUST_CHUNK = 1  # members per robust re-solve (vmapped, the slowest member would set the pace)
+_INTERPRETED_BATCH = 8  # the largest batch "auto" solves interpreted while the kernels compile
+
+
+def _warm_up(kernels) -> None:
+    """Call every entry kernel once (compiles or loads each from the cache): a one-tube robot;
+    the argument types are those of every robot."""
+    P = np.array([[0.01], [0.008], [10.0], [0.05], [0.1]])
+    restarts = np.zeros((1, 3))
+    b, a, w = np.array([-0.02]), np.array([0.3]), np.zeros(3)
+    x0, J0 = np.zeros(3), np.eye(3)
+    x, J = np.empty(3), np.empty((3, 3))
+    states, rot, s_nodes = np.empty((9, 17)), np.empty((9, 3, 3)), np.empty(9)
+    kernels.solve(
+        P,
+        restarts,
+        b,
+        a,
+        w,
+        w,
+        x0,
+        J0,
+        False,
+        False,
+        1e-10,
+        20,
+        8,
+        4,
+        4,
+        x,
+        J,
+        states,
+        rot,
+        s_nodes,
+    )
+    tips, xs, conv, rnorm = np.empty((1, 3)), np.empty((1, 3)), np.zeros(1, bool), np.empty(1)
+    kernels.batch(
+        P,
+        restarts,
+        b[None],
+        a[None],
+        w[None],
+        w[None],
+        x0[None],
+        np.zeros(1, bool),
+        1e-10,
+        20,
+        8,
+        8,
+        4,
+        tips,
+        xs,
+        conv,
+        rnorm,
+    )
+
+
+#: the numba kernels of the CTR model, served by their interpreted twin until they are compiled
+KERNELS = native.Kernels("continuumkit.kinematics.cosserat_native", _warm_up)
+
+
+def _same(u: np.ndarray, v: np.ndarray) -> bool:
+    """np.array_equal of two float arrays of one shape, with a fast path for equal bytes."""
+    return u.tobytes() == v.tobytes() or bool(np.array_equal(u, v))
+
+
+def _norm(v: np.ndarray) -> float:
+    """Euclidean norm of a small array (cheaper than np.linalg.norm's dispatch)."""
+    f = v.ravel()
+    return math.sqrt(float(f @ f))
+
+
+class _Root(NamedTuple):
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    residual: float
+    jacobian: np.ndarray
+
+
+class _Solved(NamedTuple):  # one solve's answer, whichever backend gave it
+    root: _Root
+    states: np.ndarray
+    s_nodes: np.ndarray
+    n_used: int
+    rotations: np.ndarray
+    tip_error: float
 
 
 class ConcentricTubeRobot:
@@ -65,6 +150,21 @@ class ConcentricTubeRobot:
         n_restarts: fallback initial guesses tried in turn when Newton from the given guess
             fails (a fixed, deterministic list on the scale of the precurvatures), each with at
             most ``min(max_iterations, 8)`` iterations.
+        backend: which implementation of the model solves (the same equations, grid and
+            iterations; answers equal to rounding):
+
+            - ``"auto"`` (default): numba-compiled CPU kernels
+              (:mod:`~continuumkit.kinematics.cosserat_native`, ~40 us a warm solve). A process
+              whose kernels are neither compiled nor in the on-disk cache starts compiling them
+              in a background thread (~25 s once per machine, or ``continuumkit warmup``) and
+              meanwhile solves with the same code in the Python interpreter (~0.1 s a solve;
+              a :meth:`tip_positions` batch of more than 8 waits for the compiled kernels).
+            - ``"numba"``: the compiled kernels, waiting for them if need be.
+            - ``"python"``: the interpreted kernels only (slow; a reference).
+            - ``"jax"``: the XLA programs of :mod:`~continuumkit.kinematics.cosserat_ctr`
+              (what ``jit``, ``vmap`` and differentiation go through).
+
+            :meth:`stability` always runs on JAX.
 
     Joint limits (checked): beta_i <= 0; beta_1 <= beta_2 <= ... (inner tubes start further
     back); and tube ends beta_i + length_i non-increasing outward with the outermost end > 0
@@ -87,7 +187,11 @@ class ConcentricTubeRobot:
         n_restarts: int = 16,
         tip_tolerance: float = 1e-6,
         max_steps: int = 1024,
+        backend: str = "auto",
     ):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
         tubes = tuple(tubes)
         if not tubes:
             raise ValueError("tubes must contain at least one Tube")
@@ -122,6 +226,15 @@ class ConcentricTubeRobot:
         )
         self._restarts = np.concatenate([starts, np.zeros((self.n_restarts, 2))], axis=1)
         self._restart_budget = min(self.max_iterations, _RESTART_BUDGET)
+        # continuation scales betas by the longest tube, so a tube length is worth a radian
+        self._joint_scale = np.array([[1.0 / float(np.max(self._lengths))], [1.0]])
+        # the native kernels' robot parameters (rows k, c, kappa, straight length, length)
+        self._P = np.ascontiguousarray(
+            np.stack([self._k, self._c, self._kappa, self._ls, self._lengths])
+        )
+        n = self.n_tubes
+        self._coarse_steps = min(self.n_steps, max(4 * n, self.n_steps // 4))
+        self._half_steps = max(self.n_steps // 2, 2 * n)
 
     @classmethod
     def reference(cls, **kwargs) -> ConcentricTubeRobot:
@@ -186,19 +299,28 @@ class ConcentricTubeRobot:
             raise ValueError(f"{bname} must have shape {'(B, N)' if batched else '(N,)'}")
         if a.shape != b.shape:
             raise ValueError(f"alpha(s) must have shape {b.shape} to match {bname}, got {a.shape}")
-        if np.any(b > 0):
-            raise ValueError(f"{bname}: every beta_i must be <= 0 (tube bases behind the base)")
-        if np.any(np.diff(b, axis=-1) < 0):
-            raise ValueError(f"{bname}: tube bases must be ordered beta_1 <= beta_2 <= ...")
         ends = b + self._lengths
-        if np.any(np.diff(ends, axis=-1) > 0):
+        if batched:
+            positive, unordered = np.any(b > 0), np.any(np.diff(b, axis=-1) < 0)
+            crossing, short = np.any(np.diff(ends, axis=-1) > 0), np.any(ends[..., -1] <= 0)
+        else:  # a control loop's case: the same tests on a few floats, without NumPy calls
+            bl, el = b.tolist(), ends.tolist()
+            positive = max(bl) > 0
+            unordered = any(u > v for u, v in itertools.pairwise(bl))
+            crossing = any(u < v for u, v in itertools.pairwise(el))
+            short = el[-1] <= 0
+        if positive:
+            raise ValueError(f"{bname}: every beta_i must be <= 0 (tube bases behind the base)")
+        if unordered:
+            raise ValueError(f"{bname}: tube bases must be ordered beta_1 <= beta_2 <= ...")
+        if crossing:
             raise ValueError(
                 f"{bname}: inner tubes must end beyond outer ones "
                 "(beta_i + length_i non-increasing)"
             )
-        if np.any(ends[..., -1] <= 0):
+        if short:
             raise ValueError(f"{bname}: the outermost tube must reach past the base (end > 0)")
-        return b, a
+        return np.ascontiguousarray(b), np.ascontiguousarray(a)
 
     def _wrench(self, value, name: str, shape):
         if value is None:
@@ -289,14 +411,16 @@ class ConcentricTubeRobot:
                 x0 = self._secant_predictor(initial_guess, joints, wrench, x0)
         J0 = np.eye(self.n_tubes + 2) if J0 is None else J0
         has_guess = initial_guess is not None
-        out = self._solve_jit(b, a, F, M, x0, J0, has_guess, warm=warm)
+        solve_one = self._solve_jax if self.backend == "jax" else self._solve_native
+        out = solve_one(b, a, F, M, x0, J0, has_guess, warm=warm)
         extra = 0
         if warm and not out.root.converged:  # the warm start failed: the cold path from its best
-            extra = int(out.root.iterations)
-            out = self._solve_jit(b, a, F, M, np.asarray(out.root.x), J0, True, warm=False)
-        # one np.asarray per output: several times cheaper than jax.device_get of the tuple
-        out = jax.tree.map(np.asarray, out)
-        n_used, iters = int(out.n_used), int(out.root.iterations) + extra
+            extra = out.root.iterations
+            out = solve_one(b, a, F, M, out.root.x, J0, True, warm=False)
+        n_used, iters = out.n_used, out.root.iterations + extra
+        snapped = None
+        if isinstance(initial_guess, CTRShape):
+            snapped = self._snapped(initial_guess, joints, wrench, out.root.x)
         states, s_nodes = out.states[: n_used + 1], out.s_nodes[: n_used + 1]
         rotations = out.rotations[: n_used + 1]  # projected back to SO(3) in the solve
         y = split_state(states, self.n_tubes)
@@ -309,8 +433,8 @@ class ConcentricTubeRobot:
             moment=y.moment,
             tip_position=states[-1, 0:3].copy(),
             tip_rotation=rotations[-1].copy(),
-            converged=bool(out.root.converged) and float(out.tip_error) <= self.tip_tolerance,
-            residual=float(out.root.residual),
+            converged=out.root.converged and out.tip_error <= self.tip_tolerance,
+            residual=out.root.residual,
             iterations=iters,
             shooting=out.root.x,
             # identity placeholder when no iteration ran (the guess was already a solution)
@@ -318,14 +442,16 @@ class ConcentricTubeRobot:
             joints=joints,
             wrench=wrench,
             previous=previous,
-            integration_error=float(out.tip_error),
+            integration_error=out.tip_error,
             n_steps=self.n_steps,
-            root_converged=bool(out.root.converged),
+            root_converged=out.root.converged,
+            snapped=snapped,
         )
         if shape.root_converged and not shape.converged:  # a root, but too coarse a grid
             shape = self._refined(shape, b, a, F, M, refine)
-        if isinstance(initial_guess, CTRShape):
-            shape = replace(shape, snapped=self._snapped(initial_guess, shape))
+            if isinstance(initial_guess, CTRShape):
+                snapped = self._snapped(initial_guess, joints, wrench, shape.shooting)
+                shape = replace(shape, snapped=snapped)
         if check_stability:
             shape = replace(shape, stable=self.stability(shape).stable)
         if raise_on_failure and not shape.converged:
@@ -352,6 +478,10 @@ class ConcentricTubeRobot:
         """
         if not isinstance(shape, CTRShape) or shape.joints is None:
             raise TypeError("shape must be a CTRShape returned by solve()")
+        import jax.numpy as jnp
+
+        from continuumkit.kinematics.cosserat_ctr import compiled_programs  # float64 first
+
         robot = self if shape.n_steps in (0, self.n_steps) else self._with_steps(shape.n_steps)
         b, a = shape.joints
         F, M = shape.wrench
@@ -371,27 +501,25 @@ class ConcentricTubeRobot:
             conjugate_arclength=float(s[bad[0]]) if bad.size else None,
         )
 
-    def _snapped(self, guess: CTRShape, shape: CTRShape) -> bool | None:
-        """Whether the step from ``guess`` to ``shape`` jumped between equilibria: the shooting
-        unknowns moved more than :data:`SNAP_RATIO` times as far per unit joint step as on the
-        step before (joint steps scaled as in the secant predictor). None without the history
-        of two steps (the first step of a trajectory, another wrench)."""
+    def _snapped(self, guess: CTRShape, joints, wrench, shooting) -> bool | None:
+        """Whether the step from ``guess`` to (joints, wrench, shooting) jumped between
+        equilibria: the shooting unknowns moved more than :data:`SNAP_RATIO` times as far per
+        unit joint step as on the step before (joint steps scaled as in the secant predictor).
+        None without the history of two steps (the first step of a trajectory, another
+        wrench)."""
         if guess.previous is None or guess.joints is None or not guess.converged:
             return None
         q_prev, w_prev, x_prev = guess.previous
-        if not (
-            np.array_equal(w_prev, guess.wrench) and np.array_equal(shape.wrench, guess.wrench)
-        ):
+        if not (_same(w_prev, guess.wrench) and _same(wrench, guess.wrench)):
             return None
-        scale = np.array([[1.0 / float(np.max(self._lengths))], [1.0]])
-        dq_old = np.linalg.norm((guess.joints - q_prev) * scale)
-        dq_new = np.linalg.norm((shape.joints - guess.joints) * scale)
+        dq_old = _norm((guess.joints - q_prev) * self._joint_scale)
+        dq_new = _norm((joints - guess.joints) * self._joint_scale)
         if dq_old == 0.0 or dq_new == 0.0:
             return None
-        rate_old = np.linalg.norm(guess.shooting - x_prev) / dq_old
-        rate_new = np.linalg.norm(shape.shooting - guess.shooting) / dq_new
+        rate_old = _norm(guess.shooting - x_prev) / dq_old
+        rate_new = _norm(shooting - guess.shooting) / dq_new
         # a floor on the old rate: a branch that hardly moved would make any motion a "snap"
-        floor = 1e-3 * (np.linalg.norm(guess.shooting) + 1.0)
+        floor = 1e-3 * (_norm(guess.shooting) + 1.0)
         return bool(rate_new > SNAP_RATIO * max(rate_old, floor))
 
     def _refined(self, shape: CTRShape, b, a, F, M, refine: bool) -> CTRShape:
@@ -422,6 +550,7 @@ class ConcentricTubeRobot:
                 n_restarts=self.n_restarts,
                 tip_tolerance=self.tip_tolerance,
                 max_steps=self.max_steps,
+                backend=self.backend,
             )
         return cache[n_steps]
 
@@ -433,11 +562,10 @@ class ConcentricTubeRobot:
         if guess.previous is None or not guess.converged:
             return x0
         q_prev, w_prev, x_prev = guess.previous
-        if not (np.array_equal(w_prev, guess.wrench) and np.array_equal(wrench, guess.wrench)):
+        if not (_same(w_prev, guess.wrench) and _same(wrench, guess.wrench)):
             return x0
-        scale = np.array([[1.0 / float(np.max(self._lengths))], [1.0]])
-        d_old = ((guess.joints - q_prev) * scale).ravel()
-        d_new = ((joints - guess.joints) * scale).ravel()
+        d_old = ((guess.joints - q_prev) * self._joint_scale).ravel()
+        d_new = ((joints - guess.joints) * self._joint_scale).ravel()
         den = float(d_old @ d_old)
         if den == 0.0:
             return x0
@@ -476,19 +604,31 @@ class ConcentricTubeRobot:
         has_guess = np.full(B, initial_guess is not None)
         tips, x = np.empty((B, 3)), np.empty((B, self.n_tubes + 2))
         conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
-        # vmapped coarse-to-fine solves in fixed-size chunks (compiled once), then the members
-        # they leave unconverged (~11 % of random configurations) one by one with restarts ...
-        stages = ((np.arange(B), _CHUNK, self._batch_jit), (None, _ROBUST_CHUNK, self._robust_jit))
-        for idx, size, fn in stages:
-            idx = np.flatnonzero(~conv) if idx is None else idx
-            for rows, j in padded_chunks(idx.size, size):
-                sub, pad = idx[j[:rows]], idx[j]
-                out = fn(b[pad], a[pad], F[pad], M[pad], x0[pad], has_guess[pad])
-                out = BatchMember(*(np.asarray(o)[: sub.size] for o in out))
-                better = out.converged | (out.residual < rnorm[sub])
-                sub = sub[better]
-                tips[sub], x[sub] = out.tip[better], out.x[better]
-                conv[sub], rnorm[sub] = out.converged[better], out.residual[better]
+        if self.backend == "jax":
+            self._batch_jax(b, a, F, M, x0, has_guess, tips, x, conv, rnorm)
+        else:
+            # "auto": a batch larger than a few members waits for the compiled kernels (it
+            # would take longer interpreted, ~50 ms a member, than compiling does)
+            kernels = KERNELS.wait() if self.backend == "auto" and B > _INTERPRETED_BATCH else None
+            (kernels or self._kernels()).batch(
+                self._P,
+                self._restarts,
+                b,
+                a,
+                F,
+                M,
+                x0,
+                has_guess,
+                self.tol,
+                self.max_iterations,
+                self._restart_budget,
+                self.n_steps,
+                self._coarse_steps,
+                tips,
+                x,
+                conv,
+                rnorm,
+            )
         # ... and any left after that get the single solve's last resort (Newton on the full grid)
         for i in np.flatnonzero(~conv):
             guess = x0[i] if initial_guess is not None else None
@@ -507,8 +647,70 @@ class ConcentricTubeRobot:
             )
         return tips
 
+    def _batch_jax(self, b, a, F, M, x0, has_guess, tips, x, conv, rnorm):
+        """The batch on the XLA programs: vmapped coarse-to-fine solves in fixed-size chunks
+        (compiled once), then the members they leave unconverged (~11 % of random
+        configurations) one by one with restarts; tips, x, conv, rnorm are filled in place."""
+        from continuumkit.kinematics.cosserat_ctr import BatchMember
+
+        programs = self._programs()
+        stages = (
+            (np.arange(b.shape[0]), _CHUNK, programs.batch),
+            (None, _ROBUST_CHUNK, programs.batch_robust),
+        )
+        for idx, size, fn in stages:
+            idx = np.flatnonzero(~conv) if idx is None else idx
+            for rows, j in padded_chunks(idx.size, size):
+                sub, pad = idx[j[:rows]], idx[j]
+                out = fn(self._params, b[pad], a[pad], F[pad], M[pad], x0[pad], has_guess[pad])
+                out = BatchMember(*(np.asarray(o)[: sub.size] for o in out))
+                better = out.converged | (out.residual < rnorm[sub])
+                sub = sub[better]
+                tips[sub], x[sub] = out.tip[better], out.x[better]
+                conv[sub], rnorm[sub] = out.converged[better], out.residual[better]
+
+    def _kernels(self):
+        """The native kernels this robot's backend calls."""
+        if self.backend == "numba":
+            return KERNELS.wait()
+        if self.backend == "python":
+            return KERNELS.interpreted()
+        return KERNELS.get()
+
+    def _solve_native(self, b, a, F, M, x0, J0, has_guess, warm: bool) -> _Solved:
+        N, nx = self.n_steps, self.n_tubes + 2
+        x, J = np.empty(nx), np.empty((nx, nx))
+        states = np.empty((N + 1, 15 + 2 * self.n_tubes))
+        rotations, s_nodes = np.empty((N + 1, 3, 3)), np.empty(N + 1)
+        conv, its, res, n_used, err = self._kernels().solve(
+            self._P,
+            self._restarts,
+            b,
+            a,
+            F,
+            M,
+            np.ascontiguousarray(x0, dtype=float),
+            np.ascontiguousarray(J0, dtype=float),
+            bool(has_guess),
+            warm,
+            self.tol,
+            self.max_iterations,
+            self._restart_budget,
+            self._coarse_steps,
+            self._half_steps,
+            x,
+            J,
+            states,
+            rotations,
+            s_nodes,
+        )
+        root = _Root(x, bool(conv), int(its), float(res), J)
+        return _Solved(root, states, s_nodes, int(n_used), rotations, float(err))
+
     @property
     def _static(self):
+        from continuumkit.kinematics.cosserat_ctr import Settings
+
         return Settings(
             self.n_tubes,
             self.n_steps,
@@ -519,17 +721,39 @@ class ConcentricTubeRobot:
         )
 
     @cached_property
-    def _params(self):
+    def _params(self) -> dict[str, Any]:
+        import jax.numpy as jnp
+
+        import continuumkit.runtime  # noqa: F401  (float64 before the arrays)
+
         names = ("k", "c", "kappa", "ls", "lengths", "restarts")
         arrays = (self._k, self._c, self._kappa, self._ls, self._lengths, self._restarts)
         return {n: jnp.asarray(a) for n, a in zip(names, arrays, strict=True)}
 
-    def _solve_jit(self, *args, warm: bool):
-        programs = compiled_programs(self._static)
-        return (programs.solve_warm if warm else programs.solve)(self._params, *args)
+    def _programs(self):
+        from continuumkit.kinematics.cosserat_ctr import compiled_programs
 
-    def _batch_jit(self, *args):
-        return compiled_programs(self._static).batch(self._params, *args)
+        return compiled_programs(self._static)
 
-    def _robust_jit(self, *args):
-        return compiled_programs(self._static).batch_robust(self._params, *args)
+    def _solve_jax(self, b, a, F, M, x0, J0, has_guess, warm: bool) -> _Solved:
+        programs = self._programs()
+        out = (programs.solve_warm if warm else programs.solve)(
+            self._params, b, a, F, M, x0, J0, has_guess
+        )
+        # one np.asarray per output: several times cheaper than jax.device_get of the tuple
+        r = out.root
+        root = _Root(
+            np.asarray(r.x),
+            bool(r.converged),
+            int(r.iterations),
+            float(r.residual),
+            np.asarray(r.jacobian),
+        )
+        return _Solved(
+            root,
+            np.asarray(out.states),
+            np.asarray(out.s_nodes),
+            int(out.n_used),
+            np.asarray(out.rotations),
+            float(out.tip_error),
+        )

@@ -42,6 +42,7 @@ import jax.numpy as jnp
 
 from continuumkit import geometry
 from continuumkit.integrators import rk4_step
+from continuumkit.kinematics.ctr_types import RodState, split_state
 from continuumkit.roots import RootResult, broyden, newton
 
 __all__ = [
@@ -73,29 +74,6 @@ class Settings(NamedTuple):
     max_iterations: int
     n_restarts: int
     restart_budget: int
-
-
-class RodState(NamedTuple):
-    """The integrated state y = [p, vec R, psi, u_z, m] (15 + 2N entries) split by name; any
-    leading axes of y (grid nodes) are kept."""
-
-    position: jax.Array  # p (..., 3), the backbone point
-    rotation: jax.Array  # R (..., 3, 3), the material frame
-    tube_angles: jax.Array  # psi_i (..., N)
-    torsion: jax.Array  # u_z,i (..., N)
-    moment: jax.Array  # m (..., 3), internal moment in the world frame
-
-
-def split_state(y, n_tubes: int) -> RodState:
-    """:class:`RodState` of y (..., 15 + 2 n_tubes)."""
-    n = n_tubes
-    return RodState(
-        y[..., 0:3],
-        y[..., 3:12].reshape((*y.shape[:-1], 3, 3)),
-        y[..., 12 : 12 + n],
-        y[..., 12 + n : 12 + 2 * n],
-        y[..., 12 + 2 * n : 15 + 2 * n],
-    )
 
 
 class Integration(NamedTuple):

@@ -11,7 +11,7 @@ import numpy as np
 
 from continuumkit._validation import as_scalar
 
-__all__ = ["BatchInfo", "CTRShape", "CTRStability", "Tube"]
+__all__ = ["BatchInfo", "CTRShape", "CTRStability", "RodState", "Tube", "split_state"]
 
 
 @dataclass(frozen=True)
@@ -182,3 +182,26 @@ class BatchInfo(NamedTuple):
     converged: np.ndarray
     residual: np.ndarray
     shooting: np.ndarray
+
+
+class RodState(NamedTuple):
+    """The integrated state y = [p, vec R, psi, u_z, m] (15 + 2N entries) split by name; any
+    leading axes of y (grid nodes) are kept (NumPy or JAX arrays alike)."""
+
+    position: np.ndarray  # p (..., 3), the backbone point
+    rotation: np.ndarray  # R (..., 3, 3), the material frame
+    tube_angles: np.ndarray  # psi_i (..., N)
+    torsion: np.ndarray  # u_z,i (..., N)
+    moment: np.ndarray  # m (..., 3), internal moment in the world frame
+
+
+def split_state(y, n_tubes: int) -> RodState:
+    """:class:`RodState` of y (..., 15 + 2 n_tubes)."""
+    n = n_tubes
+    return RodState(
+        y[..., 0:3],
+        y[..., 3:12].reshape((*y.shape[:-1], 3, 3)),
+        y[..., 12 : 12 + n],
+        y[..., 12 + n : 12 + 2 * n],
+        y[..., 12 + 2 * n : 15 + 2 * n],
+    )

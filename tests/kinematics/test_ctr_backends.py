@@ -1,0 +1,158 @@
+"""The concentric-tube solvers agree whichever implementation runs them: the numba kernels
+(compiled and interpreted) and the JAX programs solve the same equations with the same
+iterations, so they must return the same equilibrium, iteration counts and certificates."""
+
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from continuumkit.kinematics import ConcentricTubeRobot
+from continuumkit.kinematics import cosserat_native as cn
+from continuumkit.kinematics.concentric_tube import KERNELS
+from continuumkit.kinematics.cosserat_ctr import CosseratModel
+
+
+@pytest.fixture(scope="module")
+def robots():
+    KERNELS.wait()
+    return {b: ConcentricTubeRobot.reference(backend=b) for b in ("numba", "python", "jax")}
+
+
+def _wrenches(rng):
+    return rng.normal(0.0, 0.05, 3), rng.normal(0.0, 0.002, 3)
+
+
+def _same(a, b, tip=1e-12, iterations=0):
+    """Equal answers; ``iterations``: how far the iteration counts may differ (a residual that
+    ends within rounding of ``tol`` may take one iteration more on one side)."""
+    assert a.converged == b.converged and a.root_converged == b.root_converged
+    assert abs(a.iterations - b.iterations) <= iterations
+    np.testing.assert_allclose(a.tip_position, b.tip_position, rtol=0, atol=tip)
+    np.testing.assert_allclose(a.shooting, b.shooting, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=tip)
+    np.testing.assert_allclose(a.rotations, b.rotations, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a.arclength, b.arclength, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(a.integration_error, b.integration_error, rtol=1e-5, atol=1e-12)
+
+
+def test_cold_solves_agree_with_and_without_tip_load(robots):
+    rng = np.random.default_rng(3)
+    betas, alphas = robots["numba"].sample_joints(12, rng=11)
+    for i, (b, a) in enumerate(zip(betas, alphas, strict=True)):
+        F, M = _wrenches(rng) if i % 2 else (None, None)
+        shapes = {k: r.solve(b, a, tip_force=F, tip_moment=M) for k, r in robots.items()}
+        _same(shapes["numba"], shapes["jax"])
+        _same(shapes["numba"], shapes["python"], tip=0.0)  # the same code, to the bit
+
+
+def test_warm_starts_along_a_trajectory_agree(robots):
+    steps = 25
+    traj_b = np.array([-0.12, -0.10, -0.08]) + np.linspace(0.0, -0.02, steps)[:, None]
+    traj_a = np.linspace(0.0, 1.0, steps)[:, None] * np.array([0.5, -1.0, 1.5])
+    prev = robots["numba"].solve(traj_b[0], traj_a[0])
+    for b, a in zip(traj_b[1:], traj_a[1:], strict=True):
+        # each backend takes the same step from the same shape (its Jacobian, its history)
+        step = {k: r.solve(b, a, initial_guess=prev) for k, r in robots.items()}
+        _same(step["numba"], step["jax"], tip=1e-10, iterations=1)
+        _same(step["numba"], step["python"], tip=0.0)
+        assert step["numba"].snapped == step["jax"].snapped
+        prev = step["numba"]
+
+
+def test_batches_agree(robots):
+    betas, alphas = robots["numba"].sample_joints(40, rng=5)
+    forces = np.random.default_rng(0).normal(0.0, 0.03, (40, 3))
+    tips_n, info_n = robots["numba"].tip_positions(betas, alphas, forces, return_info=True)
+    tips_j, info_j = robots["jax"].tip_positions(betas, alphas, forces, return_info=True)
+    np.testing.assert_array_equal(info_n.converged, info_j.converged)
+    assert info_n.converged.all()
+    np.testing.assert_allclose(tips_n, tips_j, rtol=0, atol=1e-12)
+    # and each member is the single solve's equilibrium
+    for i in range(0, 40, 8):
+        shape = robots["numba"].solve(betas[i], alphas[i], tip_force=forces[i])
+        np.testing.assert_allclose(shape.tip_position, tips_n[i], rtol=0, atol=1e-9)
+
+
+def test_the_tangent_jacobian_is_the_derivative_of_the_residual(robots):
+    """The hand-written tangent-linear equations against jax.jacfwd of the JAX residual (the
+    same discrete map) and against central differences of the kernels' own residual."""
+    robot = robots["jax"]
+    model = CosseratModel(robot._static, robot._params)
+    rng = np.random.default_rng(8)
+    betas, alphas = robot.sample_joints(4, rng=2)
+    for b, a in zip(betas, alphas, strict=True):
+        F, M = _wrenches(rng)
+        x = rng.normal(0.0, 3.0, 5)
+        g = cn.make_grid(robot._P, b, robot.n_steps)
+        r, J = np.empty(5), np.empty((5, 5))
+        cn.residual_and_jacobian(robot._P, x, b, a, F, M, g, r, J)
+        res = lambda z, b=b, a=a, F=F, M=M: model._residual(z, b, a, F, M)  # noqa: E731
+        J_jax = np.asarray(jax.jacfwd(res)(jnp.asarray(x)))
+        np.testing.assert_allclose(J, J_jax, rtol=1e-9, atol=1e-9 * np.abs(J_jax).max())
+        np.testing.assert_allclose(r, np.asarray(res(jnp.asarray(x))), rtol=1e-10, atol=1e-12)
+        h, tip, fd = 1e-6, np.empty(3), np.empty((5, 5))
+        for j in range(5):
+            rp, rm, e = np.empty(5), np.empty(5), np.eye(5)[j] * h
+            cn.residual(robot._P, x + e, b, a, F, M, g, rp, tip)
+            cn.residual(robot._P, x - e, b, a, F, M, g, rm, tip)
+            fd[:, j] = (rp - rm) / (2 * h)
+        np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_the_kernels_compile_once_for_every_robot_and_size(robots):
+    """One machine-code specialization per kernel whatever the tube count, batch size, grid
+    or wrench (a new one would be a compile in a real-time loop)."""
+    two = ConcentricTubeRobot(robots["numba"].tubes[:2], backend="numba", n_steps=48)
+    for robot in (robots["numba"], two):
+        b, a = robot.sample_joints(9, rng=4)
+        shape = robot.solve(b[0], a[0], tip_force=[0.0, 0.02, 0.0])
+        robot.solve(b[1], a[1], initial_guess=shape)
+        robot.solve(b[2], a[2], initial_guess=shape.shooting)
+        for n in (1, 5, 9):
+            robot.tip_positions(b[:n], a[:n])
+    assert len(cn.solve.signatures) == 1
+    assert len(cn.batch.signatures) == 1
+
+
+def test_backend_is_validated():
+    with pytest.raises(ValueError, match="backend"):
+        ConcentricTubeRobot.reference(backend="cuda")
+
+
+def test_a_fresh_process_answers_before_the_kernels_compile(tmp_path):
+    """With an empty kernel cache the first solve runs interpreted, without importing JAX, and
+    the process exits cleanly while the background compilation is still running."""
+    code = (
+        "import sys, time\n"
+        "import continuumkit as ck\n"
+        "from continuumkit.kinematics.concentric_tube import KERNELS\n"
+        "r = ck.kinematics.ConcentricTubeRobot.reference()\n"
+        "s = r.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0])\n"
+        "print(s.converged, KERNELS.ready, 'jax' in sys.modules, repr(s.tip_position.tolist()))\n"
+    )
+    env = {"CONTINUUMKIT_CACHE_DIR": str(tmp_path), "PATH": ""}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    converged, ready, jax_loaded, tip = out.stdout.split(maxsplit=3)
+    assert (converged, ready, jax_loaded) == ("True", "False", "False")
+    home = ConcentricTubeRobot.reference(backend="numba").solve([-0.12, -0.10, -0.08], [0] * 3)
+    np.testing.assert_array_equal(eval(tip), home.tip_position)
+
+
+def test_a_diverging_solve_is_reported_alike_compiled_and_interpreted(robots):
+    """A load far beyond what the tubes carry: the integration overflows; both kernels report
+    the failure (inf and nan handled as NumPy does, no exception, no warning) identically."""
+    b, a = np.array([-0.12, -0.10, -0.08]), np.array([0.3, -0.5, 1.0])
+    shapes = {
+        k: robots[k].solve(b, a, tip_force=[1e9, 0.0, 0.0], tip_moment=[0.0, 1e9, 0.0])
+        for k in ("numba", "python")
+    }
+    assert not shapes["numba"].converged
+    assert shapes["numba"].iterations == shapes["python"].iterations
+    np.testing.assert_array_equal(shapes["numba"].shooting, shapes["python"].shooting)
