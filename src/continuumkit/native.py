@@ -1,5 +1,5 @@
 """numba for the CPU kernels: an on-disk cache in continuumkit's cache folder, and an
-interpreted twin that answers while the kernels compile.
+interpreted twin that answers while the kernels compile elsewhere.
 
 ``jit_for(__name__)`` is the decorator a kernel module applies to its functions: ``numba.njit``
 (``nogil``; cached unless caching is off) in the module itself, and no decorator at all in the
@@ -8,8 +8,8 @@ numba compiles a kernel family like the concentric-tube solver's in ~25 s on one
 type inference and lowering, not LLVM's optimisation: ``NUMBA_OPT=0`` saves little), where the
 interpreter runs the same code at ~0.1 s per solve and an on-disk cache loads the compiled
 kernels in ~0.3 s. :class:`Kernels` serves the twin until the compiled kernels are ready
-(compiled or loaded from the cache by a background thread), so a fresh process's first answer
-never waits for the compiler.
+(compiled by a separate process into the cache, then loaded by a background thread), so a
+fresh process's first answer never waits for the compiler.
 
 The cache: :func:`continuumkit.cachedir.native_dir` (``CONTINUUMKIT_CACHE_DIR`` moves it,
 ``off`` disables it); a ``NUMBA_CACHE_DIR`` the user set is left alone. The folder is applied to
@@ -20,17 +20,23 @@ the kernels ahead of time.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import importlib.metadata
 import importlib.util
+import os
+import subprocess
 import sys
 import threading
 from collections.abc import Callable
+from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 
 from continuumkit.cachedir import native_dir
 
-__all__ = ["CACHE_FOLDER", "INTERPRETED_SUFFIX", "Kernels", "jit_for"]
+__all__ = ["CACHE_FOLDER", "INTERPRETED_SUFFIX", "Kernels", "compile_into_cache", "jit_for"]
 
 #: where this process's kernels are cached (None: caching off)
 CACHE_FOLDER = native_dir()
@@ -103,16 +109,23 @@ class Kernels:
 
     Args:
         module_name: the kernel module (its functions decorated with :func:`jit_for`).
-        warm_up: called with the compiled module in a background thread: calls every entry
-            kernel once with arguments of the types the library passes, so each compiles (or
-            loads from the cache) before it is used.
+        warm_up: ``"package.module:function"``, a function called with the compiled module
+            that calls every entry kernel once with arguments of the types the library passes,
+            so each compiles (or loads from the cache) before it is used.
 
-    :meth:`get` returns the compiled module once ``warm_up`` has finished, else the twin
-    (starting the background thread on the first call); :meth:`wait` blocks until the compiled
-    kernels are ready (``backend="numba"``).
+    :meth:`get` returns the compiled module once it is ready, else the twin. Its first call
+    loads the kernels at once when the cache holds this source version's, and otherwise starts
+    a background thread: with the cache on, that thread runs the compilation in a separate,
+    low-priority Python process (:func:`compile_into_cache`; it does not hold this process's
+    GIL, and it finishes and fills the cache even when this process exits first; one such
+    process at a time per cache folder, by a file lock) and then loads the kernels from the
+    cache; with the cache off, it compiles them in-process. :meth:`wait` blocks until the
+    compiled kernels are ready.
     """
 
-    def __init__(self, module_name: str, warm_up: Callable[[ModuleType], None]):
+    def __init__(self, module_name: str, warm_up: str):
+        if ":" not in warm_up:
+            raise ValueError(f"warm_up must be 'module:function', got {warm_up!r}")
         self._name = module_name
         self._warm_up = warm_up
         self._ready = threading.Event()
@@ -128,8 +141,13 @@ class Kernels:
 
     def _build(self) -> None:
         try:
+            marker = _marker(self._name)
+            if marker is not None and not marker.exists():
+                _compile_elsewhere(self._name, self._warm_up)
             module = importlib.import_module(self._name)
-            self._warm_up(module)
+            _call(self._warm_up, module)  # from the cache, or compiled here if it is not there
+            if marker is not None:
+                marker.touch()
             self._compiled = module
         except BaseException as exc:  # reported by wait(); get() keeps serving the twin
             self._error = exc
@@ -137,13 +155,21 @@ class Kernels:
             self._ready.set()
 
     def start(self) -> None:
-        """Start compiling (or loading) the kernels in a background thread, once."""
+        """Start making the compiled kernels ready, once: at once in this thread when the
+        cache holds them (loading takes ~0.3 s alone, but seconds in a background thread
+        that waits for the GIL at every file read while interpreted solves hold it), else in
+        a background thread."""
         with self._lock:
-            if self._thread is None:
-                self._thread = threading.Thread(
-                    target=self._build, name=f"compile {self._name}", daemon=True
-                )
-                self._thread.start()
+            if self._thread is not None or self._ready.is_set():
+                return
+            marker = _marker(self._name)
+            if marker is not None and marker.exists():
+                self._build()
+                return
+            self._thread = threading.Thread(
+                target=self._build, name=f"compile {self._name}", daemon=True
+            )
+            self._thread.start()
 
     def get(self) -> ModuleType | _Quiet:
         """The compiled module if ready, else the interpreted twin."""
@@ -165,3 +191,74 @@ class Kernels:
         if self._error is not None:
             raise RuntimeError(f"compiling {self._name} failed") from self._error
         return self._compiled
+
+
+def _call(ref: str, *args):
+    module, _, name = ref.partition(":")
+    return getattr(importlib.import_module(module), name)(*args)
+
+
+def _marker(module_name: str) -> Path | None:
+    """The file that says this source version's kernels are in the cache (None: cache off):
+    named by a digest of the kernel module's source, numba's and Python's versions."""
+    if CACHE_FOLDER is None:
+        return None
+    source = Path(importlib.util.find_spec(module_name).origin).read_bytes()
+    key = source + importlib.metadata.version("numba").encode() + sys.version.encode()
+    return CACHE_FOLDER / f"{module_name}.{hashlib.sha256(key).hexdigest()[:16]}.ready"
+
+
+def _compile_elsewhere(module_name: str, warm_up: str) -> None:
+    """Run :func:`compile_into_cache` in a new Python process and wait for it. Its failure is
+    not an error here: the caller then compiles in-process."""
+    code = (
+        "from continuumkit.native import compile_into_cache\n"
+        f"compile_into_cache({module_name!r}, {warm_up!r})\n"
+    )
+    try:
+        subprocess.run(  # the environment is inherited: the same cache folder
+            [sys.executable, "-c", code],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,  # not killed with this process's terminal or group
+            check=False,
+        )
+    except OSError:
+        pass
+
+
+def compile_into_cache(module_name: str, warm_up: str) -> None:
+    """Compile a kernel module into the cache, one process at a time per cache folder (the
+    body of the compiler process :class:`Kernels` starts; at low priority where the OS has
+    one). A process that finds the kernels already there returns at once."""
+    if hasattr(os, "nice"):
+        try:
+            os.nice(10)
+        except OSError:
+            pass
+    marker = _marker(module_name)
+    if marker is None:
+        return
+    marker.parent.mkdir(parents=True, exist_ok=True)
+    with _exclusive(marker.with_suffix(".lock")):
+        if marker.exists():
+            return
+        _call(warm_up, importlib.import_module(module_name))
+        marker.touch()
+
+
+@contextlib.contextmanager
+def _exclusive(path: Path):
+    """An exclusive lock on ``path`` for the block (POSIX ``flock``; elsewhere no lock)."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: concurrent compilers only repeat work
+        yield
+        return
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

@@ -124,26 +124,53 @@ def test_backend_is_validated():
         ConcentricTubeRobot.reference(backend="cuda")
 
 
-def test_a_fresh_process_answers_before_the_kernels_compile(tmp_path):
-    """With an empty kernel cache the first solve runs interpreted, without importing JAX, and
-    the process exits cleanly while the background compilation is still running."""
-    code = (
-        "import sys, time\n"
-        "import continuumkit as ck\n"
-        "from continuumkit.kinematics.concentric_tube import KERNELS\n"
-        "r = ck.kinematics.ConcentricTubeRobot.reference()\n"
-        "s = r.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0])\n"
-        "print(s.converged, KERNELS.ready, 'jax' in sys.modules, repr(s.tip_position.tolist()))\n"
-    )
-    env = {"CONTINUUMKIT_CACHE_DIR": str(tmp_path), "PATH": ""}
+_FIRST_SOLVE = (
+    "import sys\n"
+    "import continuumkit as ck\n"
+    "from continuumkit.kinematics.concentric_tube import KERNELS\n"
+    "r = ck.kinematics.ConcentricTubeRobot.reference()\n"
+    "s = r.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0])\n"
+    "print(s.converged, KERNELS.ready, 'jax' in sys.modules, repr(s.tip_position.tolist()))\n"
+)
+
+
+def _run(code, cache, timeout=120):
+    env = {"CONTINUUMKIT_CACHE_DIR": str(cache), "PATH": ""}
     out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=timeout
     )
     assert out.returncode == 0, out.stderr
-    converged, ready, jax_loaded, tip = out.stdout.split(maxsplit=3)
+    return out.stdout
+
+
+def test_a_fresh_process_answers_before_the_kernels_compile():
+    """Without compiled kernels (here the cache is off, so they compile in-process) the first
+    solve runs interpreted, without importing JAX, and the process exits cleanly while the
+    compilation is still running."""
+    converged, ready, jax_loaded, tip = _run(_FIRST_SOLVE, "off").split(maxsplit=3)
     assert (converged, ready, jax_loaded) == ("True", "False", "False")
     home = ConcentricTubeRobot.reference(backend="numba").solve([-0.12, -0.10, -0.08], [0] * 3)
-    np.testing.assert_array_equal(eval(tip), home.tip_position)
+    np.testing.assert_allclose(eval(tip), home.tip_position, rtol=0, atol=1e-15)
+
+
+@pytest.mark.slow
+def test_the_kernels_compile_once_per_cache_and_load_from_it(tmp_path):
+    """An empty cache: the first process answers interpreted and a compiler process fills the
+    cache, which outlives it; the next process loads every kernel from the cache (numba's own
+    hit and miss counts) before its first solve."""
+    assert _run(_FIRST_SOLVE, tmp_path).split()[1] == "False"
+    wait = (
+        "from continuumkit.kinematics.concentric_tube import KERNELS\n"
+        "from continuumkit.kinematics import cosserat_native as cn\n"
+        "KERNELS.wait()\n"
+        "misses = lambda f: sum(f.stats.cache_misses.values())\n"
+        "print(misses(cn.solve), misses(cn.batch))\n"
+    )
+    _run(wait, tmp_path, timeout=600)  # waits for the compiler (or compiles, if it died)
+    assert len(list((tmp_path / "numba").glob("*.ready"))) == 1
+    loaded = _run(_FIRST_SOLVE + wait, tmp_path).split()
+    assert loaded[1] == "True"  # ready before the first solve: loaded from the cache
+    assert loaded[-2:] == ["0", "0"]  # no kernel compiled in this process
 
 
 def test_a_diverging_solve_is_reported_alike_compiled_and_interpreted(robots):

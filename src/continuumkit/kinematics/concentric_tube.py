@@ -49,9 +49,10 @@ _ROBUST_CHUNK = 1  # members per robust re-solve (vmapped, the slowest member wo
 _INTERPRETED_BATCH = 8  # the largest batch "auto" solves interpreted while the kernels compile
 
 
-def _warm_up(kernels) -> None:
-    """Call every entry kernel once (compiles or loads each from the cache): a one-tube robot;
-    the argument types are those of every robot."""
+def warm_up_kernels(kernels) -> None:
+    """Call every entry kernel of :mod:`~continuumkit.kinematics.cosserat_native` once, so
+    each compiles or loads from the cache (a one-tube robot: the argument types are those of
+    every robot)."""
     P = np.array([[0.01], [0.008], [10.0], [0.05], [0.1]])
     restarts = np.zeros((1, 3))
     b, a, w = np.array([-0.02]), np.array([0.3]), np.zeros(3)
@@ -103,7 +104,7 @@ def _warm_up(kernels) -> None:
 
 
 #: the numba kernels of the CTR model, served by their interpreted twin until they are compiled
-KERNELS = native.Kernels("continuumkit.kinematics.cosserat_native", _warm_up)
+KERNELS = native.Kernels("continuumkit.kinematics.cosserat_native", f"{__name__}:warm_up_kernels")
 
 
 def _same(u: np.ndarray, v: np.ndarray) -> bool:
@@ -156,7 +157,7 @@ class ConcentricTubeRobot:
             - ``"auto"`` (default): numba-compiled CPU kernels
               (:mod:`~continuumkit.kinematics.cosserat_native`, ~40 us a warm solve). A process
               whose kernels are neither compiled nor in the on-disk cache starts compiling them
-              in a background thread (~25 s once per machine, or ``continuumkit warmup``) and
+              in a separate process (~35 s once per machine, or ``continuumkit warmup``) and
               meanwhile solves with the same code in the Python interpreter (~0.1 s a solve;
               a :meth:`tip_positions` batch of more than 8 waits for the compiled kernels).
             - ``"numba"``: the compiled kernels, waiting for them if need be.
