@@ -178,7 +178,8 @@ def rhs(P, y, F, pres, curv, n, out, cs):
 @njit
 def rhs_tangent(P, y, dY, F, pres, curv, n, out, dout, cs, tmp):
     """y' and its directional derivatives dY' = (df/dy) dY (dY: (ny, m) columns; cs (2, n) and
-    tmp (2, m) are work space). Loops run over the columns innermost, on contiguous rows."""
+    tmp (2, m) are work space), except the rows of p (0-2), which nothing reads. Loops run over
+    the columns innermost, on contiguous rows."""
     rhs(P, y, F, pres, curv, n, out, cs)  # cs: only the curved tubes' entries are used below
     nx = dY.shape[1]
     K = 0.0
@@ -231,11 +232,7 @@ def rhs_tangent(P, y, dY, F, pres, curv, n, out, dout, cs, tmp):
     for col in range(nx):
         dux[col] /= K
         duy[col] /= K
-    for col in range(nx):
-        dout[0, col] = dY[5, col]
-        dout[1, col] = dY[8, col]
-        dout[2, col] = dY[11, col]
-    for i in range(3):
+    for i in range(3):  # (the tangent of p' = R e3 is not needed: see integrate_tangent)
         r0, r1, r2 = y[3 + 3 * i], y[4 + 3 * i], y[5 + 3 * i]
         a, b, c = 3 + 3 * i, 4 + 3 * i, 5 + 3 * i
         for col in range(nx):
@@ -356,9 +353,10 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
     k = np.empty(ny)
     acc = np.empty(ny)
     yt = np.empty(ny)
-    dk = np.empty((ny, nx))
-    dacc = np.empty((ny, nx))
-    dyt = np.empty((ny, nx))
+    # p enters no other equation and no residual: its tangent rows (0-2) stay zero, unused
+    dk = np.zeros((ny, nx))
+    dacc = np.zeros((ny, nx))
+    dyt = np.zeros((ny, nx))
     cs = np.empty((2, n))
     tmp = np.empty((2, nx))
     for j in range(h.shape[0]):
@@ -370,6 +368,7 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
         for q in range(ny):
             acc[q] = k[q]
             yt[q] = y[q] + 0.5 * hj * k[q]
+        for q in range(3, ny):
             for col in range(nx):
                 dacc[q, col] = dk[q, col]
                 dyt[q, col] = dY[q, col] + 0.5 * hj * dk[q, col]
@@ -377,6 +376,7 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
         for q in range(ny):
             acc[q] += 2.0 * k[q]
             yt[q] = y[q] + 0.5 * hj * k[q]
+        for q in range(3, ny):
             for col in range(nx):
                 dacc[q, col] += 2.0 * dk[q, col]
                 dyt[q, col] = dY[q, col] + 0.5 * hj * dk[q, col]
@@ -384,12 +384,14 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
         for q in range(ny):
             acc[q] += 2.0 * k[q]
             yt[q] = y[q] + hj * k[q]
+        for q in range(3, ny):
             for col in range(nx):
                 dacc[q, col] += 2.0 * dk[q, col]
                 dyt[q, col] = dY[q, col] + hj * dk[q, col]
         rhs_tangent(P, yt, dyt, F, pres, curv, n, k, dk, cs, tmp)
         for q in range(ny):
             y[q] = y[q] + (hj / 6.0) * (acc[q] + k[q])
+        for q in range(3, ny):
             for col in range(nx):
                 dY[q, col] = dY[q, col] + (hj / 6.0) * (dacc[q, col] + dk[q, col])
 
