@@ -118,9 +118,9 @@ class Kernels:
     a background thread: with the cache on, that thread runs the compilation in a separate,
     low-priority Python process (:func:`compile_into_cache`; it does not hold this process's
     GIL, and it finishes and fills the cache even when this process exits first; one such
-    process at a time per cache folder, by a file lock) and then loads the kernels from the
-    cache; with the cache off, it compiles them in-process. :meth:`wait` blocks until the
-    compiled kernels are ready.
+    process at a time per cache folder, by a file lock), and the first call after it has
+    finished loads the kernels from the cache; with the cache off, the thread compiles them
+    in-process. :meth:`wait` blocks until the compiled kernels are ready.
     """
 
     def __init__(self, module_name: str, warm_up: str):
@@ -129,7 +129,8 @@ class Kernels:
         self._name = module_name
         self._warm_up = warm_up
         self._ready = threading.Event()
-        self._lock = threading.Lock()
+        self._cached = threading.Event()  # the compiler process has finished
+        self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._compiled: ModuleType | None = None
@@ -139,13 +140,12 @@ class Kernels:
         """Whether the compiled kernels are in use (compiled or loaded in this process)."""
         return self._ready.is_set() and self._error is None
 
-    def _build(self) -> None:
+    def _load(self) -> None:
+        """Import the compiled module and warm it up (from the cache, or compiling here)."""
         try:
-            marker = _marker(self._name)
-            if marker is not None and not marker.exists():
-                _compile_elsewhere(self._name, self._warm_up)
             module = importlib.import_module(self._name)
-            _call(self._warm_up, module)  # from the cache, or compiled here if it is not there
+            _call(self._warm_up, module)
+            marker = _marker(self._name)
             if marker is not None:
                 marker.touch()
             self._compiled = module
@@ -154,20 +154,36 @@ class Kernels:
         finally:
             self._ready.set()
 
+    def _compile(self) -> None:
+        """The background thread: compile into the cache in another process, then leave the
+        loading to the next call in the caller's thread (:meth:`_take_cached`); with the cache
+        off, compile here."""
+        marker = _marker(self._name)
+        if marker is None:
+            self._load()
+            return
+        _compile_elsewhere(self._name, self._warm_up)
+        self._cached.set()
+
+    def _take_cached(self) -> None:
+        # loading takes ~0.4 s in the calling thread; in a background thread it waits for the
+        # GIL at each of its thousands of calls into LLVM while interpreted solves hold it
+        with self._lock:
+            if not self._ready.is_set():
+                self._load()
+
     def start(self) -> None:
         """Start making the compiled kernels ready, once: at once in this thread when the
-        cache holds them (loading takes ~0.3 s alone, but seconds in a background thread
-        that waits for the GIL at every file read while interpreted solves hold it), else in
-        a background thread."""
+        cache holds them (~0.4 s), else in a background thread (see the class docstring)."""
         with self._lock:
             if self._thread is not None or self._ready.is_set():
                 return
             marker = _marker(self._name)
             if marker is not None and marker.exists():
-                self._build()
+                self._load()
                 return
             self._thread = threading.Thread(
-                target=self._build, name=f"compile {self._name}", daemon=True
+                target=self._compile, name=f"compile {self._name}", daemon=True
             )
             self._thread.start()
 
@@ -176,7 +192,18 @@ class Kernels:
         if self._compiled is not None:
             return self._compiled
         self.start()
+        if self._cached.is_set():
+            self._take_cached()
         return self._compiled if self.ready else self.interpreted()
+
+    def compiled(self) -> ModuleType | None:
+        """The compiled module if ready, else None (starting to make it ready): for kernels
+        whose interpreted form would be too slow, where the caller has a NumPy form."""
+        if self._compiled is None:
+            self.start()
+            if self._cached.is_set():
+                self._take_cached()
+        return self._compiled if self.ready else None
 
     def interpreted(self) -> _Quiet:
         """The interpreted twin (the same kernels run by the Python interpreter), its functions
@@ -187,7 +214,9 @@ class Kernels:
     def wait(self) -> ModuleType:
         """The compiled module, compiling (or loading) it first if need be."""
         self.start()
-        self._ready.wait()
+        while not self._ready.is_set():
+            if self._cached.wait(0.05):
+                self._take_cached()
         if self._error is not None:
             raise RuntimeError(f"compiling {self._name} failed") from self._error
         return self._compiled

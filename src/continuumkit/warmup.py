@@ -130,7 +130,9 @@ def _segmentation() -> None:
     from continuumkit.sim import scenes
     from continuumkit.vision import ColorRangeBackground, segment_robot
     from continuumkit.vision.segmentation import warm_up_bands
+    from continuumkit.vision.silhouette import KERNELS
 
+    KERNELS.wait()  # the rasterisation kernels (distance image, band pixels)
     bg = ColorRangeBackground()
     # the documented image sizes: their per-size programs, then every band size any image of
     # up to 640 x 480 pixels can need (so a later frame compiles nothing)

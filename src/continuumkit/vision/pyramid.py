@@ -15,6 +15,7 @@ import numpy as np
 from continuumkit._validation import as_int
 from continuumkit.padding import fine_bucket_size
 from continuumkit.vision.camera import PinholeCamera
+from continuumkit.vision.silhouette import KERNELS as RASTER
 
 __all__ = [
     "BAND_QUANTUM",
@@ -71,19 +72,22 @@ class PyramidLevel:
         """Band arrays (pixels, nearest segment, per-pixel data, fixed and total sums) for the
         signed distance image d (level pixels) and the nearest segment of every pixel, padded to
         a bucket size; and the number of band pixels."""
-        in_band = np.abs(d) <= half_width
-        inside = (d < -half_width) & np.isfinite(d)
         keep, I, I2, bg = self.keep, self.image, self.I2, self.background
-        fixed_in = inside & keep
+        w = d.shape[1]
+        kernels = RASTER.compiled()
+        if kernels is not None:  # the same pixel sets, in the same order, in one pass
+            band, fixed_at, n_inside_bg = kernels.band_pixels(d, float(half_width), keep, bg)
+            v, u = np.divmod(band, w)
+            colours, squares = I.reshape(-1, 3)[fixed_at], I2.ravel()[fixed_at]
+        else:
+            in_band = np.abs(d) <= half_width
+            inside = (d < -half_width) & np.isfinite(d)
+            fixed_in = inside & keep
+            v, u = np.nonzero(in_band)
+            colours, squares, n_inside_bg = I[fixed_in], I2[fixed_in], (inside & bg).sum()
         fixed = self.area * np.array(
-            [
-                fixed_in.sum(),
-                *(I[fixed_in].sum(axis=0)),
-                I2[fixed_in].sum(),
-                (inside & bg).sum(),
-            ]
+            [squares.size, *(colours.sum(axis=0)), squares.sum(), n_inside_bg], dtype=float
         )
-        v, u = np.nonzero(in_band)
         n = u.size
         size = band_size(n)
         px = np.zeros((2, size), dtype=np.float32)  # pixel centres: exact in float32

@@ -20,10 +20,25 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from continuumkit import native
 from continuumkit._validation import as_float_array, as_scalar
 from continuumkit.vision.camera import PinholeCamera, project_world_points
 
 __all__ = ["hard_mask", "project_tube", "signed_distance", "soft_mask"]
+
+
+def warm_up_raster(kernels) -> None:
+    """Call every kernel of :mod:`~continuumkit.vision.raster_native` once (compiles or loads
+    it from the cache)."""
+    c, r = np.array([[2.0, 2.0], [5.0, 6.0]]), np.array([1.0, 1.5])
+    d = np.empty(64)
+    kernels.capsule_distances(8, 8, c, r, 2.0, d, np.empty(64, dtype=np.int64))
+    mask = np.zeros((8, 8), dtype=bool)
+    kernels.band_pixels(d.reshape(8, 8), 1.0, mask, mask)
+
+
+#: the rasterisation kernels, used once compiled (their NumPy form until then)
+KERNELS = native.Kernels("continuumkit.vision.raster_native", f"{__name__}:warm_up_raster")
 
 
 def project_tube(params, positions: jax.Array, radius: jax.Array):
@@ -213,11 +228,27 @@ def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, s
     """(h, w) signed pixel distance to the capsules where it is <= ``margin`` (+inf beyond);
     with ``segments=True`` also the nearest segment of every such pixel (-1 beyond).
 
-    Every box pixel is compared with its box's segment only (vectorised NumPy over all
-    (pixel, segment) pairs, a few times the tube's area), and each pixel keeps its minimum.
+    Every box pixel is compared with its box's segment only (a few times the tube's area),
+    and each pixel keeps its minimum: in the numba kernel
+    :func:`~continuumkit.vision.raster_native.capsule_distances` once it is compiled (about
+    0.3 ms at 640 x 480), vectorised NumPy over all (pixel, segment) pairs until then (the same
+    expressions: the same image to the bit).
     """
     w, h = camera.image_size
-    centres, radii = np.asarray(centres, dtype=float), np.asarray(radii, dtype=float)
+    centres = np.ascontiguousarray(centres, dtype=float)
+    radii = np.ascontiguousarray(radii, dtype=float)
+    kernels = KERNELS.compiled()
+    if kernels is not None:
+        out, nearest = np.empty(h * w), np.empty(h * w, dtype=np.int64)
+        kernels.capsule_distances(w, h, centres, radii, float(margin), out, nearest)
+    else:
+        out, nearest = distances_numpy((w, h), centres, radii, margin)
+    return (out.reshape(h, w), nearest.reshape(h, w)) if segments else out.reshape(h, w)
+
+
+def distances_numpy(size, centres, radii, margin: float):
+    """:func:`distance_image`'s NumPy form: flat (h w,) distances and nearest segments."""
+    w, h = size
     u, v, count = _box_entries((w, h), centres, radii, margin)
     # per-segment constants, expanded to the entries (a repeat is cheaper than a gather)
     a, e = centres[:-1], centres[1:] - centres[:-1]
@@ -235,12 +266,10 @@ def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, s
     np.minimum.at(out, pixel, d)
     # beyond the margin a box pixel has seen only its own boxes' segments: not exact, so +inf
     out[pixel[out[pixel] > margin]] = np.inf
-    if not segments:
-        return out.reshape(h, w)
     nearest = np.full(h * w, -1, dtype=np.int64)
     best = d == out[pixel]
     nearest[pixel[best]] = np.repeat(np.arange(count.size), count)[best]
-    return out.reshape(h, w), nearest.reshape(h, w)
+    return out, nearest
 
 
 def signed_distance(camera: PinholeCamera, positions, radius, pixels) -> np.ndarray:

@@ -1,0 +1,90 @@
+"""numba kernels of the segmentation's rasterisation: the capsule distance image and the pixel
+sets of the evaluation band.
+
+:func:`continuumkit.vision.silhouette.distance_image` and
+:meth:`continuumkit.vision.pyramid.PyramidLevel.band` call them once they are compiled
+(:data:`continuumkit.vision.silhouette.KERNELS`) and their vectorised NumPy forms until then;
+both evaluate the same expressions in the same order, so they return the same arrays to the bit
+(tested).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from continuumkit.native import jit_for
+
+njit = jit_for(__name__)
+
+__all__ = ["band_pixels", "capsule_distances"]
+
+
+@njit
+def capsule_distances(w, h, centres, radii, margin, out, nearest):
+    """Signed distance of every pixel of the (h, w) image to the chain of capsules (segment
+    k from centres[k] to centres[k + 1], radius from radii[k] to radii[k + 1] along it) where
+    it is <= margin, +inf beyond; nearest: the segment that gives it (-1 beyond). out and
+    nearest are flat (h w,) arrays, overwritten.
+
+    Each segment visits the pixels of its bounding box grown by its larger radius + margin +
+    1 (a pixel within radius + margin of a capsule lies in that capsule's box), so the minimum
+    over the boxes containing a pixel is its exact distance wherever it is <= margin; on a tie
+    the later segment wins (as NumPy's last write does)."""
+    out[:] = np.inf
+    nearest[:] = -1
+    lo_u, lo_v, hi_u, hi_v = w, h, -1, -1  # the union of the boxes
+    for k in range(centres.shape[0] - 1):
+        ax, ay = centres[k, 0], centres[k, 1]
+        bx, by = centres[k + 1, 0], centres[k + 1, 1]
+        ex, ey = bx - ax, by - ay
+        inv_len2 = 1.0 / max(ex * ex + ey * ey, 1e-12)
+        ra, dr = radii[k], radii[k + 1] - radii[k]
+        grow = max(radii[k], radii[k + 1]) + margin + 1.0
+        u0 = max(math.floor(min(ax, bx) - grow), 0)
+        v0 = max(math.floor(min(ay, by) - grow), 0)
+        u1 = min(math.ceil(max(ax, bx) + grow), w - 1)
+        v1 = min(math.ceil(max(ay, by) + grow), h - 1)
+        lo_u, lo_v, hi_u, hi_v = min(lo_u, u0), min(lo_v, v0), max(hi_u, u1), max(hi_v, v1)
+        for v in range(v0, v1 + 1):
+            for u in range(u0, u1 + 1):
+                pu, pv = u - ax, v - ay
+                t = min(max((pu * ex + pv * ey) * inv_len2, 0.0), 1.0)
+                pu -= t * ex
+                pv -= t * ey
+                d = np.sqrt(pu * pu + pv * pv + 1e-12) - (ra + t * dr)
+                i = v * w + u
+                if d <= out[i]:
+                    out[i] = d
+                    nearest[i] = k
+    for v in range(lo_v, hi_v + 1):
+        for u in range(lo_u, hi_u + 1):
+            i = v * w + u
+            if out[i] > margin:
+                out[i] = np.inf
+                nearest[i] = -1
+
+
+@njit
+def band_pixels(d, half_width, keep, background):
+    """The pixel sets of a band (``PyramidLevel.band``), in row-major order: the flat indices
+    of the band (|d| <= half_width) and of the fixed interior (d < -half_width, finite, not
+    background), and the count of interior background pixels."""
+    h, w = d.shape
+    band = np.empty(h * w, dtype=np.int64)
+    fixed = np.empty(h * w, dtype=np.int64)
+    n_band, n_fixed, n_bg = 0, 0, 0
+    for v in range(h):
+        for u in range(w):
+            x = d[v, u]
+            if abs(x) <= half_width:
+                band[n_band] = v * w + u
+                n_band += 1
+            elif x < -half_width and np.isfinite(x):
+                if keep[v, u]:
+                    fixed[n_fixed] = v * w + u
+                    n_fixed += 1
+                if background[v, u]:
+                    n_bg += 1
+    return band[:n_band], fixed[:n_fixed], n_bg

@@ -1,0 +1,59 @@
+"""The rasterisation kernels (numba) and their NumPy forms return the same arrays to the bit, so
+a segmentation does not depend on whether the kernels were compiled yet."""
+
+import numpy as np
+import pytest
+
+from continuumkit.sim import scenes
+from continuumkit.vision import ColorRangeBackground, segment_robot
+from continuumkit.vision import silhouette as sil
+from continuumkit.vision.pyramid import PyramidLevel
+
+
+@pytest.fixture(scope="module")
+def kernels():
+    return sil.KERNELS.wait()
+
+
+def test_capsule_distances_equal_the_numpy_form(kernels):
+    rng = np.random.default_rng(0)
+    w, h = 320, 240
+    for _ in range(30):
+        n = int(rng.integers(2, 30))
+        # chains partly outside the image, zero-length segments, radii of a few pixels
+        centres = np.cumsum(rng.normal(0.0, 12.0, (n, 2)), axis=0) + np.array([w / 2, h / 2])
+        centres[rng.integers(0, n)] = centres[0]
+        radii = rng.uniform(0.3, 6.0, n)
+        margin = float(rng.uniform(0.5, 12.0))
+        want, want_seg = sil.distances_numpy((w, h), centres, radii, margin)
+        got, got_seg = np.empty(w * h), np.empty(w * h, dtype=np.int64)
+        kernels.capsule_distances(w, h, centres, radii, margin, got, got_seg)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(got_seg, want_seg)
+        assert np.isfinite(got).any()
+
+
+def _numpy_only(monkeypatch):
+    monkeypatch.setattr(sil.KERNELS, "compiled", lambda: None)
+
+
+def test_the_band_and_a_segmentation_do_not_depend_on_the_kernels(kernels, monkeypatch):
+    ds = scenes.make_dataset("orthogonal", n_images=1, seed=3)
+    frame, camera = ds.frames[0], ds.camera
+    B = ColorRangeBackground().mask(frame.image)
+    rgb = frame.image.astype(float) / 255.0 * (~B)[..., None]
+    level = PyramidLevel(rgb, B, camera, 0)
+    c, r = np.array([[200.0, 100.0], [320.0, 260.0], [420.0, 300.0]]), np.array([6.0, 5.0, 4.0])
+    d, seg = sil.distance_image(camera, c, r, 10.0, segments=True)
+    fast = [segment_robot(frame.image, frame.prior, camera, background=B)]
+    fast_band = [np.asarray(a) for a in level.band(d, seg, 8.0)[0]]
+    _numpy_only(monkeypatch)
+    d_np, seg_np = sil.distance_image(camera, c, r, 10.0, segments=True)
+    np.testing.assert_array_equal(d_np, d)
+    np.testing.assert_array_equal(seg_np, seg)
+    for a, b in zip(fast_band, level.band(d, seg, 8.0)[0], strict=True):
+        np.testing.assert_array_equal(a, np.asarray(b))
+    slow = segment_robot(frame.image, frame.prior, camera, background=B)
+    np.testing.assert_array_equal(slow.mask, fast[0].mask)
+    np.testing.assert_array_equal(slow.curvature_correction, fast[0].curvature_correction)
+    np.testing.assert_array_equal(slow.energy, fast[0].energy)
