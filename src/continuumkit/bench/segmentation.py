@@ -1,4 +1,7 @@
-"""Segmentation: time per 640 x 480 frame, cold (du = 0) and warm-started; the band's speed-up."""
+"""Segmentation: time per 640 x 480 frame, cold (du = 0) and warm-started; the band's speed-up.
+
+Targets: <= 80 ms a frame cold, <= 40 ms warm-started (region-based real-time trackers take
+~20 ms a frame)."""
 
 from __future__ import annotations
 
@@ -81,7 +84,7 @@ def bench(quick: bool) -> list[BenchResult]:
             "segment_robot, 640 x 480, cold (du = 0)",
             1e3 * statistics.median(cold),
             "ms/frame",
-            target=200.0,
+            target=80.0,
             higher_is_better=False,
             compile_s=compile_s,
             repeats=len(cold),
@@ -94,6 +97,7 @@ def bench(quick: bool) -> list[BenchResult]:
             "segment_robot, warm-started from the previous frame",
             1e3 * statistics.median(warm),
             "ms/frame",
+            target=40.0,
             higher_is_better=False,
             repeats=len(warm),
         ),
