@@ -13,9 +13,10 @@ HOME_BETA = np.array([-0.12, -0.10, -0.08])
 HOME_TIP = np.array([0.0, -0.0557090412, 0.1030038017])
 
 
-@pytest.fixture(scope="module", params=["auto", "jax"])
+@pytest.fixture(scope="module", params=["auto", pytest.param("jax", marks=pytest.mark.slow)])
 def robot(request):
-    """The reference robot on the default backend (numba kernels) and on JAX."""
+    """The reference robot on the default backend (numba kernels) and, in the slow suite, on
+    JAX (test_ctr_backends.py compares the two in the default suite)."""
     return ConcentricTubeRobot.reference(backend=request.param)
 
 
