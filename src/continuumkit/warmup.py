@@ -129,8 +129,8 @@ SEGMENTATION_IMAGE_SIZES = ((640, 480), (320, 240))
 def _segmentation() -> None:
     from continuumkit.sim import scenes
     from continuumkit.vision import ColorRangeBackground, segment_robot
+    from continuumkit.vision.raster import KERNELS
     from continuumkit.vision.segmentation import warm_up_bands
-    from continuumkit.vision.silhouette import KERNELS
 
     KERNELS.wait()  # the rasterisation kernels (distance image, band pixels)
     bg = ColorRangeBackground()

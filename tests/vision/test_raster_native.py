@@ -1,18 +1,20 @@
 """The rasterisation kernels (numba) and their NumPy forms return the same arrays to the bit, so
 a segmentation does not depend on whether the kernels were compiled yet."""
 
+import itertools
+
 import numpy as np
 import pytest
 
 from continuumkit.sim import scenes
-from continuumkit.vision import ColorRangeBackground, segment_robot
+from continuumkit.vision import ColorRangeBackground, raster, segment_robot
 from continuumkit.vision import silhouette as sil
 from continuumkit.vision.pyramid import PyramidLevel
 
 
 @pytest.fixture(scope="module")
 def kernels():
-    return sil.KERNELS.wait()
+    return raster.KERNELS.wait()
 
 
 def test_capsule_distances_equal_the_numpy_form(kernels):
@@ -34,7 +36,7 @@ def test_capsule_distances_equal_the_numpy_form(kernels):
 
 
 def _numpy_only(monkeypatch):
-    monkeypatch.setattr(sil.KERNELS, "compiled", lambda: None)
+    monkeypatch.setattr(raster.KERNELS, "compiled", lambda: None)
 
 
 def test_the_band_and_a_segmentation_do_not_depend_on_the_kernels(kernels, monkeypatch):
@@ -57,3 +59,21 @@ def test_the_band_and_a_segmentation_do_not_depend_on_the_kernels(kernels, monke
     np.testing.assert_array_equal(slow.mask, fast[0].mask)
     np.testing.assert_array_equal(slow.curvature_correction, fast[0].curvature_correction)
     np.testing.assert_array_equal(slow.energy, fast[0].energy)
+
+
+def test_the_colour_range_mask_equals_the_numpy_form(kernels, monkeypatch):
+    rng = np.random.default_rng(1)
+    image = rng.integers(0, 256, (60, 80, 3)).astype(np.uint8)
+    image[:10] = image[:10, :, :1]  # grey pixels (no hue) and ties of the channels
+    image[10:20, :, 1] = image[10:20, :, 0]
+    models = [
+        ColorRangeBackground(),  # hue wrapping through 0
+        ColorRangeBackground(hue=(40.0, 200.0), saturation=(0.0, 0.8), value=(0.2, 0.9)),
+    ]
+    scene = scenes.make_dataset("endoscopic", n_images=1, seed=2).frames[0].image
+    images = [image, scene, scene.astype(float) / 255.0]
+    fast = [m.mask(im) for m in models for im in images]
+    _numpy_only(monkeypatch)
+    for (m, im), got in zip(itertools.product(models, images), fast, strict=True):
+        np.testing.assert_array_equal(got, m.mask(im))
+    assert all(0 < got.sum() < got.size for got in fast[:1] + fast[3:4])

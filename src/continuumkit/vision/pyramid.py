@@ -15,7 +15,7 @@ import numpy as np
 from continuumkit._validation import as_int
 from continuumkit.padding import fine_bucket_size
 from continuumkit.vision.camera import PinholeCamera
-from continuumkit.vision.silhouette import KERNELS as RASTER
+from continuumkit.vision.raster import KERNELS as RASTER
 
 __all__ = [
     "BAND_QUANTUM",

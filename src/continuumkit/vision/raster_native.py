@@ -1,9 +1,10 @@
-"""numba kernels of the segmentation's rasterisation: the capsule distance image and the pixel
-sets of the evaluation band.
+"""numba kernels of the segmentation's per-pixel work: the capsule distance image, the pixel sets
+of the evaluation band and the colour-range background mask.
 
-:func:`continuumkit.vision.silhouette.distance_image` and
-:meth:`continuumkit.vision.pyramid.PyramidLevel.band` call them once they are compiled
-(:data:`continuumkit.vision.silhouette.KERNELS`) and their vectorised NumPy forms until then;
+:func:`continuumkit.vision.silhouette.distance_image`,
+:meth:`continuumkit.vision.pyramid.PyramidLevel.band` and
+:meth:`continuumkit.vision.ColorRangeBackground.mask` call them once they are compiled
+(:data:`continuumkit.vision.raster.KERNELS`) and their vectorised NumPy forms until then;
 both evaluate the same expressions in the same order, so they return the same arrays to the bit
 (tested).
 """
@@ -18,7 +19,7 @@ from continuumkit.native import jit_for
 
 njit = jit_for(__name__)
 
-__all__ = ["band_pixels", "capsule_distances"]
+__all__ = ["band_pixels", "capsule_distances", "hsv_range_mask"]
 
 
 @njit
@@ -88,3 +89,35 @@ def band_pixels(d, half_width, keep, background):
                 if background[v, u]:
                     n_bg += 1
     return band[:n_band], fixed[:n_fixed], n_bg
+
+
+@njit
+def hsv_range_mask(rgb, hue, saturation, value, out):
+    """``ColorRangeBackground.mask``: out[v, u] = the pixel's HSV colour lies in the ranges
+    (hue in degrees, low > high wrapping through 0), with ``rgb_to_hsv``'s values."""
+    h_lo, h_hi = hue
+    s_lo, s_hi = saturation
+    v_lo, v_hi = value
+    for v in range(rgb.shape[0]):
+        for u in range(rgb.shape[1]):
+            r, g, b = rgb[v, u, 0], rgb[v, u, 1], rgb[v, u, 2]
+            mx = max(max(r, g), b)
+            delta = mx - min(min(r, g), b)
+            safe = delta if delta > 0 else 1.0
+            # the remainders of rgb_to_hsv without fmod, exactly: |g - b| <= delta, so x lies
+            # in [-1, 1] and x % 6 is x or x + 6; then 60 x lies in [0, 360] and % 360 only
+            # maps 360 (rounding) to 0, where y - 360 is exact
+            if mx == r:
+                x = (g - b) / safe
+                if x < 0:
+                    x = x + 6.0
+            elif mx == g:
+                x = (b - r) / safe + 2.0
+            else:
+                x = (r - g) / safe + 4.0
+            x = 60.0 * x if delta > 0 else 0.0
+            if x >= 360.0:
+                x = x - 360.0
+            s = delta / (mx if mx > 0 else 1.0) if mx > 0 else 0.0
+            in_hue = (h_lo <= x <= h_hi) if h_lo <= h_hi else (x >= h_lo or x <= h_hi)
+            out[v, u] = in_hue and s_lo <= s <= s_hi and v_lo <= mx <= v_hi

@@ -20,25 +20,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from continuumkit import native
 from continuumkit._validation import as_float_array, as_scalar
 from continuumkit.vision.camera import PinholeCamera, project_world_points
+from continuumkit.vision.raster import KERNELS
 
 __all__ = ["hard_mask", "project_tube", "signed_distance", "soft_mask"]
-
-
-def warm_up_raster(kernels) -> None:
-    """Call every kernel of :mod:`~continuumkit.vision.raster_native` once (compiles or loads
-    it from the cache)."""
-    c, r = np.array([[2.0, 2.0], [5.0, 6.0]]), np.array([1.0, 1.5])
-    d = np.empty(64)
-    kernels.capsule_distances(8, 8, c, r, 2.0, d, np.empty(64, dtype=np.int64))
-    mask = np.zeros((8, 8), dtype=bool)
-    kernels.band_pixels(d.reshape(8, 8), 1.0, mask, mask)
-
-
-#: the rasterisation kernels, used once compiled (their NumPy form until then)
-KERNELS = native.Kernels("continuumkit.vision.raster_native", f"{__name__}:warm_up_raster")
 
 
 def project_tube(params, positions: jax.Array, radius: jax.Array):
