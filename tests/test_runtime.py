@@ -129,3 +129,22 @@ def test_compile_counter_counts_new_programs_only():
     with runtime.CompileCounter() as new_shape:
         f(four)
     assert first.programs == 1 and again.programs == 0 and new_shape.programs == 1
+
+
+def test_an_unusable_kernel_cache_folder_turns_the_kernel_cache_off(tmp_path):
+    """A cache folder that cannot be made (here: below a file) gives no numba cache, not an
+    error; the CTR solve still answers."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code = (
+        "from continuumkit import native\n"
+        "import continuumkit as ck\n"
+        "r = ck.kinematics.ConcentricTubeRobot.reference()\n"
+        "print(native.CACHE_FOLDER, r.solve([-0.12, -0.10, -0.08], [0.0] * 3).converged)\n"
+    )
+    env = {"CONTINUUMKIT_CACHE_DIR": str(blocker / "cache"), "PATH": ""}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["None", "True"]

@@ -38,8 +38,20 @@ from continuumkit.cachedir import native_dir
 
 __all__ = ["CACHE_FOLDER", "INTERPRETED_SUFFIX", "Kernels", "compile_into_cache", "jit_for"]
 
-#: where this process's kernels are cached (None: caching off)
-CACHE_FOLDER = native_dir()
+
+def _usable(folder: Path | None) -> Path | None:
+    """The folder if it exists or can be made (a read-only home: no cache rather than fail)."""
+    if folder is None:
+        return None
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return folder
+
+
+#: where this process's kernels are cached (None: caching off, or no usable folder)
+CACHE_FOLDER = _usable(native_dir())
 #: the module-name suffix of an interpreted twin
 INTERPRETED_SUFFIX = "__interpreted"
 
@@ -147,7 +159,8 @@ class Kernels:
             _call(self._warm_up, module)
             marker = _marker(self._name)
             if marker is not None:
-                marker.touch()
+                with contextlib.suppress(OSError):  # a full disk costs a reload, not the kernels
+                    marker.touch()
             self._compiled = module
         except BaseException as exc:  # reported by wait(); get() keeps serving the twin
             self._error = exc
