@@ -21,6 +21,7 @@ the kernels ahead of time.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import importlib.metadata
 import importlib.util
@@ -240,6 +241,7 @@ def _call(ref: str, *args):
     return getattr(importlib.import_module(module), name)(*args)
 
 
+@functools.cache  # the source does not change within a process
 def _marker(module_name: str) -> Path | None:
     """The file that says this source version's kernels are in the cache (None: cache off):
     named by a digest of the kernel module's source, numba's and Python's versions."""

@@ -95,12 +95,11 @@ def bench(quick: bool) -> list[BenchResult]:
         n_ref = 2 if quick else 5
         t0 = time.perf_counter()
         errs, failed, other = [], 0, 0
+        tubes = ConcentricTubeRobot.reference().tubes
         for b, a, tip in zip(
             fast["betas"][:n_ref], fast["alphas"][:n_ref], fast["tips"], strict=False
         ):
-            ref_tip, sol, _ = reference(
-                ConcentricTubeRobot.reference().tubes, b, a, np.zeros(3), np.zeros(3)
-            )
+            ref_tip, sol, _ = reference(tubes, b, a, np.zeros(3), np.zeros(3))
             if not sol.success:
                 failed += 1
             elif np.linalg.norm(ref_tip - tip) > 1e-6:

@@ -608,10 +608,7 @@ class ConcentricTubeRobot:
         if self.backend == "jax":
             self._batch_jax(b, a, F, M, x0, has_guess, tips, x, conv, rnorm)
         else:
-            # "auto": a batch larger than a few members waits for the compiled kernels (it
-            # would take longer interpreted, ~50 ms a member, than compiling does)
-            kernels = KERNELS.wait() if self.backend == "auto" and B > _INTERPRETED_BATCH else None
-            (kernels or self._kernels()).batch(
+            self._kernels(B).batch(
                 self._P,
                 self._restarts,
                 b,
@@ -670,12 +667,14 @@ class ConcentricTubeRobot:
                 tips[sub], x[sub] = out.tip[better], out.x[better]
                 conv[sub], rnorm[sub] = out.converged[better], out.residual[better]
 
-    def _kernels(self):
-        """The native kernels this robot's backend calls."""
-        if self.backend == "numba":
-            return KERNELS.wait()
+    def _kernels(self, configurations: int = 1):
+        """The native kernels this robot's backend calls for that many configurations: with
+        "auto", a batch larger than a few waits for the compiled kernels (it would take longer
+        interpreted, ~50 ms a configuration, than compiling does)."""
         if self.backend == "python":
             return KERNELS.interpreted()
+        if self.backend == "numba" or configurations > _INTERPRETED_BATCH:
+            return KERNELS.wait()
         return KERNELS.get()
 
     def _solve_native(self, b, a, F, M, x0, J0, has_guess, warm: bool) -> _Solved:

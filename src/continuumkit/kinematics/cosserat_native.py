@@ -610,7 +610,7 @@ def broyden(P, beta, alpha, F, M, g, x0, J0, tol, max_it, x, J, tip):
     tip1 = np.empty(3)
     it = 0
     ok = True
-    while _norm_inf_plain(r) > tol and it < max_it and ok:
+    while _norm_inf(r) > tol and it < max_it and ok:
         lin_solve(J, r, dx)
         if _finite(dx):
             for q in range(nx):
@@ -641,16 +641,8 @@ def broyden(P, beta, alpha, F, M, g, x0, J0, tol, max_it, x, J, tip):
             x[:] = x1
             r[:] = r1
             tip[:] = tip1
-    res = _norm_inf_plain(r)
+    res = _norm_inf(r)
     return res <= tol, it, res
-
-
-@njit
-def _norm_inf_plain(r):  # Broyden's residuals are finite or all inf
-    best = 0.0
-    for q in range(r.shape[0]):
-        best = max(best, abs(r[q]))
-    return best
 
 
 @njit
@@ -695,21 +687,22 @@ def guess(P, beta, alpha, out):
     m = b.shape[0]
     W = np.zeros((n, n))
     curved_len = np.zeros(n)
+    curved = np.empty(n, dtype=np.bool_)
     for q in range(m - 1):
         seg = b[q + 1] - b[q]
         mid = 0.5 * (b[q + 1] + b[q])
         K = 0.0
         for i in range(n):
-            if mid < beta[i] + P[_LEN, i]:
+            present = mid < beta[i] + P[_LEN, i]
+            if present:
                 K += P[_K, i]
+            curved[i] = present and mid > beta[i] + P[_LS, i]
         w = seg / K if K > 0 else 0.0
         for i in range(n):
-            ci = mid < beta[i] + P[_LEN, i] and mid > beta[i] + P[_LS, i]
-            if ci:
+            if curved[i]:
                 curved_len[i] += seg
                 for j in range(n):
-                    cj = mid < beta[j] + P[_LEN, j] and mid > beta[j] + P[_LS, j]
-                    if cj and j != i:
+                    if curved[j] and j != i:
                         W[i, j] += w
     lever = np.empty(n)
     spring = np.empty(n)
