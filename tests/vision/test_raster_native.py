@@ -9,7 +9,7 @@ import pytest
 from continuumkit.sim import scenes
 from continuumkit.vision import ColorRangeBackground, raster, segment_robot
 from continuumkit.vision import silhouette as sil
-from continuumkit.vision.pyramid import PyramidLevel
+from continuumkit.vision.pyramid import PyramidLevel, block_means
 
 
 @pytest.fixture(scope="module")
@@ -33,6 +33,23 @@ def test_capsule_distances_equal_the_numpy_form(kernels):
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(got_seg, want_seg)
         assert np.isfinite(got).any()
+
+
+def test_block_means_equal_the_numpy_form(kernels, monkeypatch):
+    rng = np.random.default_rng(4)
+    for shape, level in (((61, 83), 1), ((48, 64), 2), ((35, 43), 3)):
+        f = 2**level
+        image = rng.uniform(0.0, 1.0, (*shape, 3))
+        background = rng.uniform(size=shape) < 0.4
+        background[:8, :8] = True  # whole blocks of background, and ties at one half (f = 2)
+        fast = block_means(image, background, level)
+        monkeypatch.setattr(raster.KERNELS, "compiled", lambda: None)
+        slow = block_means(image, background, level)
+        monkeypatch.undo()
+        assert fast[0].shape == (shape[0] // f, shape[1] // f, 3)
+        np.testing.assert_array_equal(fast[0], slow[0])
+        np.testing.assert_array_equal(fast[1], slow[1])
+        assert 0 < fast[1].sum() < fast[1].size
 
 
 def _numpy_only(monkeypatch):

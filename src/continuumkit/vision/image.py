@@ -13,10 +13,10 @@ def as_image(image: object, name: str = "image") -> np.ndarray:
         )
     if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 2 or image.shape[1] < 2:
         raise ValueError(f"{name} must have shape (h, w, 3) with h, w >= 2, got {image.shape}")
-    if image.dtype == np.uint8:
-        return image.astype(np.float64) / 255.0
+    if image.dtype == np.uint8:  # one new array: the cast happens inside the division
+        return np.true_divide(image, 255.0, dtype=np.float64)
     if image.dtype == np.uint16:
-        return image.astype(np.float64) / 65535.0
+        return np.true_divide(image, 65535.0, dtype=np.float64)
     if image.dtype in (np.float32, np.float64):
         out = image.astype(np.float64)
         if not np.all(np.isfinite(out)):

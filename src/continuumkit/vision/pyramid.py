@@ -42,6 +42,12 @@ def block_means(image: np.ndarray, background: np.ndarray, level: int):
     if f == 1:
         return image, background
     h, w = (image.shape[0] // f) * f, (image.shape[1] // f) * f
+    kernels = RASTER.compiled()
+    if kernels is not None and image.dtype == np.float64 and background.dtype == np.bool_:
+        # one pass over the pixels: the same sums in the same order
+        im, bg = np.empty((h // f, w // f, 3)), np.empty((h // f, w // f), bool)
+        kernels.block_means(image, background, f, im, bg)
+        return im, bg
     # a sum of f^2 strided views: several times faster than a mean over a 5-D reshape
     im = np.zeros((h // f, w // f, 3))
     bg = np.zeros((h // f, w // f))

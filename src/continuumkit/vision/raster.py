@@ -18,6 +18,7 @@ def warm_up_raster(kernels) -> None:
     kernels.capsule_distances(8, 8, c, r, 2.0, d, np.empty(64, dtype=np.int64))
     mask = np.zeros((8, 8), dtype=bool)
     kernels.band_pixels(d.reshape(8, 8), 1.0, mask, mask)
+    kernels.block_means(np.zeros((8, 8, 3)), mask, 2, np.empty((4, 4, 3)), np.empty((4, 4), bool))
     kernels.hsv_range_mask(np.zeros((8, 8, 3)), (330.0, 25.0), (0.4, 1.0), (0.1, 1.0), mask)
 
 

@@ -1,8 +1,9 @@
 """numba kernels of the segmentation's per-pixel work: the capsule distance image, the pixel sets
-of the evaluation band and the colour-range background mask.
+of the evaluation band, the image pyramid's block means and the colour-range background mask.
 
 :func:`continuumkit.vision.silhouette.distance_image`,
-:meth:`continuumkit.vision.pyramid.PyramidLevel.band` and
+:meth:`continuumkit.vision.pyramid.PyramidLevel.band`,
+:func:`continuumkit.vision.pyramid.block_means` and
 :meth:`continuumkit.vision.ColorRangeBackground.mask` call them once they are compiled
 (:data:`continuumkit.vision.raster.KERNELS`) and their vectorised NumPy forms until then;
 both evaluate the same expressions in the same order, so they return the same arrays to the bit
@@ -19,7 +20,7 @@ from continuumkit.native import jit_for
 
 njit = jit_for(__name__)
 
-__all__ = ["band_pixels", "capsule_distances", "hsv_range_mask"]
+__all__ = ["band_pixels", "block_means", "capsule_distances", "hsv_range_mask"]
 
 
 @njit
@@ -89,6 +90,30 @@ def band_pixels(d, half_width, keep, background):
                 if background[v, u]:
                     n_bg += 1
     return band[:n_band], fixed[:n_fixed], n_bg
+
+
+@njit
+def block_means(image, background, f, im, bg):
+    """Means over f x f blocks of the (h, w, 3) image into im (h // f, w // f, 3), and the
+    background share of each block > 1/2 into bg: the sums run over the block's pixels row by
+    row from zero and are divided by f^2, the order of the NumPy form's strided adds."""
+    n_v, n_u = bg.shape
+    area = float(f * f)
+    for a in range(n_v):
+        for b in range(n_u):
+            s0, s1, s2, nb = 0.0, 0.0, 0.0, 0.0
+            for i in range(f):
+                for j in range(f):
+                    v, u = a * f + i, b * f + j
+                    s0 += image[v, u, 0]
+                    s1 += image[v, u, 1]
+                    s2 += image[v, u, 2]
+                    if background[v, u]:
+                        nb += 1.0
+            im[a, b, 0] = s0 / area
+            im[a, b, 1] = s1 / area
+            im[a, b, 2] = s2 / area
+            bg[a, b] = nb / area > 0.5
 
 
 @njit

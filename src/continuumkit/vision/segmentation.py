@@ -188,6 +188,14 @@ def contour_evidence(rgb, B, d, band: float):
     minus outside; contrast = |mu_in - mu_out| / sigma of the non-background pixels (sigma^2 the
     mean of the two sides' colour variances, at least one 8-bit grey level). None where a side
     has too few pixels."""
+    # both sides lie where d is finite: crop to those rows and columns (the same pixels in the
+    # same order, so the same sums, at a fraction of the full image's cost)
+    finite = np.isfinite(d)
+    rows, cols = np.flatnonzero(finite.any(axis=1)), np.flatnonzero(finite.any(axis=0))
+    if rows.size == 0:
+        return None, None
+    box = np.s_[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
+    d, rgb, B = d[box], rgb[box], B[box]
     inside = (d <= 0) & (d >= -band)
     outside = (d > 0) & (d <= band)
     if inside.sum() < MIN_SIDE_PIXELS or outside.sum() < MIN_SIDE_PIXELS:
