@@ -60,7 +60,7 @@ __all__ = [
 _BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to Newton
 # the vmapped batch's first pass on the coarse grid: a few Newton iterations (damped, few
 # halvings), then Broyden, whose iterations cost one residual instead of a Jacobian's N + 3
-_BATCH_ITERATIONS, _BATCH_HALVINGS, _BATCH_BROYDEN = 3, 3, 10
+_BATCH_ITERATIONS, _BATCH_HALVINGS, _BATCH_BROYDEN = 1, 3, 10
 _REFINE_BUDGET = 4  # Broyden iterations on the full grid after the coarse-grid Newton
 _GUESS_ITERATIONS = 30  # majorise-minimise steps of the lumped torsion model (the default guess)
 
@@ -334,9 +334,14 @@ class CosseratModel:
         alone, tips equal to 2e-12 m, in a third of the time.
 
         ``restarts``: Newton with the restarts of :meth:`_newton_with_restarts` (robust, for the
-        single solve and the batch's second pass); without, the batch's first pass: a few damped
-        Newton iterations, then Broyden on the coarse grid (887 of the 891 still converge, in
-        0.40 s instead of 0.55 s for the 1000).
+        single solve and the batch's second pass); without, the batch's first pass: one damped
+        Newton iteration, then Broyden on the coarse grid, and the full grid starts from that
+        Newton Jacobian. A Jacobian (tangent-linear integration of N + 2 directions) costs
+        about seven coarse residuals, so one of them and a few more cheap residuals beat
+        Newton's quadratic steps: on 100 random configurations of the reference robot a
+        member took 1 Jacobian, 5.9 coarse and 3.2 full-grid residuals, against 2.7, 4.7 and
+        2.4 with three Newton iterations (tips equal to 3e-12 m on 1000; 2 of 400 others
+        needed the second pass, against 1).
 
         Returns:
             (coarse root, iterations, coarse Jacobian).
@@ -347,7 +352,9 @@ class CosseratModel:
             return c.x, c.iterations, c.jacobian
         c = self._newton(beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc)
         b = self._broyden(beta, alpha, F, M, c.x, c.jacobian, _BATCH_BROYDEN, n_steps=nc)
-        return b.x, c.iterations + b.iterations, b.jacobian
+        # the full grid starts from Newton's Jacobian: Broyden's, updated only along the
+        # coarse steps, made the full-grid refinement take more residuals (measured)
+        return b.x, c.iterations + b.iterations, c.jacobian
 
     def _solve(self, beta, alpha, F, M, x0, J0, has_guess, warm: bool):
         """One configuration, then its shape: Broyden from (x0, J0) when ``warm`` (a compiled

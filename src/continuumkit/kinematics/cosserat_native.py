@@ -41,7 +41,7 @@ __all__ = ["batch", "guess", "make_grid", "solve"]
 
 # the budgets of the JAX model (cosserat_ctr), repeated so both run the same iterations
 BROYDEN_BUDGET = 6
-BATCH_ITERATIONS, BATCH_HALVINGS, BATCH_BROYDEN = 3, 3, 10
+BATCH_ITERATIONS, BATCH_HALVINGS, BATCH_BROYDEN = 1, 3, 10
 REFINE_BUDGET = 4
 GUESS_ITERATIONS = 30
 
@@ -886,6 +886,7 @@ def batch_member(
         newton(P, beta, alpha, F, M, g_coarse, start, tol, BATCH_ITERATIONS, BATCH_HALVINGS, xn, Jn)
         tipc = np.empty(3)
         broyden(P, beta, alpha, F, M, g_coarse, xn, Jn, tol, BATCH_BROYDEN, xc, Jc, tipc)
+        Jc[:, :] = Jn  # the full grid starts from Newton's Jacobian (cosserat_ctr._coarse)
     J = np.empty((nx, nx))
     conv, _, res = broyden(P, beta, alpha, F, M, g_full, xc, Jc, tol, REFINE_BUDGET, x, J, tip)
     return conv, res
