@@ -33,6 +33,13 @@ def test_quick_run_scores_every_method_on_every_test_trajectory():
     assert m["partial_fit_k2_p99_s"] >= m["partial_fit_k2_median_s"] > 0
     assert m["n_experts_shared_l5"] >= 1 and m["nmse_ratio_ogpoe_shared_l5_to_sgpr"] > 0
     assert len(r.tables["normalised MSE on trajectories off the training one"]) == 3
+    # the reference refitted from other initial inducing inputs: other fits, scored the same way
+    restarts = [
+        np.mean([m[f"nmse_offline_sgpr_restart{k}_{t}"] for t in ot._TESTS]) for k in (1, 2)
+    ]
+    assert restarts[0] != restarts[1] and min(restarts) != m["nmse_offline_sgpr_mean"]
+    assert m["sgpr_restart_ratio_min"] == min(restarts) / m["nmse_offline_sgpr_mean"]
+    assert m["sgpr_restart_ratio_max"] == max(restarts) / m["nmse_offline_sgpr_mean"]
     # the CTR stream: every method scored; a GP on all the data learns the tip map
     for test in ot._TESTS:
         for method in ("ogpoe", "ogpoe_shared", "offline_sgpr", "exact_gp_subset"):

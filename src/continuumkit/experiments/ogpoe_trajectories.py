@@ -55,6 +55,7 @@ from continuumkit.sim.arm import MULTISINE_FREQS, MULTISINE_RATE_HZ, multisine_s
 
 _M, _LAMBDA, _BATCH = 50, 3.5, 100
 _LAMBDA_SHARED = 5.0
+_SGPR_RESTARTS = 2  # refits of the offline reference from other initial inducing inputs
 _TESTS = ("phase", "frequency", "region")
 _METHODS = (
     "ogpoe",
@@ -235,6 +236,13 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
 
     progress(1, 5, "offline SGPR")
     sgpr = SGPR(num_inducing=_M, max_iter=200, seed=seed).fit(Xs, ys)
+    # the reference's own spread: the same fit from other random initial inducing inputs (21
+    # ARD lengthscales on one trajectory's correlated inputs have several optima that fit the
+    # training trajectory alike and extrapolate differently)
+    restarts = [
+        SGPR(num_inducing=_M, max_iter=200, seed=seed + 1000 * (k + 1)).fit(Xs, ys)
+        for k in range(_SGPR_RESTARTS)
+    ]
     progress(2, 5, "exact GP on a subset")
     idx = np.random.default_rng(seed).choice(n_train, min(n_subset, n_train), replace=False)
     exact = _exact_gp(Xs[idx], ys[idx], [test_s[k][0] for k in _TESTS])
@@ -252,7 +260,16 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "exact_gp_subset": _nmse(exact[i], yt),
         }
         rows.append(_record(metrics, "nmse_", name, scores))
+        for k, r in enumerate(restarts):
+            metrics[f"nmse_offline_sgpr_restart{k + 1}_{name}"] = _nmse(r.predict(Xt), yt)
     _means(metrics, "nmse_", _METHODS)
+    restart_means = [
+        float(np.mean([metrics[f"nmse_offline_sgpr_restart{k + 1}_{t}"] for t in _TESTS]))
+        for k in range(_SGPR_RESTARTS)
+    ]
+    reference = metrics["nmse_offline_sgpr_mean"]
+    metrics["sgpr_restart_ratio_min"] = min(restart_means) / reference
+    metrics["sgpr_restart_ratio_max"] = max(restart_means) / reference
     q = test_s["phase"][0][:1]
     model.predict(q)
     t0 = time.perf_counter()
@@ -301,8 +318,14 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             f"mode='shared' at lambda = {_LAMBDA} / {_LAMBDA_SHARED} (one hyperparameter set, "
             "fitted by SGPR to a 500-sample uniform reservoir of the stream at the first batch "
             "and whenever the samples seen have doubled; inducing inputs swapped in by variance; "
-            "lambda 5 was chosen on this stream's seeds 0-3). Latencies after the first two "
-            "batches (compilation)."
+            "lambda 5 was chosen on this stream's seeds 0-3). The reference's own spread: "
+            f"the offline SGPR fitted again from {_SGPR_RESTARTS} other random initial inducing "
+            "inputs reaches "
+            f"{metrics['sgpr_restart_ratio_min']:.2f}-{metrics['sgpr_restart_ratio_max']:.2f} "
+            "times the reference's mean nMSE (sgpr_restart_ratio_min/max): the 21 ARD "
+            "lengthscales have several optima that fit the training trajectory alike and "
+            "extrapolate differently, so a ratio to one fit carries that spread. Latencies "
+            "after the first two batches (compilation)."
         ),
         params={"n_train": n_train, "n_test": n_test, "n_subset": len(idx)},
     )
