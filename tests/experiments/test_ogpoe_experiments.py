@@ -31,3 +31,6 @@ def test_quick_sarcos_runs_on_the_simulated_arm_without_faking_sarcos():
     assert r.metrics["prediction_rate_hz"] > 0 and r.metrics["n_experts"] >= 1
     assert len(r.tables["lambda sweep"]) == 2 and len(r.tables["M sweep"]) == 2
     assert "sweeps" in r.figures
+    # the reference refitted from other initial inducing inputs: two other fits, both reported
+    lo, hi = r.metrics["offline_restart_ratio_min"], r.metrics["offline_restart_ratio_max"]
+    assert 0 < lo < hi and "offline_restart_ratio_min/max" in r.notes

@@ -29,6 +29,7 @@ from continuumkit.learning import SGPR, OGPoE
 
 _LAMBDA, _M, _BATCH, _MAX_ITER = 3.5, 50, 100, 50
 _NEAREST = 8  # experts fused per query in the bounded-cost prediction
+_OFFLINE_RESTARTS = 2  # refits of the offline reference from other initial inducing inputs
 _SRC = "dissertation ch. 3, SARCOS torque 1 (RA-L 2022 Table)"
 
 
@@ -144,9 +145,15 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     mu, sd = X.mean(0), X.std(0)
     sd = np.where(sd > 0, sd, 1.0)
     ym, ys = y.mean(), y.std()
-    offline = SGPR(num_inducing=_M if quick else 100, seed=seed, max_iter=200)
-    offline.fit((X[sub] - mu) / sd, (y[sub] - ym) / ys)
-    rmse_off = float(np.sqrt(np.mean((offline.predict((Xt - mu) / sd) * ys + ym - yt) ** 2)))
+
+    def offline_rmse(fit_seed):
+        offline = SGPR(num_inducing=_M if quick else 100, seed=fit_seed, max_iter=200)
+        offline.fit((X[sub] - mu) / sd, (y[sub] - ym) / ys)
+        return float(np.sqrt(np.mean((offline.predict((Xt - mu) / sd) * ys + ym - yt) ** 2)))
+
+    rmse_off = offline_rmse(seed)
+    # the reference's own spread: the same fit from other random initial inducing inputs
+    restarts = [offline_rmse(seed + 1000 * (k + 1)) for k in range(_OFFLINE_RESTARTS)]
 
     progress(2, steps, "full GP on a subset")
     n_full = min(len(X), 300 if quick else 2000)
@@ -183,6 +190,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         "rmse_full_gp_subset": rmse_full,
         "nmse_ogpoe": rmse**2 / float(np.var(yt)),
         "rmse_ratio_ogpoe_to_offline": rmse / rmse_off,
+        "offline_restart_ratio_min": min(restarts) / rmse_off,
+        "offline_restart_ratio_max": max(restarts) / rmse_off,
         "n_experts": float(model.n_experts),
         "update_median_s": float(np.median(updates)),
         "update_p95_s": float(np.percentile(updates, 95)),
@@ -226,7 +235,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
                     "experts": model.n_experts,
                 },
                 {
-                    "model": f"offline SGPR (M = {offline.num_inducing})",
+                    "model": f"offline SGPR (M = {_M if quick else 100})",
                     "training samples": n_off,
                     "RMSE [N m]": rmse_off,
                     "experts": 1,
@@ -254,7 +263,12 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
                 else "Absolute RMSEs are the simulated arm's (torque noise sd 0.3 N m) and do not "
                 "compare with SARCOS's; only the ratio to the offline model does. "
             )
-            + "Timings are this machine's, one process."
+            + f"The offline SGPR refitted from {_OFFLINE_RESTARTS} other random initial "
+            "inducing inputs reaches "
+            f"{metrics['offline_restart_ratio_min']:.3f}-{metrics['offline_restart_ratio_max']:.3f}"
+            " times the reference's RMSE (offline_restart_ratio_min/max): the reference's own "
+            "spread, against which the 10 % band of the ratio is to be read. "
+            "Timings are this machine's, one process."
         ),
         params={"n_train": len(X), "n_test": len(Xt), "lambda": _LAMBDA, "M": _M, "real": real},
     )
