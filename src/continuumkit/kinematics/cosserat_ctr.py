@@ -62,6 +62,10 @@ _BROYDEN_BUDGET = 6  # Broyden iterations of a warm start before falling back to
 # halvings), then Broyden, whose iterations cost one residual instead of a Jacobian's N + 3
 _BATCH_ITERATIONS, _BATCH_HALVINGS, _BATCH_BROYDEN = 1, 3, 10
 _REFINE_BUDGET = 4  # Broyden iterations on the full grid after the coarse-grid Newton
+# the batch's first pass stops on the coarse grid at this multiple of tol: the coarse root
+# differs from the full grid's by the discretisation (~1e-5 of its size), which the full-grid
+# Broyden removes anyway, so iterating the coarse residual down to tol bought nothing
+_COARSE_TOL_FACTOR = 1e3
 _GUESS_ITERATIONS = 30  # majorise-minimise steps of the lumped torsion model (the default guess)
 
 
@@ -267,9 +271,9 @@ class CosseratModel:
         r = jnp.concatenate([r_torsion, mb[:2] / jnp.sum(self._k)])
         return (r, yL[:3]) if with_tip else r
 
-    def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8, n_steps=None):
+    def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8, n_steps=None, tol=None):
         res = lambda x: self._residual(x, beta, alpha, F, M, n_steps)  # noqa: E731
-        return newton(res, x0, self.tol, max_it, max_halvings)
+        return newton(res, x0, self.tol if tol is None else tol, max_it, max_halvings)
 
     def _newton_with_restarts(self, beta, alpha, F, M, x0, n_steps=None) -> RootResult:
         restarts = jnp.asarray(self._restarts)
@@ -308,7 +312,9 @@ class CosseratModel:
 
         return jax.lax.cond(best.converged, lambda _: best, polish, None)
 
-    def _broyden(self, beta, alpha, F, M, x0, J0, max_it, n_steps=None, with_tip: bool = False):
+    def _broyden(
+        self, beta, alpha, F, M, x0, J0, max_it, n_steps=None, with_tip: bool = False, tol=None
+    ):
         """Warm start: Broyden's method from the previous solution's Jacobian.
 
         Near the previous configuration the old Jacobian is a good model, so each iteration
@@ -318,7 +324,7 @@ class CosseratModel:
         """
         # (with_tip: the batch keeps the accepted iterate's tip instead of integrating again)
         res = lambda x: self._residual(x, beta, alpha, F, M, n_steps, with_tip=True)  # noqa: E731
-        out, tip = broyden(res, x0, J0, self.tol, max_it, has_aux=True)
+        out, tip = broyden(res, x0, J0, self.tol if tol is None else tol, max_it, has_aux=True)
         return (out, tip) if with_tip else out
 
     def _coarse_root(self, beta, alpha, F, M, x0, restarts: bool):
@@ -341,7 +347,8 @@ class CosseratModel:
         Newton's quadratic steps: on 100 random configurations of the reference robot a
         member took 1 Jacobian, 5.9 coarse and 3.2 full-grid residuals, against 2.7, 4.7 and
         2.4 with three Newton iterations (tips equal to 3e-12 m on 1000; 2 of 400 others
-        needed the second pass, against 1).
+        needed the second pass, against 1). The coarse iterations stop at
+        ``_COARSE_TOL_FACTOR`` x tol: 4.9 coarse residuals, the same 3.2 full-grid ones.
 
         Returns:
             (coarse root, iterations, coarse Jacobian).
@@ -350,8 +357,11 @@ class CosseratModel:
         if restarts:
             c = self._newton_with_restarts(beta, alpha, F, M, x0, n_steps=nc)
             return c.x, c.iterations, c.jacobian
-        c = self._newton(beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc)
-        b = self._broyden(beta, alpha, F, M, c.x, c.jacobian, _BATCH_BROYDEN, n_steps=nc)
+        ctol = self.tol * _COARSE_TOL_FACTOR
+        c = self._newton(
+            beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc, tol=ctol
+        )
+        b = self._broyden(beta, alpha, F, M, c.x, c.jacobian, _BATCH_BROYDEN, n_steps=nc, tol=ctol)
         # the full grid starts from Newton's Jacobian: Broyden's, updated only along the
         # coarse steps, made the full-grid refinement take more residuals (measured)
         return b.x, c.iterations + b.iterations, c.jacobian

@@ -43,6 +43,7 @@ __all__ = ["batch", "guess", "make_grid", "solve"]
 BROYDEN_BUDGET = 6
 BATCH_ITERATIONS, BATCH_HALVINGS, BATCH_BROYDEN = 1, 3, 10
 REFINE_BUDGET = 4
+COARSE_TOL_FACTOR = 1e3
 GUESS_ITERATIONS = 30
 
 _K, _C, _KAPPA, _LS, _LEN = 0, 1, 2, 3, 4
@@ -883,9 +884,11 @@ def batch_member(
     else:
         xn = np.empty(nx)
         Jn = np.empty((nx, nx))
-        newton(P, beta, alpha, F, M, g_coarse, start, tol, BATCH_ITERATIONS, BATCH_HALVINGS, xn, Jn)
+        ctol = tol * COARSE_TOL_FACTOR  # the full grid finishes to tol (cosserat_ctr)
+        its, halvings = BATCH_ITERATIONS, BATCH_HALVINGS
+        newton(P, beta, alpha, F, M, g_coarse, start, ctol, its, halvings, xn, Jn)
         tipc = np.empty(3)
-        broyden(P, beta, alpha, F, M, g_coarse, xn, Jn, tol, BATCH_BROYDEN, xc, Jc, tipc)
+        broyden(P, beta, alpha, F, M, g_coarse, xn, Jn, ctol, BATCH_BROYDEN, xc, Jc, tipc)
         Jc[:, :] = Jn  # the full grid starts from Newton's Jacobian (cosserat_ctr._coarse)
     J = np.empty((nx, nx))
     conv, _, res = broyden(P, beta, alpha, F, M, g_full, xc, Jc, tol, REFINE_BUDGET, x, J, tip)
