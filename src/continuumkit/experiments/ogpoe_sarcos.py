@@ -146,8 +146,10 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     sd = np.where(sd > 0, sd, 1.0)
     ym, ys = y.mean(), y.std()
 
+    m_off = _M if quick else 100
+
     def offline_rmse(fit_seed):
-        offline = SGPR(num_inducing=_M if quick else 100, seed=fit_seed, max_iter=200)
+        offline = SGPR(num_inducing=m_off, seed=fit_seed, max_iter=200)
         offline.fit((X[sub] - mu) / sd, (y[sub] - ym) / ys)
         return float(np.sqrt(np.mean((offline.predict((Xt - mu) / sd) * ys + ym - yt) ** 2)))
 
@@ -235,7 +237,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
                     "experts": model.n_experts,
                 },
                 {
-                    "model": f"offline SGPR (M = {_M if quick else 100})",
+                    "model": f"offline SGPR (M = {m_off})",
                     "training samples": n_off,
                     "RMSE [N m]": rmse_off,
                     "experts": 1,
