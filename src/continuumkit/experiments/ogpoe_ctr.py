@@ -469,8 +469,7 @@ def _run(name, obstacle, quick, seed, progress):
         notes=(
             f"{n_traj}-point trajectory traversed twice after 50 initialisation samples; "
             f"M = {NUM_INDUCING}, lambda = {LAMBDA}; truth: precurvatures x {_CURVATURE_SCALE}, "
-            "alpha "
-            f"offsets {np.rad2deg(_ALPHA_OFFSET).round(1).tolist()} deg, beta offsets "
+            f"alpha offsets {np.rad2deg(_ALPHA_OFFSET).round(1).tolist()} deg, beta offsets "
             f"{(1e3 * _BETA_OFFSET).tolist()} mm, tracker noise 0.3 mm per axis (its mean norm, "
             "0.48 mm, is a floor for any model scored against the tracker). The models learn "
             "tips in mm from a path that starts and ends at home; the learned model's outputs "

@@ -283,16 +283,14 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         partial_fit_k2_median_s=float(np.median(steady_k2)),
         partial_fit_k2_p99_s=float(np.percentile(steady_k2, 99)),
         prediction_rate_hz=float(rate),
-        nmse_ratio_ogpoe_to_sgpr=metrics["nmse_ogpoe_mean"] / metrics["nmse_offline_sgpr_mean"],
+        nmse_ratio_ogpoe_to_sgpr=metrics["nmse_ogpoe_mean"] / reference,
     )
     for k, m in shared.items():
         name = k.removeprefix("ogpoe_")
         metrics[f"n_experts_{name}"] = float(m.n_experts)
         metrics[f"partial_fit_{name}_median_s"] = float(np.median(steady_shared[k]))
         metrics[f"partial_fit_{name}_p99_s"] = float(np.percentile(steady_shared[k], 99))
-        metrics[f"nmse_ratio_{k}_to_sgpr"] = (
-            metrics[f"nmse_{k}_mean"] / metrics["nmse_offline_sgpr_mean"]
-        )
+        metrics[f"nmse_ratio_{k}_to_sgpr"] = metrics[f"nmse_{k}_mean"] / reference
     ctr_metrics, ctr_rows = _ctr_part(
         n_train, n_test, n_subset, seed, lambda f, k, msg: progress(4 + f / k, 5, msg)
     )
