@@ -24,6 +24,21 @@ def test_newton_finds_the_root_near_its_start():
     np.testing.assert_allclose(out.jacobian, jax.jacfwd(circle_and_line)(out.x), atol=1e-5)
 
 
+def test_newton_with_an_approximate_jacobian_is_slower_but_reaches_the_same_root():
+    exact = newton(circle_and_line, jnp.array([1.0, 0.5]), 1e-12, 30)
+    same = newton(circle_and_line, jnp.array([1.0, 0.5]), 1e-12, 30, 8, jax.jacfwd(circle_and_line))
+    np.testing.assert_array_equal(same.x, exact.x)
+    assert int(same.iterations) == int(exact.iterations)
+    # the Jacobian at a start near the root, held: a chord method, linear convergence
+    start = jnp.array([1.5, 1.2])
+    J0 = jax.jacfwd(circle_and_line)(start)
+    chord = newton(circle_and_line, start, 1e-12, 60, 8, lambda x: J0)
+    assert bool(chord.converged)
+    np.testing.assert_allclose(chord.x, exact.x, atol=1e-12)
+    assert int(chord.iterations) > int(newton(circle_and_line, start, 1e-12, 60).iterations)
+    np.testing.assert_array_equal(chord.jacobian, J0)
+
+
 def test_newton_reports_failure_without_a_root():
     # x^2 + 1 = 0 has no real root: the line search stalls and converged is False
     out = newton(lambda x: x**2 + 1.0, jnp.array([0.3]), 1e-10, 50)

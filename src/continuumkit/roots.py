@@ -52,7 +52,9 @@ def _merit(r):  # smooth merit for the Armijo test; the Newton step descends on 
     return jnp.where(jnp.all(jnp.isfinite(r)), 0.5 * jnp.sum(r * r), jnp.inf)
 
 
-def newton(residual: Callable, x0, tol: float, max_it, max_halvings: int = 8) -> RootResult:
+def newton(
+    residual: Callable, x0, tol: float, max_it, max_halvings: int = 8, jacobian=None
+) -> RootResult:
     """Damped Newton on ``residual`` (x (n,) -> r (n,)) from ``x0``.
 
     Args:
@@ -61,8 +63,10 @@ def newton(residual: Callable, x0, tol: float, max_it, max_halvings: int = 8) ->
         tol: convergence test max |r| <= tol.
         max_it: iteration limit (may be traced).
         max_halvings: line-search step halvings per iteration (Armijo on 0.5 |r|^2).
+        jacobian: traceable x -> (n, n) matrix giving the Newton direction; ``jax.jacfwd`` of
+            ``residual`` by default (an approximation makes it a quasi-Newton method).
     """
-    jac = jax.jacfwd(residual)
+    jac = jax.jacfwd(residual) if jacobian is None else jacobian
 
     def cond(state):
         _x, r, it, stalled, _J = state

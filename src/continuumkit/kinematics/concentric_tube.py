@@ -30,7 +30,14 @@ import numpy as np
 from continuumkit import native
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
-from continuumkit.kinematics.ctr_types import BatchInfo, CTRShape, CTRStability, Tube, split_state
+from continuumkit.kinematics.ctr_types import (
+    BatchInfo,
+    CTRShape,
+    CTRStability,
+    Tube,
+    grid_steps,
+    split_state,
+)
 from continuumkit.padding import padded_chunks
 
 __all__ = ["BACKENDS", "SNAP_RATIO", "CTRShape", "CTRStability", "ConcentricTubeRobot", "Tube"]
@@ -96,6 +103,7 @@ def warm_up_kernels(kernels) -> None:
         8,
         8,
         4,
+        2,
         tips,
         xs,
         conv,
@@ -234,7 +242,7 @@ class ConcentricTubeRobot:
             np.stack([self._k, self._c, self._kappa, self._ls, self._lengths])
         )
         n = self.n_tubes
-        self._coarse_steps = min(self.n_steps, max(4 * n, self.n_steps // 4))
+        self._coarse_steps, self._jacobian_steps = grid_steps(self.n_steps, n)
         self._half_steps = max(self.n_steps // 2, 2 * n)
 
     #: the reference robot's home translations [m] (tubes ordered, every tip out), the centre
@@ -626,6 +634,7 @@ class ConcentricTubeRobot:
                 self._restart_budget,
                 self.n_steps,
                 self._coarse_steps,
+                self._jacobian_steps,
                 tips,
                 x,
                 conv,

@@ -42,7 +42,7 @@ import jax.numpy as jnp
 
 from continuumkit import geometry
 from continuumkit.integrators import rk4_step
-from continuumkit.kinematics.ctr_types import RodState, split_state
+from continuumkit.kinematics.ctr_types import RodState, grid_steps, split_state
 from continuumkit.roots import RootResult, broyden, newton
 
 __all__ = [
@@ -121,7 +121,7 @@ class CosseratModel:
         self.n_tubes, self.n_steps, self.tol = static.n_tubes, static.n_steps, static.tol
         # cold solves iterate on a grid of a quarter of the steps (16 by default, 4x cheaper)
         # and finish on the full grid; see _coarse_root
-        self.coarse_steps = min(self.n_steps, max(4 * self.n_tubes, self.n_steps // 4))
+        self.coarse_steps, self.jacobian_steps = grid_steps(self.n_steps, self.n_tubes)
         self.max_iterations, self.n_restarts = static.max_iterations, static.n_restarts
         self._restart_budget = static.restart_budget
         self._k, self._c, self._kappa = params["k"], params["c"], params["kappa"]
@@ -271,9 +271,25 @@ class CosseratModel:
         r = jnp.concatenate([r_torsion, mb[:2] / jnp.sum(self._k)])
         return (r, yL[:3]) if with_tip else r
 
-    def _newton(self, beta, alpha, F, M, x0, max_it, max_halvings: int = 8, n_steps=None, tol=None):
+    def _newton(
+        self,
+        beta,
+        alpha,
+        F,
+        M,
+        x0,
+        max_it,
+        max_halvings: int = 8,
+        n_steps=None,
+        tol=None,
+        jacobian_steps=None,
+    ):
+        """Damped Newton on the grid of ``n_steps``, its Jacobians on ``jacobian_steps``'s."""
         res = lambda x: self._residual(x, beta, alpha, F, M, n_steps)  # noqa: E731
-        return newton(res, x0, self.tol if tol is None else tol, max_it, max_halvings)
+        jac = None
+        if jacobian_steps is not None:
+            jac = jax.jacfwd(lambda x: self._residual(x, beta, alpha, F, M, jacobian_steps))
+        return newton(res, x0, self.tol if tol is None else tol, max_it, max_halvings, jac)
 
     def _newton_with_restarts(self, beta, alpha, F, M, x0, n_steps=None) -> RootResult:
         restarts = jnp.asarray(self._restarts)
@@ -348,7 +364,9 @@ class CosseratModel:
         member took 1 Jacobian, 5.9 coarse and 3.2 full-grid residuals, against 2.7, 4.7 and
         2.4 with three Newton iterations (tips equal to 3e-12 m on 1000; 2 of 400 others
         needed the second pass, against 1). The coarse iterations stop at
-        ``_COARSE_TOL_FACTOR`` x tol: 4.9 coarse residuals, the same 3.2 full-grid ones.
+        ``_COARSE_TOL_FACTOR`` x tol: 4.9 coarse residuals, the same 3.2 full-grid ones. That
+        Jacobian is taken on the coarser grid of :func:`grid_steps` (8 steps for the reference
+        robot, 10 us instead of 20): the same counts.
 
         Returns:
             (coarse root, iterations, coarse Jacobian).
@@ -359,7 +377,16 @@ class CosseratModel:
             return c.x, c.iterations, c.jacobian
         ctol = self.tol * _COARSE_TOL_FACTOR
         c = self._newton(
-            beta, alpha, F, M, x0, _BATCH_ITERATIONS, _BATCH_HALVINGS, n_steps=nc, tol=ctol
+            beta,
+            alpha,
+            F,
+            M,
+            x0,
+            _BATCH_ITERATIONS,
+            _BATCH_HALVINGS,
+            n_steps=nc,
+            tol=ctol,
+            jacobian_steps=self.jacobian_steps,
         )
         b = self._broyden(beta, alpha, F, M, c.x, c.jacobian, _BATCH_BROYDEN, n_steps=nc, tol=ctol)
         # the full grid starts from Newton's Jacobian: Broyden's, updated only along the

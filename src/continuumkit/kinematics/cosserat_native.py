@@ -549,29 +549,20 @@ def newton(P, beta, alpha, F, M, g, x0, tol, max_it, max_halvings, x, J):
     """Damped Newton from x0 into x (J: the last Jacobian). Returns (converged, iterations,
     residual norm)."""
     r = np.empty(x0.shape[0])
-    return newton_into(P, beta, alpha, F, M, g, x0, tol, max_it, max_halvings, x, J, r, False)
+    return newton_into(P, beta, alpha, F, M, g, g, x0, tol, max_it, max_halvings, x, J, r)
 
 
 @njit
-def newton_into(P, beta, alpha, F, M, g, x0, tol, max_it, max_halvings, x, J, r, jacobian_first):
-    """``newton``; r receives the residual at x. ``jacobian_first``: take x0's residual from its
-    Jacobian's integration (the same RK4 arithmetic, so the same bits) instead of integrating
-    it alone first, for callers that know x0 misses tol (the batch's first pass). The same
-    iterates, J (identity when x0 meets tol) and verdict either way."""
+def newton_into(P, beta, alpha, F, M, g, g_jac, x0, tol, max_it, max_halvings, x, J, r):
+    """``newton`` with the Jacobians taken on grid ``g_jac`` (the residuals on g); r receives
+    the residual at x (``newton``: g_jac = g)."""
     nx = x0.shape[0]
     tip = np.empty(3)
     x[:] = x0
-    Jx = np.empty((nx, nx))
-    if jacobian_first:
-        residual_and_jacobian(P, x, beta, alpha, F, M, g, r, Jx)
-    else:
-        residual(P, x, beta, alpha, F, M, g, r, tip)
+    residual(P, x, beta, alpha, F, M, g, r, tip)
     if not _finite(r):
         x[:] = 0.0
-        if jacobian_first:
-            residual_and_jacobian(P, x, beta, alpha, F, M, g, r, Jx)
-        else:
-            residual(P, x, beta, alpha, F, M, g, r, tip)
+        residual(P, x, beta, alpha, F, M, g, r, tip)
     J[:, :] = 0.0
     for q in range(nx):
         J[q, q] = 1.0
@@ -580,9 +571,7 @@ def newton_into(P, beta, alpha, F, M, g, x0, tol, max_it, max_halvings, x, J, r,
     r_new = np.empty(nx)
     it = 0
     while _norm_inf(r) > tol and it < max_it:
-        if it > 0 or not jacobian_first:
-            residual_and_jacobian(P, x, beta, alpha, F, M, g, r_new, Jx)
-        J[:, :] = Jx
+        residual_and_jacobian(P, x, beta, alpha, F, M, g_jac, r_new, J)
         lin_solve(J, r, dx)
         if _finite(dx):
             for q in range(nx):
@@ -890,14 +879,13 @@ def batch_member(
     restart_budget,
     g_full,
     g_coarse,
+    g_jac,
     x,
     tip,
 ):
-    """One configuration's tip and verdict (``CosseratModel._batch_one``).
-
-    The first pass runs the JAX model's iterations, but the coarse residual at the start comes
-    with the Jacobian's integration and Broyden starts from Newton's last residual, instead
-    of integrating each again: 2.9 coarse residuals a member instead of 4.9, the same bits."""
+    """One configuration's tip and verdict (``CosseratModel._batch_one``): the first pass's
+    Newton Jacobian on ``g_jac``, its residuals on ``g_coarse``; Broyden starts from Newton's
+    last residual instead of integrating it again (the JAX model integrates it twice)."""
     nx = beta.shape[0] + 2
     start = np.empty(nx)
     if has_guess:
@@ -916,32 +904,7 @@ def batch_member(
         ctol = tol * COARSE_TOL_FACTOR  # the full grid finishes to tol (cosserat_ctr)
         its, halvings = BATCH_ITERATIONS, BATCH_HALVINGS
         rn = np.empty(nx)
-        tipq = np.empty(3)
-        residual(P, start, beta, alpha, F, M, g_coarse, rn, tipq)
-        g8 = make_grid(P, beta, 8)
-        r8 = np.empty(nx)
-        residual_and_jacobian(P, start, beta, alpha, F, M, g8, r8, Jn)
-        dx = np.empty(nx)
-        lin_solve(Jn, rn, dx)
-        f0 = _merit(rn)
-        a = 1.0
-        x_new = np.empty(nx)
-        r_new = np.empty(nx)
-        for q in range(nx):
-            x_new[q] = start[q] - dx[q]
-        residual(P, x_new, beta, alpha, F, M, g_coarse, r_new, tipq)
-        tries = 0
-        while _merit(r_new) > (1.0 - 2e-4 * a) * f0 and tries < halvings:
-            a = 0.5 * a
-            for q in range(nx):
-                x_new[q] = start[q] - a * dx[q]
-            residual(P, x_new, beta, alpha, F, M, g_coarse, r_new, tipq)
-            tries += 1
-        if _merit(r_new) < f0:
-            xn[:] = x_new
-            rn[:] = r_new
-        else:
-            xn[:] = start
+        newton_into(P, beta, alpha, F, M, g_coarse, g_jac, start, ctol, its, halvings, xn, Jn, rn)
         tipc = np.empty(3)  # unused: Broyden starts from Newton's last residual
         broyden_from(P, beta, alpha, F, M, g_coarse, xn, rn, Jn, ctol, BATCH_BROYDEN, xc, Jc, tipc)
         Jc[:, :] = Jn  # the full grid starts from Newton's Jacobian (cosserat_ctr._coarse)
@@ -965,6 +928,7 @@ def batch(
     restart_budget,
     n_steps,
     coarse_steps,
+    jac_steps,
     tips,
     xs,
     conv,
@@ -980,6 +944,7 @@ def batch(
         beta = betas[b]
         g_full = make_grid(P, beta, n_steps)
         g_coarse = make_grid(P, beta, coarse_steps)
+        g_jac = make_grid(P, beta, jac_steps)
         rnorm[b] = np.inf
         conv[b] = False
         for robust in (False, True):
@@ -1000,6 +965,7 @@ def batch(
                 restart_budget,
                 g_full,
                 g_coarse,
+                g_jac,
                 x,
                 tip,
             )
