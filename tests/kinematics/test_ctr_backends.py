@@ -104,6 +104,29 @@ def test_the_tangent_jacobian_is_the_derivative_of_the_residual(robots):
         np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
+def test_a_warm_solve_keeps_the_nodes_of_its_accepted_iterate(robots):
+    """Broyden stores the nodes of each accepted iterate, so a warm solve skips integrating
+    its answer again: they are the nodes an integration at the returned shooting gives."""
+    robot = robots["numba"]
+    b1, a0 = np.array([-0.121, -0.103, -0.08]), np.array([0.3, -0.2, 0.5])
+    a = a0 + np.array([0.0, 0.05, -0.05])
+    shape = robot.solve(b1, a0)
+    g = cn.make_grid(robot._P, b1, robot.n_steps)
+    F, M, nx, ny = np.zeros(3), np.zeros(3), 5, 21
+    x, J, tip = np.empty(nx), np.empty((nx, nx)), np.empty(3)
+    kept = np.full((robot.n_steps + 1, ny), np.nan)
+    conv, its, _ = cn.broyden(
+        robot._P, b1, a, F, M, g, shape.shooting, shape.jacobian, robot.tol, 6, x, J, tip, kept
+    )
+    assert conv and its >= 1
+    again, y = np.empty_like(kept), np.empty(ny)
+    cn.integrate(robot._P, x, b1, a, F, g, y, again)
+    np.testing.assert_array_equal(kept, again)
+    np.testing.assert_array_equal(tip, y[:3])
+    warm = robot.solve(b1, a, initial_guess=shape)
+    np.testing.assert_array_equal(warm.positions, again[: warm.positions.shape[0], :3])
+
+
 def test_the_kernels_compile_once_for_every_robot_and_size(robots):
     """One machine-code specialization per kernel whatever the tube count, batch size, grid
     or wrench (a new one would be a compile in a real-time loop)."""

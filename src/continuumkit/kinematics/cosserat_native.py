@@ -462,9 +462,15 @@ def jacobian_from_tip(P, beta, M, y, dY, J):
 @njit
 def residual(P, x, beta, alpha, F, M, g, r, tip):
     """r(x) on grid g; tip (3,) receives the tip position."""
-    n = beta.shape[0]
-    y = np.empty(15 + 2 * n)
-    integrate(P, x, beta, alpha, F, g, y, np.empty((0, 15 + 2 * n)))
+    residual_keeping(P, x, beta, alpha, F, M, g, r, tip, np.empty((0, 15 + 2 * beta.shape[0])))
+
+
+@njit
+def residual_keeping(P, x, beta, alpha, F, M, g, r, tip, states):
+    """``residual``; states of shape (n_steps + 1, ny) also receive every node (see
+    ``integrate``), states of shape (0, ny) none."""
+    y = np.empty(15 + 2 * beta.shape[0])
+    integrate(P, x, beta, alpha, F, g, y, states)
     residual_from_tip(P, beta, M, y, r)
     tip[0], tip[1], tip[2] = y[0], y[1], y[2]
 
@@ -601,19 +607,21 @@ def newton_into(P, beta, alpha, F, M, g, g_jac, x0, tol, max_it, max_halvings, x
 
 
 @njit
-def broyden(P, beta, alpha, F, M, g, x0, J0, tol, max_it, x, J, tip):
-    """Broyden's good method from (x0, J0) into (x, J); tip: the accepted iterate's tip.
-    Returns (converged, iterations, residual norm)."""
+def broyden(P, beta, alpha, F, M, g, x0, J0, tol, max_it, x, J, tip, states):
+    """Broyden's good method from (x0, J0) into (x, J); tip: the accepted iterate's tip, and its
+    nodes into states unless that has no rows (``residual_keeping``; a converged solve then
+    needs no integration of its own). Returns (converged, iterations, residual norm)."""
     r = np.empty(x0.shape[0])
-    residual(P, x0, beta, alpha, F, M, g, r, tip)
-    return broyden_from(P, beta, alpha, F, M, g, x0, r, J0, tol, max_it, x, J, tip)
+    residual_keeping(P, x0, beta, alpha, F, M, g, r, tip, states)
+    return broyden_from(P, beta, alpha, F, M, g, x0, r, J0, tol, max_it, x, J, tip, states)
 
 
 @njit
-def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip):
-    """``broyden`` given r0 = r(x0) on grid g (tip: x0's tip on entry, the accepted iterate's
-    on return)."""
+def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip, states):
+    """``broyden`` given r0 = r(x0) on grid g (tip and states: x0's on entry, the accepted
+    iterate's on return)."""
     nx = x0.shape[0]
+    trial = np.empty_like(states)
     r = r0.copy()
     x[:] = x0
     J[:, :] = J0
@@ -634,7 +642,7 @@ def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip):
             dx[:] = 0.0
         for q in range(nx):
             x1[q] = x[q] + dx[q]
-        residual(P, x1, beta, alpha, F, M, g, r1, tip1)
+        residual_keeping(P, x1, beta, alpha, F, M, g, r1, tip1, trial)
         if not _finite(r1):
             r1[:] = np.inf
         s_new, s_old, dd = 0.0, 0.0, 0.0
@@ -656,6 +664,7 @@ def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip):
             x[:] = x1
             r[:] = r1
             tip[:] = tip1
+            states[:, :] = trial
     res = _norm_inf(r)
     return res <= tol, it, res
 
@@ -807,9 +816,9 @@ def solve(
     g_full = make_grid(P, beta, states.shape[0] - 1)
     g_half = make_grid(P, beta, half_steps)
     tip = np.empty(3)
-    if warm:
+    if warm:  # Broyden keeps its accepted iterate's nodes
         conv, its, res = broyden(
-            P, beta, alpha, F, M, g_full, x0, J0, tol, BROYDEN_BUDGET, x, J, tip
+            P, beta, alpha, F, M, g_full, x0, J0, tol, BROYDEN_BUDGET, x, J, tip, states
         )
     else:
         start = np.empty(nx)
@@ -825,10 +834,10 @@ def solve(
         )
         conv, its, res = newton(P, beta, alpha, F, M, g_full, xc, tol, max_it, 8, x, J)
         its += itc
-    y = np.empty(15 + 2 * n)
-    integrate(P, x, beta, alpha, F, g_full, y, states)
-    for q in range(3):
-        tip[q] = y[q]
+        y = np.empty(15 + 2 * n)
+        integrate(P, x, beta, alpha, F, g_full, y, states)
+        for q in range(3):
+            tip[q] = y[q]
     err = tip_error(P, x, J, beta, alpha, F, M, g_half, tip)
     # two Newton (Bjorck) steps of the polar decomposition, X <- X (3 I - X^T X) / 2
     X = np.empty((3, 3))
@@ -887,6 +896,7 @@ def batch_member(
     Newton Jacobian on ``g_jac``, its residuals on ``g_coarse``; Broyden starts from Newton's
     last residual instead of integrating it again (the JAX model integrates it twice)."""
     nx = beta.shape[0] + 2
+    none = np.empty((0, 15 + 2 * beta.shape[0]))  # no nodes kept
     start = np.empty(nx)
     if has_guess:
         start[:] = x0
@@ -906,10 +916,14 @@ def batch_member(
         rn = np.empty(nx)
         newton_into(P, beta, alpha, F, M, g_coarse, g_jac, start, ctol, its, halvings, xn, Jn, rn)
         tipc = np.empty(3)  # unused: Broyden starts from Newton's last residual
-        broyden_from(P, beta, alpha, F, M, g_coarse, xn, rn, Jn, ctol, BATCH_BROYDEN, xc, Jc, tipc)
+        broyden_from(
+            P, beta, alpha, F, M, g_coarse, xn, rn, Jn, ctol, BATCH_BROYDEN, xc, Jc, tipc, none
+        )
         Jc[:, :] = Jn  # the full grid starts from Newton's Jacobian (cosserat_ctr._coarse)
     J = np.empty((nx, nx))
-    conv, _, res = broyden(P, beta, alpha, F, M, g_full, xc, Jc, tol, REFINE_BUDGET, x, J, tip)
+    conv, _, res = broyden(
+        P, beta, alpha, F, M, g_full, xc, Jc, tol, REFINE_BUDGET, x, J, tip, none
+    )
     return conv, res
 
 
