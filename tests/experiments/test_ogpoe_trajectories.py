@@ -45,6 +45,9 @@ def test_quick_run_scores_every_method_on_every_test_trajectory():
         for method in ("ogpoe", "ogpoe_shared", "offline_sgpr", "exact_gp_subset"):
             assert np.isfinite(m[f"nmse_ctr_{method}_{test}"])
     assert m["nmse_ctr_offline_sgpr_phase"] < 0.1 and m["n_experts_ctr_ogpoe"] >= 2
+    # on the stream's standard deviations lambda 3.75 cuts the joint space into fewer experts
+    # than in the published settings' units (beta-mm, alpha-rad)
+    assert m["n_experts_ctr_ogpoe_shared"] < m["n_experts_ctr_ogpoe"]
 
 
 def test_ctr_joint_trajectory_keeps_the_tube_ordering():

@@ -30,9 +30,13 @@ the test target's variance). Also reported: the number of experts, the median an
 The same protocol runs on the project's concentric tube robot (``ConcentricTubeRobot.reference()``,
 the Cosserat model): a multi-sine trajectory of its three translations and rotations about a
 home configuration, the tip position (3-D, mm, 0.3 mm tracker noise per axis) learned from the
-joints (beta in mm, alpha in rad, the units of the CTR learning experiments, M = 25,
-lambda = 3.75), tested on phase-shifted, 1.3x faster (a different path through joint space) and
-shifted-posture joint trajectories (metrics ``*_ctr_*``).
+joints, tested on phase-shifted, 1.3x faster (a different path through joint space) and
+shifted-posture joint trajectories (metrics ``*_ctr_*``). OGPoE with the CTR learning
+experiments' settings (M = 25, lambda = 3.75 in their units: beta in mm, alpha in rad) and, in
+``mode="shared"``, on inputs standardised with the training stream's statistics as on the arm
+(``input_scale``: lambda 3.75 there is in standard deviations; with the units of the published
+settings the 6-D stream was cut into 11-14 local experts and the shared mode's nMSE was 11-24
+times the SGPR's).
 
 The reference numbers are this project's, not published ones (the method's source reports none
 for this setting); the claim checked is the goal for OGPoE's defaults: an nMSE within 1.5 times
@@ -155,18 +159,26 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
         "frequency": _ctr_stream(robot, n_test, seed, 3, freq_scale=1.3, t0=t_end),
         "region": _ctr_stream(robot, n_test, seed, 4, posture_shift=1.0, t0=t_end),
     }
+    # the training stream's statistics: the batch references and the shared mode learn inputs
+    # and outputs standardised with them, as on the arm's stream
+    mx, sx = X.mean(0), X.std(0)
+    my, sy = Y.mean(0), Y.std(0)
     models = {
-        "ogpoe": OGPoE(num_inducing=CTR_M, cluster_size=CTR_LAMBDA, standardize="outputs"),
+        # the CTR learning experiments' settings: lambda in beta-mm and alpha-rad units
+        "ogpoe": OGPoE(
+            num_inducing=CTR_M, cluster_size=CTR_LAMBDA, standardize="outputs", seed=seed
+        ),
         "ogpoe_shared": OGPoE(
-            num_inducing=CTR_M, cluster_size=CTR_LAMBDA, standardize="outputs", mode="shared"
+            num_inducing=CTR_M,
+            cluster_size=CTR_LAMBDA,
+            input_scale=(mx, sx),
+            mode="shared",
+            seed=seed,
         ),
     }
     steady = {}
     for i, (k, m) in enumerate(models.items()):
         steady[k] = _stream(m, X, Y, lambda f, i=i: progress(i + f, 2, f"CTR stream {i + 1} / 2"))
-    # the batch references learn standardised inputs and outputs
-    mx, sx = X.mean(0), X.std(0)
-    my, sy = Y.mean(0), Y.std(0)
     Xs, Ys = (X - mx) / sx, (Y - my) / sy
     sgpr = SGPR(num_inducing=CTR_M, max_iter=200, seed=seed).fit(Xs, Ys)
     idx = np.random.default_rng(seed).choice(n_train, min(n_subset, n_train), replace=False)
