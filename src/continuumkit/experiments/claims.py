@@ -189,6 +189,13 @@ CLAIMS: dict[str, list[Claim]] = {
             "nMSE ratio {nmse_ratio_ogpoe_shared_l5_to_sgpr:.2f} "
             "(lambda 3.5: {nmse_ratio_ogpoe_shared_to_sgpr:.2f})",
         ),
+        Claim(
+            "on the CTR tip stream the shared mode is within 1.5x",
+            ("nmse_ratio_ctr_ogpoe_shared_to_sgpr",),
+            lambda r: r <= 1.5,
+            "nMSE ratio {nmse_ratio_ctr_ogpoe_shared_to_sgpr:.2f} "
+            "(published settings: {nmse_ratio_ctr_ogpoe_to_sgpr:.1f})",
+        ),
     ],
 }
 

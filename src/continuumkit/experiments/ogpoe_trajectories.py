@@ -36,7 +36,8 @@ experiments' settings (M = 25, lambda = 3.75 in their units: beta in mm, alpha i
 ``mode="shared"``, on inputs standardised with the training stream's statistics as on the arm
 (``input_scale``: lambda 3.75 there is in standard deviations; with the units of the published
 settings the 6-D stream was cut into 11-14 local experts and the shared mode's nMSE was 11-24
-times the SGPR's).
+times the SGPR's) with its lengthscales bounded by 8 lambda instead of the source's 2 lambda (the
+map is smooth over the whole joint range; chosen on stream seeds 0-3, held on seeds 4-7).
 
 The reference numbers are this project's, not published ones (the method's source reports none
 for this setting); the claim checked is the goal for OGPoE's defaults: an nMSE within 1.5 times
@@ -120,6 +121,11 @@ def _exact_gp(X, y, Xs_list):
 _CTR_RATE_HZ = 20.0
 _CTR_FREQS = np.array([0.07, 0.11, 0.19])  # Hz: a quick stream (75 s) spans 5-14 periods
 _CTR_NOISE_MM = 0.3  # the CTR learning experiments' tracker, in the models' unit
+# the shared lengthscales' bound in lambdas on this stream: its tip map is smooth over the joint
+# range (an offline SGPR's lengthscales are 10-170 standard deviations), and the source's 2
+# lambda caps them at 7.5; 8 was chosen on seeds 0-3 (quick nMSE ratio 4.5 -> 1.27 on average)
+# and held on seeds 4-7 (4.26 -> 1.19)
+_CTR_SHARED_BOUND = 8.0
 
 
 def ctr_multisine_joints(n, seed, freq_scale=1.0, posture_shift=0.0, phase_shift=0.0, t0=0.0):
@@ -173,6 +179,7 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
             cluster_size=CTR_LAMBDA,
             input_scale=(mx, sx),
             mode="shared",
+            lengthscale_bound=_CTR_SHARED_BOUND,
             seed=seed,
         ),
     }
@@ -335,7 +342,12 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "times the reference's mean nMSE (sgpr_restart_ratio_min/max): the 21 ARD "
             "lengthscales have several optima that fit the training trajectory alike and "
             "extrapolate differently, so a ratio to one fit carries that spread. Latencies "
-            "after the first two batches (compilation)."
+            "after the first two batches (compilation). CTR stream: tip [mm] from the joints "
+            f"at {_CTR_RATE_HZ:.0f} Hz, {n_train} training samples; OGPoE M = {CTR_M}, lambda = "
+            f"{CTR_LAMBDA} in beta-mm and alpha-rad units (the CTR learning experiments' "
+            "settings); ogpoe_shared: mode='shared' on inputs standardised with the training "
+            f"stream's statistics, lengthscales bounded by {_CTR_SHARED_BOUND:g} lambda (the "
+            "tip map is smooth over the joint range)."
         ),
         params={"n_train": n_train, "n_test": n_test, "n_subset": len(idx)},
     )
