@@ -126,7 +126,8 @@ class OGPoE(Estimator):
             expert update then optimises its inducing inputs only (``inducing_refresh`` is not
             used). On the simulated arm's trajectory streams (``ogpoe-trajectories``) OGPoE's nMSE
             on trajectories it was not trained on averaged 1.71x an offline SGPR's at lambda 5
-            (eight stream seeds; 2.16x published); it is not better on every
+            (eight stream seeds; 2.16x published; 1.86x on a later code state), and on the
+            CTR's tip stream, with ``lengthscale_bound=8``, 1.23x; it is not better on every
             problem (see the OGPoE methods page).
         reservoir_size: samples kept for the shared fit (``mode="shared"``).
 
