@@ -9,7 +9,7 @@ import pytest
 from continuumkit.sim import scenes
 from continuumkit.vision import ColorRangeBackground, raster, segment_robot
 from continuumkit.vision import silhouette as sil
-from continuumkit.vision.pyramid import PyramidLevel, block_means
+from continuumkit.vision.pyramid import PyramidLevel, block_means, mask_colours
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +50,23 @@ def test_block_means_equal_the_numpy_form(kernels, monkeypatch):
         np.testing.assert_array_equal(fast[0], slow[0])
         np.testing.assert_array_equal(fast[1], slow[1])
         assert 0 < fast[1].sum() < fast[1].size
+
+
+def test_background_removal_equals_the_numpy_form(kernels, monkeypatch):
+    rng = np.random.default_rng(5)
+    image = rng.uniform(0.0, 1.0, (37, 53, 3))
+    background = rng.uniform(size=(37, 53)) < 0.3
+    fast = image.copy()
+    fast_sq = mask_colours(fast, background)
+    monkeypatch.setattr(raster.KERNELS, "compiled", lambda: None)
+    slow = image.copy()
+    slow_sq = mask_colours(slow, background)
+    np.testing.assert_array_equal(fast, slow)
+    np.testing.assert_array_equal(fast_sq, slow_sq)
+    # I' = I o M, and |I'|^2 summed over the colours
+    np.testing.assert_array_equal(fast[background], 0.0)
+    np.testing.assert_array_equal(fast[~background], image[~background])
+    np.testing.assert_allclose(fast_sq, np.sum(fast**2, axis=-1), rtol=1e-15)
 
 
 def _numpy_only(monkeypatch):

@@ -95,6 +95,33 @@ def test_sequence_warm_start_hands_on_the_correction(prior):
         segment_sequence([image], [prior, prior], CAM)
 
 
+def test_a_warm_start_runs_at_full_resolution_and_stays_on_the_answer(prior):
+    true = _bent(prior)
+    image, truth = _scene(true, seed=1)
+    bg = ColorRangeBackground()
+    cold = segment_robot(image, prior, CAM, background=bg)
+    assert set(cold.energy_levels) == {0, 1}  # coarse to fine from du = 0
+    warm = segment_robot(
+        image, prior, CAM, background=bg, initial_correction=cold.curvature_correction
+    )
+    # the default for a warm start: the full-resolution level only, 12 iterations a round
+    assert set(warm.energy_levels) == {0}
+    assert warm.iterations <= 12 * len(warm.band_pixels)
+    assert iou(warm.mask, truth) > iou(cold.mask, truth) - 0.02
+    # explicit levels win over the warm default
+    both = segment_robot(
+        image,
+        prior,
+        CAM,
+        background=bg,
+        initial_correction=cold.curvature_correction,
+        levels=(1, 0),
+        max_iterations=3,
+    )
+    assert set(both.energy_levels) == {0, 1}
+    assert both.iterations <= 3 * len(both.band_pixels)
+
+
 def test_bad_inputs_raise_clear_errors(prior):
     image, _ = _scene(prior)
     with pytest.raises(ValueError, match="image_size"):

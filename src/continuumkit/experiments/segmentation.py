@@ -218,7 +218,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "Background subtraction: default ColorRangeBackground "
             "(saturated red is background). Optimised: segment_robot defaults (4 knots, levels "
             "1 and 0, band 8 px, g = (0.5, 1, 1, 1)), every frame from du = 0; 'warm' starts "
-            "each frame from the previous du. Times: median per frame on this machine, the "
+            "each frame from the previous du (the warm defaults: level 0 only, 12 iterations "
+            "a round). Times: median per frame on this machine, the "
             "first (compiling) frame excluded; the background mask is timed apart."
         ),
         params={"n_images": n_images, "datasets": list(scenes.DATASETS)},

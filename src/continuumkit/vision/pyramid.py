@@ -24,6 +24,8 @@ __all__ = [
     "band_size",
     "band_sizes",
     "block_means",
+    "colour_squares",
+    "mask_colours",
 ]
 
 #: band sizes are padded to multiples of this (static shapes, few compilations)
@@ -34,6 +36,26 @@ def band_size(n: int) -> int:
     """Padded band size: :data:`BAND_QUANTUM` x 1, 1.25, 1.5, 1.75, 2, 2.5, ... (four sizes per
     octave: at most 25 % padding, few compilations)."""
     return fine_bucket_size(n, BAND_QUANTUM)
+
+
+def colour_squares(image: np.ndarray) -> np.ndarray:
+    """|I|^2 of every pixel of an (h, w, 3) image, summed r, g, b in that order (column adds:
+    several times faster than a product with ones or an axis sum over the colour axis)."""
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    return r * r + g * g + b * b
+
+
+def mask_colours(image: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """I' = I o M in place (the float64 image zeroed on the background set) and |I'|^2 per pixel:
+    one pass over the pixels with the kernels compiled."""
+    kernels = RASTER.compiled()
+    if kernels is not None and image.dtype == np.float64 and background.dtype == np.bool_:
+        squares = np.empty(background.shape)
+        kernels.mask_colours(image, background, squares)
+        return squares
+    # x * 1.0 and x * 0.0 for x >= 0: the kernel's values exactly
+    np.multiply(image, ~background[..., None], out=image)
+    return colour_squares(image)
 
 
 def block_means(image: np.ndarray, background: np.ndarray, level: int):
@@ -61,7 +83,9 @@ def block_means(image: np.ndarray, background: np.ndarray, level: int):
 class PyramidLevel:
     """One pyramid level: image, background, camera and the fixed sums of Eq. (5.5)."""
 
-    def __init__(self, image, background, camera: PinholeCamera, level: int):
+    def __init__(self, image, background, camera: PinholeCamera, level: int, squares=None):
+        """``squares``: |I|^2 of every pixel of ``image`` (:func:`mask_colours`), used at level
+        0 instead of being computed again."""
         self.image, self.background = block_means(image, background, level)
         self.area = 4.0**level  # full-resolution pixels per pixel of this level
         h, w = self.image.shape[:2]
@@ -70,7 +94,7 @@ class PyramidLevel:
         self.keep = ~self.background
         I = self.image
         flat = I.reshape(-1, 3)
-        self.I2 = ((flat * flat) @ np.ones(3)).reshape(I.shape[:2])
+        self.I2 = squares if level == 0 and squares is not None else colour_squares(I)
         w = self.keep.ravel().astype(float)  # masked sums as BLAS products, no copies
         self.total = self.area * np.array([w.sum(), *(w @ flat), float(w @ self.I2.ravel())])
 
@@ -78,19 +102,20 @@ class PyramidLevel:
         """Band arrays (pixels, nearest segment, per-pixel data, fixed and total sums) for the
         signed distance image d (level pixels) and the nearest segment of every pixel, padded to
         a bucket size; and the number of band pixels."""
-        keep, I, I2, bg = self.keep, self.image, self.I2, self.background
+        keep, bg = self.keep, self.background
         w = d.shape[1]
+        colours_all, squares_all = self.image.reshape(-1, 3), self.I2.ravel()
         kernels = RASTER.compiled()
         if kernels is not None:  # the same pixel sets, in the same order, in one pass
             band, fixed_at, n_inside_bg = kernels.band_pixels(d, float(half_width), keep, bg)
-            v, u = np.divmod(band, w)
-            colours, squares = I.reshape(-1, 3)[fixed_at], I2.ravel()[fixed_at]
         else:
-            in_band = np.abs(d) <= half_width
             inside = (d < -half_width) & np.isfinite(d)
-            fixed_in = inside & keep
-            v, u = np.nonzero(in_band)
-            colours, squares, n_inside_bg = I[fixed_in], I2[fixed_in], (inside & bg).sum()
+            band = np.flatnonzero(np.abs(d) <= half_width)
+            fixed_at = np.flatnonzero(inside & keep)
+            n_inside_bg = (inside & bg).sum()
+        # flat indices: one gather per array (faster than indexing with row and column arrays)
+        v, u = np.divmod(band, w)
+        colours, squares = colours_all[fixed_at], squares_all[fixed_at]
         fixed = self.area * np.array(
             [squares.size, *(colours.sum(axis=0)), squares.sum(), n_inside_bg], dtype=float
         )
@@ -99,14 +124,14 @@ class PyramidLevel:
         px = np.zeros((2, size), dtype=np.float32)  # pixel centres: exact in float32
         px[0, :n], px[1, :n] = u, v
         seg = np.zeros(size, dtype=np.int64)
-        seg[:n] = segment[v, u]
+        seg[:n] = segment.ravel()[band]
         # per band pixel: area x data weight, area x background, colour (3), |colour|^2; the
         # padding is all zero, so it adds nothing to any sum
         data = np.zeros((size, 6))
-        data[:n, 0] = self.area * keep[v, u]
-        data[:n, 1] = self.area * bg[v, u]
-        data[:n, 2:5] = I[v, u]
-        data[:n, 5] = I2[v, u]
+        data[:n, 0] = self.area * keep.ravel()[band]
+        data[:n, 1] = self.area * bg.ravel()[band]
+        data[:n, 2:5] = colours_all[band]
+        data[:n, 5] = squares_all[band]
         sums = np.concatenate([fixed, self.total])
         # four leaves: one transfer each, and a short argument list for the jitted energy
         # (device_put: a plain transfer; jnp.asarray would compile a staging copy per size)

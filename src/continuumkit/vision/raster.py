@@ -19,6 +19,7 @@ def warm_up_raster(kernels) -> None:
     mask = np.zeros((8, 8), dtype=bool)
     kernels.band_pixels(d.reshape(8, 8), 1.0, mask, mask)
     kernels.block_means(np.zeros((8, 8, 3)), mask, 2, np.empty((4, 4, 3)), np.empty((4, 4), bool))
+    kernels.mask_colours(np.zeros((8, 8, 3)), mask, np.empty((8, 8)))
     kernels.hsv_range_mask(np.zeros((8, 8, 3)), (330.0, 25.0), (0.4, 1.0), (0.1, 1.0), mask)
 
 

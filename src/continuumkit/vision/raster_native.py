@@ -1,9 +1,11 @@
 """numba kernels of the segmentation's per-pixel work: the capsule distance image, the pixel sets
-of the evaluation band, the image pyramid's block means and the colour-range background mask.
+of the evaluation band, the background-removed image, the image pyramid's block means and the
+colour-range background mask.
 
 :func:`continuumkit.vision.silhouette.distance_image`,
 :meth:`continuumkit.vision.pyramid.PyramidLevel.band`,
-:func:`continuumkit.vision.pyramid.block_means` and
+:func:`continuumkit.vision.pyramid.block_means`,
+:func:`continuumkit.vision.pyramid.mask_colours` and
 :meth:`continuumkit.vision.ColorRangeBackground.mask` call them once they are compiled
 (:data:`continuumkit.vision.raster.KERNELS`) and their vectorised NumPy forms until then;
 both evaluate the same expressions in the same order, so they return the same arrays to the bit
@@ -20,7 +22,13 @@ from continuumkit.native import jit_for
 
 njit = jit_for(__name__)
 
-__all__ = ["band_pixels", "block_means", "capsule_distances", "hsv_range_mask"]
+__all__ = [
+    "band_pixels",
+    "block_means",
+    "capsule_distances",
+    "hsv_range_mask",
+    "mask_colours",
+]
 
 
 @njit
@@ -90,6 +98,22 @@ def band_pixels(d, half_width, keep, background):
                 if background[v, u]:
                     n_bg += 1
     return band[:n_band], fixed[:n_fixed], n_bg
+
+
+@njit
+def mask_colours(image, background, squares):
+    """I' = I o M in place: the (h, w, 3) image set to zero on the background set; and
+    squares[v, u] = |I'(v, u)|^2 summed r, g, b in that order (the NumPy form's column adds)."""
+    for v in range(image.shape[0]):
+        for u in range(image.shape[1]):
+            if background[v, u]:
+                image[v, u, 0] = 0.0
+                image[v, u, 1] = 0.0
+                image[v, u, 2] = 0.0
+                squares[v, u] = 0.0
+            else:
+                r, g, b = image[v, u, 0], image[v, u, 1], image[v, u, 2]
+                squares[v, u] = r * r + g * g + b * b
 
 
 @njit

@@ -27,7 +27,8 @@ pyramid (block means, the camera scaled with the image); the band is padded to a
 sizes so a new frame does not recompile. Each round of L-BFGS-B runs in a box (trust region) in
 which no centerline point moves by more than half the band, to first order, so the band
 approximation stays valid; rounds repeat from a rebuilt band while the optimum lies on the box.
-Warm start a sequence from the previous frame's du (:func:`segment_sequence`).
+Warm start a sequence from the previous frame's du (:func:`segment_sequence`); a warm-started
+frame runs at full resolution only by default (the coarse level is for large initial offsets).
 
 Defaults, and what they are for (chosen on the synthetic scenes of :mod:`continuumkit.sim.scenes`):
 g1 = 0.5 because a shaded tube (Lambert term, highlight) has a large colour spread of its own,
@@ -53,7 +54,7 @@ from continuumkit.optim import minimize_lbfgsb
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
-from continuumkit.vision.pyramid import MAX_WARM_BAND, PyramidLevel, band_sizes
+from continuumkit.vision.pyramid import MAX_WARM_BAND, PyramidLevel, band_sizes, mask_colours
 from continuumkit.vision.silhouette import capsule_distance_band, distance_image, project_tube
 
 __all__ = [
@@ -282,10 +283,10 @@ def segment_robot(
     background=None,
     weights: SegmentationWeights | None = None,
     knots: int = 4,
-    levels: Sequence[int] = (1, 0),
+    levels: Sequence[int] | None = None,
     band: float = 8.0,
     softness: float = 1.0,
-    max_iterations: int = 8,
+    max_iterations: int | None = None,
     max_rounds: int = 6,
     initial_correction=None,
 ) -> SegmentationResult:
@@ -299,10 +300,16 @@ def segment_robot(
             ``mask(image)`` (:class:`~continuumkit.vision.ColorRangeBackground`, ...), or None.
         weights: g1..g4 (:class:`SegmentationWeights`), default all 1 on normalised terms.
         knots: knots of du per bending component (>= 2; 2 is a linear correction).
-        levels: pyramid levels, coarse to fine (0 = full resolution, 1 = half, ...).
+        levels: pyramid levels, coarse to fine (0 = full resolution, 1 = half, ...). Default:
+            (1, 0) from du = 0, and (0,) with ``initial_correction`` (see below).
         band: half width of the evaluation band around the contour, in pixels of each level.
         softness: width of the soft silhouette's coverage ramp, in pixels of each level.
-        max_iterations: L-BFGS iterations per round (one band and trust region).
+        max_iterations: L-BFGS iterations per round (one band and trust region). Default: 8
+            from du = 0, 12 with ``initial_correction``. The coarse level is there to catch a
+            large initial offset; a warm start from the previous frame is already within a few
+            pixels, so it spends its iterations at full resolution (on the synthetic sequences,
+            20 frames of each data set and two seeds, the warm IoU is within 0.003 of the two
+            levels' or better, in about three quarters of the time).
         max_rounds: band rebuilds per level while the optimum lies on the trust-region box.
         initial_correction: (knots, 2) du to start from (warm start), zero by default.
 
@@ -324,6 +331,11 @@ def segment_robot(
     if not isinstance(weights, SegmentationWeights):
         raise TypeError(f"weights must be SegmentationWeights, got {type(weights).__name__}")
     knots = as_int(knots, "knots", minimum=2)
+    warm = initial_correction is not None
+    if levels is None:
+        levels = (0,) if warm else (1, 0)
+    if max_iterations is None:
+        max_iterations = 12 if warm else 8
     levels = [as_int(lv, "levels[i]", minimum=0) for lv in levels]
     if not levels or any(b >= a for a, b in itertools.pairwise(levels)):
         raise ValueError(f"levels must be a non-empty, strictly decreasing sequence, got {levels}")
@@ -338,7 +350,7 @@ def segment_robot(
             raise ValueError(f"initial_correction must have shape ({knots}, 2), got {c.shape}")
         c = c.copy()
     B = _check_background(background, rgb)
-    np.multiply(rgb, ~B[..., None], out=rgb)  # I' = I o M (as_image returned a new array)
+    squares = mask_colours(rgb, B)  # I' = I o M in place (as_image returned a new array)
 
     basis = jnp.asarray(shape_prior.basis(knots))
     gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)  # mean of (du L)^2
@@ -373,7 +385,7 @@ def segment_robot(
     energies, energy_levels, band_pixels = [], [], []
     iterations, converged, message = 0, True, ""
     for lv in levels:
-        level = PyramidLevel(rgb, B, camera, lv)
+        level = PyramidLevel(rgb, B, camera, lv, squares=squares)
         margin = band + 2.0
         d, seg, _ = silhouette(level.cam, level.camera, c, margin)
         for _ in range(max_rounds):
