@@ -17,8 +17,10 @@ def test_quick_sinc():
         assert np.isfinite(r.metrics[key]) and key in r.published
     # the fused prediction is a usable fit of sinc, with a handful of experts
     assert r.metrics["rmse_gpoe"] < 0.15 and 2 <= r.metrics["n_experts"] <= 8
-    assert len(r.tables["conventions"]) == 4 and len(r.tables["lengthscale bound"]) == 3
+    assert len(r.tables["conventions"]) == 4 and len(r.tables["lengthscale bound"]) == 4
     assert np.isfinite(r.metrics["rmse_gpoe_published_bound_shared"])
+    # the global expert: an SGPR of the whole (500-sample) stream fused with the experts
+    assert r.metrics["rmse_gpoe_published_bound_shared_global"] < 0.15
     assert r.figures["sinc_experts"][:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -45,8 +45,11 @@ def sinc_stream(seed: int, n: int = 500):
 
 def _fit(seed, standardize=True, distance="euclidean", bound=1.0, mode="published"):
     X, y = sinc_stream(seed)
+    # "shared_global": the shared mode with the global expert (the reservoir's SGPR) fused too
+    global_expert = mode == "shared_global"
     model = OGPoE(
-        mode=mode,
+        mode="shared" if global_expert else mode,
+        global_expert=global_expert,
         num_inducing=_M,
         cluster_size=_LAMBDA,
         lengthscale_bound=bound,
@@ -113,7 +116,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     conv_seeds = seeds[:1] if quick else seeds[:5]
     xt = np.linspace(-5, 5, 1001)[:, None]
     yt = np.sinc(xt[:, 0])
-    total = len(seeds) * 3 + 3 * len(conv_seeds)
+    total = len(seeds) * 4 + 3 * len(conv_seeds)
     done = 0
 
     per_seed, first = [], None
@@ -154,6 +157,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         ("l <= lambda (headline)", 1.0, "published"),
         ("l <= 2 lambda (published)", 2.0, "published"),
         ("l <= 2 lambda, mode='shared' (an addition)", 2.0, "shared"),
+        ("l <= 2 lambda, mode='shared', global_expert=True (an addition)", 2.0, "shared_global"),
     ):
         if b == 1.0:
             res = per_seed
@@ -179,9 +183,10 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         )
     published_bound = by_mode["published"]
     metrics["rmse_gpoe_published_bound"] = float(np.mean([r["rmse_gpoe"] for r in published_bound]))
-    metrics["rmse_gpoe_published_bound_shared"] = float(
-        np.mean([r["rmse_gpoe"] for r in by_mode["shared"]])
-    )
+    for mode in ("shared", "shared_global"):
+        rmse = [r["rmse_gpoe"] for r in by_mode[mode]]
+        metrics[f"rmse_gpoe_published_bound_{mode}"] = float(np.mean(rmse))
+        metrics[f"rmse_gpoe_published_bound_{mode}_median"] = float(np.median(rmse))
     for key in ("noise_variance", "lengthscale_at_bound"):
         metrics[key] = float(np.mean([r[key] for r in per_seed]))
         metrics[f"{key}_published_bound"] = float(np.mean([r[key] for r in published_bound]))
@@ -243,7 +248,12 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "stream (mode='shared', an addition), the 2 lambda bound gives GPoE RMSE "
             f"{metrics['rmse_gpoe_published_bound_shared']:.3f} (against "
             f"{metrics['rmse_gpoe_published_bound']:.3f}): the set is refitted as the stream "
-            "grows, so the early tail's flat optimum does not persist. The number of "
+            "grows, so the early tail's flat optimum does not persist. Fusing the reservoir's "
+            "own SGPR as one more expert (global_expert=True) gives "
+            f"{metrics['rmse_gpoe_published_bound_shared_global']:.3f} (median "
+            f"{metrics['rmse_gpoe_published_bound_shared_global_median']:.3f}; published "
+            "0.059): on this 500-sample stream the reservoir holds every sample, so that "
+            "expert is an SGPR of the whole stream. The number of "
             "experts is compared two-sided (25% tolerance)."
         ),
         params={"seeds": seeds, "lambda": _LAMBDA, "M": _M, "batch": _BATCH},
