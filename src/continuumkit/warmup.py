@@ -130,17 +130,16 @@ def _segmentation() -> None:
     from continuumkit.sim import scenes
     from continuumkit.vision import ColorRangeBackground, segment_robot
     from continuumkit.vision.raster import KERNELS
-    from continuumkit.vision.segmentation import warm_up_bands
 
-    KERNELS.wait()  # the rasterisation kernels (distance image, band pixels)
+    # the segmentation's kernels (distance image, band pixels, the energy and its gradient):
+    # with them a frame runs no JAX program, so there are no per-band-size programs to compile
+    # (warm_up_bands compiles those of the JAX energy, which serves only until the kernels load)
+    KERNELS.wait()
     bg = ColorRangeBackground()
-    # the documented image sizes: their per-size programs, then every band size any image of
-    # up to 640 x 480 pixels can need (so a later frame compiles nothing)
     for size in SEGMENTATION_IMAGE_SIZES:
         ds = scenes.make_dataset("orthogonal", n_images=2, seed=0, image_size=size)
         for frame in ds.frames:
             segment_robot(frame.image, frame.prior, ds.camera, background=bg.mask(frame.image))
-    warm_up_bands(ds.frames[0].prior, ds.camera)
 
 
 _LIBRARY: dict[str, Callable[[], None]] = {

@@ -1,5 +1,6 @@
-"""The rasterisation kernels (numba) and their NumPy forms return the same arrays to the bit, so
-a segmentation does not depend on whether the kernels were compiled yet."""
+"""The rasterisation kernels (numba) and their NumPy forms return the same arrays to the bit; the
+energy kernels and the JAX energy agree to rounding, so a segmentation does not depend on whether
+the kernels were compiled yet (beyond rounding)."""
 
 import itertools
 
@@ -90,9 +91,14 @@ def test_the_band_and_a_segmentation_do_not_depend_on_the_kernels(kernels, monke
     for a, b in zip(fast_band, level.band(d, seg, 8.0)[0], strict=True):
         np.testing.assert_array_equal(a, np.asarray(b))
     slow = segment_robot(frame.image, frame.prior, camera, background=B)
+    # the energy and its gradient come from the compiled kernels or from JAX: the same function
+    # to rounding (not to the bit), so the optimiser's path agrees to rounding
     np.testing.assert_array_equal(slow.mask, fast[0].mask)
-    np.testing.assert_array_equal(slow.curvature_correction, fast[0].curvature_correction)
-    np.testing.assert_array_equal(slow.energy, fast[0].energy)
+    np.testing.assert_allclose(
+        slow.curvature_correction, fast[0].curvature_correction, rtol=1e-9, atol=1e-9
+    )
+    np.testing.assert_allclose(slow.energy, fast[0].energy, rtol=1e-11)
+    assert slow.iterations == fast[0].iterations
 
 
 def test_the_colour_range_mask_equals_the_numpy_form(kernels, monkeypatch):
@@ -111,3 +117,47 @@ def test_the_colour_range_mask_equals_the_numpy_form(kernels, monkeypatch):
     for (m, im), got in zip(itertools.product(models, images), fast, strict=True):
         np.testing.assert_array_equal(got, m.mask(im))
     assert all(0 < got.sum() < got.size for got in fast[:1] + fast[3:4])
+
+
+def test_the_energy_kernels_equal_the_jax_energy_and_its_autodiff(kernels):
+    """The compiled energy of Eq. (5.5) (band_energy + prior_projection, chained in
+    segmentation._NativeModel) against the JAX program and jax.value_and_grad: the corrected
+    prior's centres, radii and their Jacobian (jacfwd), the energy and its gradient, on both
+    pyramid levels, with and without lens distortion, at random corrections."""
+    from continuumkit.vision import segmentation as seg
+
+    weights = seg.SegmentationWeights(inside=0.7, outside=1.3, smoothness=0.4, background=2.0)
+    for name, seed in (("orthogonal", 0), ("endoscopic-occluded", 1)):
+        ds = scenes.make_dataset(name, n_images=1, seed=seed)
+        frame = ds.frames[0]
+        B = ColorRangeBackground().mask(frame.image)
+        rgb = frame.image.astype(float) / 255.0
+        squares = mask_colours(rgb, B)
+        jax_model = seg._JaxModel(frame.prior, 4, weights)
+        native = seg._NativeModel(kernels, frame.prior, 4, weights)
+        rng = np.random.default_rng(seed)
+        distorted = ds.camera.replace(dist=[0.08, -0.03, 0.002, -0.001, 0.01])
+        for camera, lv in itertools.product((ds.camera, distorted), (1, 0)):
+            level = PyramidLevel(rgb, B, camera, lv, squares=squares if lv == 0 else None)
+            C = rng.normal(0.0, 1.0, (4, 2))
+            want, got = jax_model.project(level.camera, C), native.project(level.camera, C)
+            for a, b in zip(want, got, strict=True):
+                np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(
+                native.centre_jacobian(level.camera, C),
+                jax_model.centre_jacobian(level.camera, C),
+                rtol=1e-11,
+                atol=1e-11 * np.abs(jax_model.centre_jacobian(level.camera, C)).max(),
+            )
+            d, nearest = sil.distance_image(level.camera, got[1], got[2], 10.0, segments=True)
+            band, n = level.band(d, nearest, 8.0)
+            assert n > 1000
+            norms = (1.0 / (n * 0.05), 1.0 / n)
+            f_jax = jax_model.energy_function(level.camera, band, n, norms, 1.0)
+            f_native = native.energy_function(level.camera, band, n, norms, 1.0)
+            for _ in range(3):
+                x = C.ravel() + rng.normal(0.0, 0.3, 8)
+                (e_j, g_j), (e_n, g_n) = f_jax(x), f_native(x)
+                assert abs(e_n - e_j) <= 1e-12 * abs(e_j)
+                np.testing.assert_allclose(g_n, g_j, rtol=1e-9, atol=1e-11 * np.abs(g_j).max())
+                assert np.abs(g_j).max() > 0

@@ -8,45 +8,36 @@ from __future__ import annotations
 import statistics
 import time
 
-import jax.numpy as jnp
 import numpy as np
 
 from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.sim import scenes
 from continuumkit.vision import ColorRangeBackground, segment_robot
 from continuumkit.vision import segmentation as seg
-from continuumkit.vision.pyramid import PyramidLevel
+from continuumkit.vision.pyramid import PyramidLevel, mask_colours
+from continuumkit.vision.raster import KERNELS as RASTER
 
 
-def _energy_eval_time(frame, camera, background, band, repeats):
-    """Median time of one energy + gradient evaluation at full resolution with a given band."""
-    prior = frame.prior
-    rgb = frame.image.astype(float) / 255.0 * (~background)[..., None]
-    level = PyramidLevel(rgb, background, camera, 0)
-    basis = jnp.asarray(prior.basis(4))
-    gram = jnp.asarray(prior.gram(4) * prior.length)
-    radius = jnp.asarray(prior.radius)
-    arrays = prior.jax_arrays()
-    C = jnp.zeros((4, 2))
-    _, centres, radii, _ = (
-        np.asarray(a) for a in seg.project_prior(arrays, basis, C, radius, level.cam)
-    )
+def _energy_eval_times(frame, camera, background, band, repeats):
+    """Median times of one energy + gradient evaluation at full resolution on the band of the
+    prior's contour: the compiled kernels (what ``segment_robot`` uses) and the JAX program."""
+    rgb = frame.image.astype(float) / 255.0
+    squares = mask_colours(rgb, background)
+    level = PyramidLevel(rgb, background, camera, 0, squares=squares)
+    weights = seg.SegmentationWeights()
+    native = seg._NativeModel(RASTER.wait(), frame.prior, 4, weights)
+    jax_model = seg._JaxModel(frame.prior, 4, weights)
+    C = np.zeros((4, 2))
+    _, centres, radii, _ = native.project(level.camera, C)
     d, nearest = seg.distance_image(camera, centres, radii, band + 2.0, segments=True)
     band_arrays, n = level.band(d, nearest, band)
-    args = (
-        jnp.zeros(8),
-        arrays,
-        radius,
-        level.cam,
-        basis,
-        gram,
-        jnp.asarray([0.5, 1, 1, 1.0]),
-        jnp.asarray([1e-3, 1e-3]),
-        band_arrays,
-        1.0,
-    )
-    seg.energy_and_grad(*args)[0].block_until_ready()
-    return median_time(lambda: seg.energy_and_grad(*args)[0].block_until_ready(), repeats, 20), n
+    x = np.zeros(8)
+    times = []
+    for model in (native, jax_model):
+        fun = model.energy_function(level.camera, band_arrays, n, (1e-3, 1e-3), 1.0)
+        fun(x)  # compiles the JAX program for this band size
+        times.append(median_time(lambda fun=fun: fun(x), repeats, 20))
+    return times[0], times[1], n
 
 
 @register("segmentation")
@@ -77,8 +68,7 @@ def bench(quick: bool) -> list[BenchResult]:
     f, B = ds.frames[n // 2], masks[n // 2]
     repeats = 3 if quick else 7
     t_bg = median_time(lambda: bg.mask(f.image), repeats)
-    t_band, n_band = _energy_eval_time(f, ds.camera, B, 8.0, repeats)
-    t_wide, n_wide = _energy_eval_time(f, ds.camera, B, 60.0, repeats)
+    t_native, t_jax, n_band = _energy_eval_times(f, ds.camera, B, 8.0, repeats)
     return [
         BenchResult(
             "segment_robot, 640 x 480, cold (du = 0)",
@@ -109,12 +99,12 @@ def bench(quick: bool) -> list[BenchResult]:
             repeats=repeats,
         ),
         BenchResult(
-            f"energy + gradient, 8 px band ({n_band} px)",
-            1e6 * t_band,
+            f"energy + gradient, 8 px band ({n_band} px), compiled kernels",
+            1e6 * t_native,
             "us",
             higher_is_better=False,
-            baseline=f"60 px band ({n_wide} px, ~ the whole neighbourhood)",
-            baseline_value=1e6 * t_wide,
+            baseline="the same evaluation as one JAX program (XLA:CPU)",
+            baseline_value=1e6 * t_jax,
             repeats=repeats,
         ),
     ]

@@ -8,7 +8,6 @@ padded to one of a few sizes so a new frame reuses the compiled energy.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -99,9 +98,9 @@ class PyramidLevel:
         self.total = self.area * np.array([w.sum(), *(w @ flat), float(w @ self.I2.ravel())])
 
     def band(self, d: np.ndarray, segment: np.ndarray, half_width: float):
-        """Band arrays (pixels, nearest segment, per-pixel data, fixed and total sums) for the
-        signed distance image d (level pixels) and the nearest segment of every pixel, padded to
-        a bucket size; and the number of band pixels."""
+        """Band arrays (pixels, nearest segment, per-pixel data, fixed and total sums; NumPy) for
+        the signed distance image d (level pixels) and the nearest segment of every pixel,
+        padded to a bucket size; and the number of band pixels."""
         keep, bg = self.keep, self.background
         w = d.shape[1]
         colours_all, squares_all = self.image.reshape(-1, 3), self.I2.ravel()
@@ -133,9 +132,7 @@ class PyramidLevel:
         data[:n, 2:5] = colours_all[band]
         data[:n, 5] = squares_all[band]
         sums = np.concatenate([fixed, self.total])
-        # four leaves: one transfer each, and a short argument list for the jitted energy
-        # (device_put: a plain transfer; jnp.asarray would compile a staging copy per size)
-        return tuple(jax.device_put(a) for a in (px, seg, data, sums)), n
+        return (px, seg, data, sums), n
 
 
 #: the largest pixel band whose energy ``segmentation.warm_up_bands`` compiles by default: the

@@ -22,11 +22,16 @@ camera integrates; a sigmoid's long tails biased thin tubes by a pixel or more),
 in a band of pixels around the current contour (inside the band the soft mask
 changes; outside it is 0 or 1 and enters through fixed sums), as region-based trackers do, so
 the cost grows with the contour length, not the image area. The band is rebuilt when the
-contour leaves it. L-BFGS (SciPy) on the JAX value and gradient; coarse to fine over an image
-pyramid (block means, the camera scaled with the image); the band is padded to a few static
-sizes so a new frame does not recompile. Each round of L-BFGS-B runs in a box (trust region) in
-which no centerline point moves by more than half the band, to first order, so the band
-approximation stays valid; rounds repeat from a rebuilt band while the optimum lies on the box.
+contour leaves it. L-BFGS (SciPy) on the value and exact gradient: from the compiled kernels
+(:func:`~continuumkit.vision.raster_native.prior_projection`, the projected prior and its
+forward-mode tangents; :func:`~continuumkit.vision.raster_native.band_energy`, the band's sums
+and their gradient) once they are ready, from the JAX program :data:`energy_and_grad` until
+then (the same function in double precision: they agree to rounding). Coarse to fine over an
+image pyramid (block means, the camera scaled with the image); for the JAX program the band is
+padded to a few static sizes so a new frame does not recompile. Each round of L-BFGS-B runs in
+a box (trust region) in which no centerline point moves by more than half the band, to first
+order, so the band approximation stays valid; rounds repeat from a rebuilt band while the
+optimum lies on the box.
 Warm start a sequence from the previous frame's du (:func:`segment_sequence`); a warm-started
 frame runs at full resolution only by default (the coarse level is for large initial offsets).
 
@@ -55,6 +60,7 @@ from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
 from continuumkit.vision.pyramid import MAX_WARM_BAND, PyramidLevel, band_sizes, mask_colours
+from continuumkit.vision.raster import KERNELS as RASTER
 from continuumkit.vision.silhouette import capsule_distance_band, distance_image, project_tube
 
 __all__ = [
@@ -141,9 +147,8 @@ def _energy(c, prior_arrays, radius, cam, basis, gram_L, weights, norms, band, w
     C = c.reshape(n_knots, 2)
     frames = prior_frames(base, twists, ds, basis @ C)
     centres, radii, _ = project_tube(cam, frames[:, :3, 3], radius)
-    f32 = jnp.float32  # pixel geometry in single precision: sub-pixel error ~1e-4 px
-    d = capsule_distance_band(px.astype(f32), seg, centres.astype(f32), radii.astype(f32))
-    d = d.astype(centres.dtype)
+    # double precision, as the compiled kernel (raster_native.band_energy) computes it
+    d = capsule_distance_band(px.astype(centres.dtype), seg, centres, radii)
     H = jnp.clip(0.5 - d / width, 0.0, 1.0)  # area coverage of each pixel (anti-aliasing)
     fixed, total = sums[:6], sums[6:]
     hw = H * data[:, 0]  # area-weighted coverage of the data pixels
@@ -229,6 +234,132 @@ def project_prior(prior_arrays, basis, C, radius, cam):
     frames = prior_frames(*prior_arrays, basis @ C)
     centres, radii, depth = project_tube(cam, frames[:, :3, 3], radius)
     return frames, centres, radii, depth
+
+
+class _JaxModel:
+    """The corrected prior's projection and the energy of Eq. (5.5) with its gradient, in JAX
+    (:func:`project_prior`, :data:`energy_and_grad`): what a segmentation uses until the compiled
+    kernels are ready (:class:`_NativeModel` computes the same function)."""
+
+    def __init__(self, shape_prior: ShapePrior, knots: int, weights: SegmentationWeights):
+        self.knots = knots
+        self.basis = jnp.asarray(shape_prior.basis(knots))
+        self.gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)
+        self.radius = jnp.asarray(shape_prior.radius)
+        self.arrays = shape_prior.jax_arrays()
+        self.weights = jnp.asarray(weights.array())
+
+    def project(self, camera: PinholeCamera, coeffs):
+        """(positions, centres, pixel radii, depths) of the corrected prior, NumPy."""
+        cam = tuple(jnp.asarray(a) for a in camera.params())
+        C = jnp.asarray(coeffs)
+        frames, centres, radii, depth = project_prior(self.arrays, self.basis, C, self.radius, cam)
+        return (
+            np.asarray(frames)[:, :3, 3],
+            np.asarray(centres),
+            np.asarray(radii),
+            np.asarray(depth),
+        )
+
+    def centre_jacobian(self, camera: PinholeCamera, coeffs) -> np.ndarray:
+        """d centres / d coeffs.ravel(), (n + 1, 2, 2 knots)."""
+        cam = tuple(jnp.asarray(a) for a in camera.params())
+        C = jnp.asarray(coeffs)
+        return np.asarray(_centre_jacobian(self.arrays, self.basis, C, self.radius, cam))
+
+    def energy_function(self, camera: PinholeCamera, band_arrays, n_band, norms, width):
+        """x -> (E, dE/dx) on one band (NumPy in and out)."""
+        cam = tuple(jnp.asarray(a) for a in camera.params())
+        # device_put: a plain transfer (jnp.asarray would compile a staging copy per size)
+        band_arrays = tuple(jax.device_put(a) for a in band_arrays)
+        norms = jnp.asarray(norms)
+
+        def fun(x):
+            val, grad = energy_and_grad(
+                np.asarray(x, dtype=float),  # numpy in: no eager jnp conversion per call
+                self.arrays,
+                self.radius,
+                cam,
+                self.basis,
+                self.gram_L,
+                self.weights,
+                norms,
+                band_arrays,
+                width,
+            )
+            return float(val), np.asarray(grad, dtype=float)
+
+        return fun
+
+
+class _NativeModel:
+    """:class:`_JaxModel`'s functions through the compiled kernels
+    (:func:`~continuumkit.vision.raster_native.prior_projection`, forward-mode tangents of the
+    centres and radii; :func:`~continuumkit.vision.raster_native.band_energy`, the band's terms
+    and their gradient with respect to the centres and radii), chained here with the smoothness
+    term: dE/dc = (dE/d centres) (d centres/dc) + (dE/d radii) (d radii/dc) + 2 g3 G_L C. About
+    0.2 ms an evaluation on a 10,000-pixel band where the JAX program takes ~1.4 ms, nearly all
+    of it XLA's fixed cost per kernel."""
+
+    def __init__(self, kernels, shape_prior: ShapePrior, knots: int, weights):
+        self.kernels = kernels
+        self.knots = knots
+        self.prior = (
+            np.ascontiguousarray(shape_prior.base_pose, dtype=float),
+            np.ascontiguousarray(shape_prior.twists, dtype=float),
+            np.diff(shape_prior.arclength),
+        )
+        self.basis = np.ascontiguousarray(shape_prior.basis(knots))
+        self.gram_L = shape_prior.gram(knots) * shape_prior.length
+        self.radius = np.ascontiguousarray(shape_prior.radius, dtype=float)
+        self.weights = weights.array()
+        m = self.radius.size
+        self.out = (
+            np.empty((m, 3)),
+            np.empty((m, 2)),
+            np.empty(m),
+            np.empty(m),
+            np.empty((m, 2, 2 * knots)),
+            np.empty((m, 2 * knots)),
+        )
+
+    def _run(self, camera: PinholeCamera, coeffs):
+        K, R, t, dist = (np.ascontiguousarray(a, dtype=float) for a in camera.params())
+        C = np.ascontiguousarray(np.reshape(coeffs, (self.knots, 2)), dtype=float)
+        self.kernels.prior_projection(
+            *self.prior, self.basis, C, K, R, t, dist, self.radius, *self.out
+        )
+        return C
+
+    def project(self, camera: PinholeCamera, coeffs):
+        self._run(camera, coeffs)
+        return tuple(a.copy() for a in self.out[:4])
+
+    def centre_jacobian(self, camera: PinholeCamera, coeffs) -> np.ndarray:
+        self._run(camera, coeffs)
+        return self.out[4].copy()
+
+    def energy_function(self, camera: PinholeCamera, band_arrays, n_band, norms, width):
+        px, segment, data, sums = band_arrays
+        m, n_t = self.radius.size, 2 * self.knots
+        grad_centres, grad_radii = np.empty((m, 2)), np.empty(m)
+        distance, window = np.empty(n_band), np.empty(n_band, dtype=np.int64)
+        norms = np.asarray(norms, dtype=float)
+        w = self.weights
+        _, centres, radii, _, d_centres, d_radii = self.out
+
+        def fun(x):
+            C = self._run(camera, x)
+            val = self.kernels.band_energy(
+                px, segment, data, n_band, centres, radii, sums, w, norms, float(width),
+                grad_centres, grad_radii, distance, window,
+            )  # fmt: skip
+            GC = self.gram_L @ C
+            val += w[2] * float(np.sum(C * GC))
+            grad = grad_centres.ravel() @ d_centres.reshape(-1, n_t) + grad_radii @ d_radii
+            return float(val), grad + 2.0 * w[2] * GC.ravel()
+
+        return fun
 
 
 def _check_background(background, image: np.ndarray) -> np.ndarray:
@@ -352,24 +483,20 @@ def segment_robot(
     B = _check_background(background, rgb)
     squares = mask_colours(rgb, B)  # I' = I o M in place (as_image returned a new array)
 
-    basis = jnp.asarray(shape_prior.basis(knots))
-    gram_L = jnp.asarray(shape_prior.gram(knots) * shape_prior.length)  # mean of (du L)^2
-    radius = jnp.asarray(shape_prior.radius)
-    arrays = shape_prior.jax_arrays()
-    w_arr = jnp.asarray(weights.array())
+    kernels = RASTER.compiled()  # one form for the whole call: the answer is one function's
+    if kernels is not None:
+        model = _NativeModel(kernels, shape_prior, knots, weights)
+    else:
+        model = _JaxModel(shape_prior, knots, weights)
 
-    def silhouette(level_cam, camera_obj, coeffs, margin):
-        frames, centres, radii, depth = (
-            np.asarray(a)
-            for a in project_prior(arrays, basis, jnp.asarray(coeffs), radius, level_cam)
-        )
+    def silhouette(camera_obj, coeffs, margin):
+        positions, centres, radii, depth = model.project(camera_obj, coeffs)
         if np.any(depth <= 0):
             raise ValueError("the shape prior lies (partly) behind the camera")
         d, seg = distance_image(camera_obj, centres, radii, margin, segments=True)
-        return d, seg, frames
+        return d, seg, positions
 
-    full_cam = tuple(jnp.asarray(a) for a in camera.params())
-    d0, _, _ = silhouette(full_cam, camera, c, 1.0)
+    d0, _, _ = silhouette(camera, c, 1.0)
     initial_mask = d0 <= 0.0
     keep = ~B
     area_ref = max(float(initial_mask.sum()), 1.0)
@@ -380,14 +507,14 @@ def segment_robot(
         var = float(flat.ravel() @ flat.ravel() / n_keep - mean @ mean)
     else:
         var = 1.0
-    norms = jnp.asarray([1.0 / (area_ref * max(var, 1e-12)), 1.0 / area_ref])
+    norms = np.array([1.0 / (area_ref * max(var, 1e-12)), 1.0 / area_ref])
 
     energies, energy_levels, band_pixels = [], [], []
     iterations, converged, message = 0, True, ""
     for lv in levels:
         level = PyramidLevel(rgb, B, camera, lv, squares=squares)
         margin = band + 2.0
-        d, seg, _ = silhouette(level.cam, level.camera, c, margin)
+        d, seg, _ = silhouette(level.camera, c, margin)
         for _ in range(max_rounds):
             band_arrays, n_band = level.band(d, seg, band)
             band_pixels.append(n_band)
@@ -396,29 +523,18 @@ def segment_robot(
                 converged = False
                 break
 
+            energy = model.energy_function(level.camera, band_arrays, n_band, norms, softness)
             last = {}
 
-            def fun(x, band_arrays=band_arrays, last=last, level=level):
+            def fun(x, energy=energy, last=last):
                 # L-BFGS-B starts by evaluating x0, which record() has just done: reuse it
                 if "x" in last and np.array_equal(last["x"], x):
                     return last["f"], last["g"].copy()
-                val, grad = energy_and_grad(
-                    np.asarray(x, dtype=float),  # numpy in: no eager jnp conversion per call
-                    arrays,
-                    radius,
-                    level.cam,
-                    basis,
-                    gram_L,
-                    w_arr,
-                    norms,
-                    band_arrays,
-                    softness,
-                )
-                last["x"], last["f"] = np.array(x), float(val)
-                last["g"] = np.asarray(grad, dtype=float)
+                last["x"] = np.array(x)
+                last["f"], last["g"] = energy(last["x"])
                 return last["f"], last["g"].copy()
 
-            def record(xk, lv=lv, last=last, fun=fun):
+            def record(xk, lv=lv, fun=fun):
                 # the line search's last evaluation is (almost always) the accepted point
                 energies.append(fun(xk)[0])
                 energy_levels.append(lv)
@@ -426,7 +542,7 @@ def segment_robot(
             # trust region: a box on du in which no centerline point moves by more than half
             # the band (first order), so the band approximation stays valid; the round is
             # repeated from a new band while the optimum lies on the box
-            J = np.asarray(_centre_jacobian(arrays, basis, jnp.asarray(c), radius, level.cam))
+            J = model.centre_jacobian(level.camera, c)
             px_per_unit = np.max(np.linalg.norm(J, axis=1), axis=0) + 1e-12  # (2 knots,)
             step = 0.5 * band / px_per_unit
             x0 = c.ravel()
@@ -446,11 +562,11 @@ def segment_robot(
             on_box = np.any(np.abs(res.x - x0) > 0.999 * step)
             if not on_box:
                 break
-            d, seg, _ = silhouette(level.cam, level.camera, c, margin)
+            d, seg, _ = silhouette(level.camera, c, margin)
 
     # one distance image serves the mask (d <= 0 does not depend on the margin: a pixel inside
     # a capsule is always in its box) and the evidence within ``band`` of the contour
-    d_final, _, frames = silhouette(full_cam, camera, c, band)
+    d_final, _, centerline = silhouette(camera, c, band)
     optimizer_converged = converged
     if message.startswith("the prior's silhouette is outside"):
         verdict, contrast, separation = "prior outside the image", float("nan"), float("nan")
@@ -466,7 +582,7 @@ def segment_robot(
     return SegmentationResult(
         mask=d_final <= 0.0,
         curvature_correction=c,
-        centerline=frames[:, :3, 3],
+        centerline=centerline,
         initial_mask=initial_mask,
         energy=np.asarray(energies),
         energy_levels=np.asarray(energy_levels, dtype=int),
