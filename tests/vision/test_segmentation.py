@@ -95,6 +95,22 @@ def test_sequence_warm_start_hands_on_the_correction(prior):
         segment_sequence([image], [prior, prior], CAM)
 
 
+def test_a_frame_without_evidence_does_not_seed_the_next(prior):
+    true = _bent(prior)
+    image, _ = _scene(true, seed=1)
+    blank = tissue_texture(CAM.image_size, 2)  # tissue, no robot: no evidence at any contour
+    blank = np.round(blank * 255).astype(np.uint8)
+    bg = ColorRangeBackground()
+    out = segment_sequence([image, blank, image], [prior] * 3, CAM, background=bg, max_rounds=2)
+    assert [r.converged for r in out] == [True, False, True]
+    # the third frame starts from du = 0 (a cold start: both levels), not from the blank's du
+    cold = segment_robot(image, prior, CAM, background=bg, max_rounds=2)
+    assert set(out[2].energy_levels) == {0, 1}
+    np.testing.assert_array_equal(out[2].curvature_correction, cold.curvature_correction)
+    # the second frame did start warm, from the first frame's correction
+    assert set(out[1].energy_levels) == {0}
+
+
 def test_a_warm_start_runs_at_full_resolution_and_stays_on_the_answer(prior):
     true = _bent(prior)
     image, truth = _scene(true, seed=1)

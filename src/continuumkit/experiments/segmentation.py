@@ -119,7 +119,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             warm = segment_robot(
                 frame.image, frame.prior, ds.camera, background=B, initial_correction=previous
             )
-            previous = warm.curvature_correction
+            # as segment_sequence does: a frame without evidence does not seed the next
+            previous = warm.curvature_correction if warm.converged else None
             done += 1
             # the first frame of a run also compiles; the timing excludes it
             if k > 0 or name != next(iter(scenes.DATASETS)):
@@ -219,7 +220,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "(saturated red is background). Optimised: segment_robot defaults (4 knots, levels "
             "1 and 0, band 8 px, g = (0.5, 1, 1, 1)), every frame from du = 0; 'warm' starts "
             "each frame from the previous du (the warm defaults: level 0 only, 12 iterations "
-            "a round). Times: median per frame on this machine, the "
+            "a round), except after a frame without evidence, which does not seed the next (as "
+            "in segment_sequence). Times: median per frame on this machine, the "
             "first (compiling) frame excluded; the background mask is timed apart."
         ),
         params={"n_images": n_images, "datasets": list(scenes.DATASETS)},

@@ -342,20 +342,29 @@ def band_energy(
     window offsets)."""
     m = centres.shape[0]
     half = 0.5 * width
+    # per window segment j = -1 .. m - 1 (row j + 1; its end points clipped to the chain, as the
+    # JAX form indexes): start, direction, 1 / |direction|^2, start radius, radius change
+    seg_table = np.empty((m + 1, 7))
+    for j in range(-1, m):
+        ia, ib = min(max(j, 0), m - 1), min(max(j + 1, 0), m - 1)
+        eu, ev = centres[ib, 0] - centres[ia, 0], centres[ib, 1] - centres[ia, 1]
+        row = seg_table[j + 1]
+        row[0], row[1], row[2], row[3] = centres[ia, 0], centres[ia, 1], eu, ev
+        row[4] = 1.0 / max(eu * eu + ev * ev, 1e-12)
+        row[5], row[6] = radii[ia], radii[ib] - radii[ia]
     n_in, s10, s11, s12, s2, e_bg = sums[0], sums[1], sums[2], sums[3], sums[4], sums[5]
     for p in range(n):
         pu, pv, k = px[0, p], px[1, p], segment[p]
         best, best_o = np.inf, 0
         covered, ramp = False, False
         for o in range(-1, 2):
-            ia, ib = min(max(k + o, 0), m - 1), min(max(k + o + 1, 0), m - 1)
-            au, av = centres[ia, 0], centres[ia, 1]
-            eu, ev = centres[ib, 0] - au, centres[ib, 1] - av
+            j = min(max(k + o, -1), m - 1) + 1
+            au, av, eu, ev = seg_table[j, 0], seg_table[j, 1], seg_table[j, 2], seg_table[j, 3]
             apu, apv = pu - au, pv - av
-            t = min(max((apu * eu + apv * ev) / max(eu * eu + ev * ev, 1e-12), 0.0), 1.0)
+            t = min(max((apu * eu + apv * ev) * seg_table[j, 4], 0.0), 1.0)
             du, dv = apu - t * eu, apv - t * ev
             q = du * du + dv * dv + 1e-12
-            rho = radii[ia] + t * (radii[ib] - radii[ia])
+            rho = seg_table[j, 5] + t * seg_table[j, 6]
             # most band pixels are off the coverage ramp |d| < width / 2 for every segment:
             # decide those on |p - q|^2 (no square root): d <= -width / 2 (covered, H = 1) or
             # d >= width / 2 (H = 0 for this segment)

@@ -603,6 +603,14 @@ def segment_sequence(
 ):
     """Segment a sequence, each frame warm-started from the previous frame's correction.
 
+    A frame whose result has no evidence of the robot at its contour (``converged`` False, see
+    :class:`SegmentationResult`) does not seed the next one, which starts from du = 0: a wrong
+    basin would otherwise persist along the sequence. On the synthetic endoscopic sequence of
+    seed 0 (20 frames) with 16 iterations on the first frame, that frame failed (IoU 0.30, no
+    evidence) and held the next 12 warm frames at 0.29-0.30: a mean IoU of 0.37, against 0.54
+    with this rule. Over the four data sets x 20 frames of seeds 0 and 1 the rule changed two
+    other means, by +0.019 and -0.008 (endoscopic-occluded, seed 0).
+
     Args:
         images: sequence of (h, w, 3) images.
         shape_priors: one :class:`ShapePrior` per image (from that frame's joint values).
@@ -624,5 +632,7 @@ def segment_sequence(
     for im, prior in zip(images, shape_priors, strict=True):
         res = segment_robot(im, prior, camera, initial_correction=previous, **kwargs)
         out.append(res)
-        previous = res.curvature_correction if warm_start else None
+        # a frame without evidence of the robot at its contour (``converged`` False) does not
+        # seed the next: its correction is a wrong basin the next frame would stay in
+        previous = res.curvature_correction if warm_start and res.converged else None
     return out
