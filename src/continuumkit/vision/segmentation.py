@@ -56,6 +56,7 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.optim import minimize_lbfgsb
+from continuumkit.threads import single_blas_thread
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.image import as_image, as_mask
 from continuumkit.vision.prior import ShapePrior, prior_frames
@@ -435,19 +436,60 @@ def segment_robot(
             (1, 0) from du = 0, and (0,) with ``initial_correction`` (see below).
         band: half width of the evaluation band around the contour, in pixels of each level.
         softness: width of the soft silhouette's coverage ramp, in pixels of each level.
-        max_iterations: L-BFGS iterations per round (one band and trust region). Default: 8
-            from du = 0, 12 with ``initial_correction``. The coarse level is there to catch a
-            large initial offset; a warm start from the previous frame is already within a few
-            pixels, so it spends its iterations at full resolution (on the synthetic sequences,
-            20 frames of each data set and two seeds, the warm IoU is within 0.003 of the two
-            levels' or better, in about three quarters of the time).
+        max_iterations: L-BFGS iterations per round (one band and trust region). Default: 16
+            from du = 0, 12 with ``initial_correction``. From du = 0, 16 rather than 8 raised
+            the mean IoU on every synthetic data set (10 frames each, seeds 0 and 1) by 0.004 to
+            0.053, at ~30 against ~26 ms a 640 x 480 frame (one core); 24 gained up to 0.04 more
+            at twice the time. The coarse level is there to catch a large initial offset; a warm
+            start from the previous frame is already within a few pixels, so it spends its
+            iterations at full resolution (on the synthetic sequences, 20 frames of each data
+            set and two seeds, the warm IoU is within 0.003 of the two levels' or better, in
+            about three quarters of the time).
         max_rounds: band rebuilds per level while the optimum lies on the trust-region box.
         initial_correction: (knots, 2) du to start from (warm start), zero by default.
 
     Returns:
         :class:`SegmentationResult` (mask of the whole robot at full resolution).
+
+    The call runs with one BLAS thread (:func:`continuumkit.threads.single_blas_thread`): its
+    many small NumPy and SciPy operations otherwise compete with the two libraries' spinning
+    thread pools (2-4x slower on an idle 2-core machine).
     """
     t0 = time.perf_counter()
+    with single_blas_thread():
+        return _segment_robot(
+            t0,
+            image,
+            shape_prior,
+            camera,
+            background=background,
+            weights=weights,
+            knots=knots,
+            levels=levels,
+            band=band,
+            softness=softness,
+            max_iterations=max_iterations,
+            max_rounds=max_rounds,
+            initial_correction=initial_correction,
+        )
+
+
+def _segment_robot(
+    t0: float,
+    image,
+    shape_prior: ShapePrior,
+    camera: PinholeCamera,
+    background=None,
+    weights: SegmentationWeights | None = None,
+    knots: int = 4,
+    levels: Sequence[int] | None = None,
+    band: float = 8.0,
+    softness: float = 1.0,
+    max_iterations: int | None = None,
+    max_rounds: int = 6,
+    initial_correction=None,
+) -> SegmentationResult:
+    """:func:`segment_robot`, timed from ``t0``."""
     rgb = as_image(image)
     if not isinstance(shape_prior, ShapePrior):
         raise TypeError(f"shape_prior must be a ShapePrior, got {type(shape_prior).__name__}")
@@ -466,7 +508,7 @@ def segment_robot(
     if levels is None:
         levels = (0,) if warm else (1, 0)
     if max_iterations is None:
-        max_iterations = 12 if warm else 8
+        max_iterations = 12 if warm else 16
     levels = [as_int(lv, "levels[i]", minimum=0) for lv in levels]
     if not levels or any(b >= a for a, b in itertools.pairwise(levels)):
         raise ValueError(f"levels must be a non-empty, strictly decreasing sequence, got {levels}")
