@@ -298,9 +298,9 @@ class _NativeModel:
     (:func:`~continuumkit.vision.raster_native.prior_projection`, forward-mode tangents of the
     centres and radii; :func:`~continuumkit.vision.raster_native.band_energy`, the band's terms
     and their gradient with respect to the centres and radii), chained here with the smoothness
-    term: dE/dc = (dE/d centres) (d centres/dc) + (dE/d radii) (d radii/dc) + 2 g3 G_L C. About
-    0.2 ms an evaluation on a 10,000-pixel band where the JAX program takes ~1.4 ms, nearly all
-    of it XLA's fixed cost per kernel."""
+    term: dE/dc = (dE/d centres) (d centres/dc) + (dE/d radii) (d radii/dc) + 2 g3 G_L C.
+    0.25-0.4 ms an evaluation on a 12,000-pixel band where the JAX program takes 1.1-1.9 ms in
+    the same benchmark runs, nearly all of it XLA's fixed cost per kernel."""
 
     def __init__(self, kernels, shape_prior: ShapePrior, knots: int, weights):
         self.kernels = kernels
