@@ -54,7 +54,7 @@ def single_blas_thread() -> Iterator[None]:
 
     The limit is process-wide while any such block runs (other threads get one BLAS thread
     too) and costs ~30 us to set and lift. A BLAS library loaded after the first use is not
-    limited.
+    limited. As a decorator (``@single_blas_thread()``) it holds for each call.
 
     Example:
         >>> import numpy as np

@@ -408,6 +408,7 @@ def warm_up_bands(
     return len(sizes)
 
 
+@single_blas_thread()
 def segment_robot(
     image,
     shape_prior: ShapePrior,
@@ -456,40 +457,6 @@ def segment_robot(
     thread pools (2-4x slower on an idle 2-core machine).
     """
     t0 = time.perf_counter()
-    with single_blas_thread():
-        return _segment_robot(
-            t0,
-            image,
-            shape_prior,
-            camera,
-            background=background,
-            weights=weights,
-            knots=knots,
-            levels=levels,
-            band=band,
-            softness=softness,
-            max_iterations=max_iterations,
-            max_rounds=max_rounds,
-            initial_correction=initial_correction,
-        )
-
-
-def _segment_robot(
-    t0: float,
-    image,
-    shape_prior: ShapePrior,
-    camera: PinholeCamera,
-    background=None,
-    weights: SegmentationWeights | None = None,
-    knots: int = 4,
-    levels: Sequence[int] | None = None,
-    band: float = 8.0,
-    softness: float = 1.0,
-    max_iterations: int | None = None,
-    max_rounds: int = 6,
-    initial_correction=None,
-) -> SegmentationResult:
-    """:func:`segment_robot`, timed from ``t0``."""
     rgb = as_image(image)
     if not isinstance(shape_prior, ShapePrior):
         raise TypeError(f"shape_prior must be a ShapePrior, got {type(shape_prior).__name__}")
