@@ -9,6 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.kinematics import cosserat_native as cn
@@ -48,6 +50,36 @@ def test_cold_solves_agree_with_and_without_tip_load(robots):
         _same(shapes["numba"], shapes["jax"], iterations=1)
         # the same code; equal to the bit where the CPU's libm and NumPy's cos / sin agree
         _same(shapes["numba"], shapes["python"], iterations=1)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.floats(-50.0, 50.0, allow_nan=False),
+    st.floats(-0.3, 0.3, allow_nan=False),
+)
+def test_the_stage_angles_sine_and_cosine_equal_libm_to_rounding(th0, d):
+    """The RK4 stages' cos / sin by angle addition from the step's first stage (a Taylor
+    series of the difference below 0.25 rad, libm beyond) agree with np.cos / np.sin."""
+    th = th0 + d
+    c, s = cn._sincos_near(th, th0, np.cos(th0), np.sin(th0))
+    ulps = 4 * np.finfo(float).eps  # libm's own error on both sides, and three roundings
+    assert abs(c - np.cos(th)) <= ulps and abs(s - np.sin(th)) <= ulps
+    if abs(th - th0) >= 0.25:  # the fallback is libm itself
+        assert (c, s) == (np.cos(th), np.sin(th))
+
+
+def test_the_stage_angles_fill_only_the_curved_tubes():
+    n = 3
+    y = np.zeros(15 + 2 * n)
+    y[12:15] = [0.3, 1.1, -2.0]
+    curv = np.array([False, True, True])
+    anchor, cs = np.full((3, n), np.nan), np.full((2, n), np.nan)
+    cn.angles(y, curv, n, anchor, cs, True)
+    np.testing.assert_array_equal(cs[:, 1:], [np.cos([0.8, -2.3]), np.sin([0.8, -2.3])])
+    assert np.isnan(cs[:, 0]).all() and np.isnan(anchor[:, 0]).all()
+    y[13:15] += [0.01, -0.2]  # a later stage: from the anchor, to rounding
+    cn.angles(y, curv, n, anchor, cs, False)
+    np.testing.assert_allclose(cs[:, 1:], [np.cos([0.81, -2.5]), np.sin([0.81, -2.5])], atol=1e-15)
 
 
 def test_warm_starts_along_a_trajectory_agree(robots):

@@ -12,7 +12,8 @@ one to ``jit``, ``vmap`` or differentiate through; this one is what
 It follows the JAX model step for step (so both find the same equilibrium, to rounding):
 
 * the transition-aligned grid of ``CosseratModel._grid`` (zero-length padding steps skipped);
-* classical RK4 of the state equations (the module docstring of ``cosserat_ctr``);
+* classical RK4 of the state equations (the module docstring of ``cosserat_ctr``), the
+  stages' cos / sin of the tube angles by angle addition from the step's first (:func:`angles`);
 * the shooting Jacobian from the tangent-linear equations integrated beside the state, the
   same RK4 applied to (y, dy/dx): the exact derivative of the discrete residual, as
   ``jax.jacfwd`` gives it;
@@ -127,26 +128,81 @@ def make_grid(P, beta, n_steps):
 # -- the state equations and their tangent --------------------------------------------------------
 
 
+# Taylor coefficients of sin(d) / d and cos(d) in d^2, to d^12: below the rounding of 1 for
+# |d| < _NEAR (the last term left out, d^14 / 14!, is ~4e-20 there)
+_SIN = (1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880, -1 / 39916800, 1 / 6227020800)
+_COS = (1.0, -1 / 2, 1 / 24, -1 / 720, 1 / 40320, -1 / 3628800, 1 / 479001600)
+_NEAR = 0.25
+
+
 @njit
-def rhs(P, y, F, pres, curv, n, out, cs):
-    """y' of the state equations (``CosseratModel._rhs``), written into out; cs (2, n) receives
-    cos and sin of theta_i for the curved tubes (each computed once)."""
-    psi0 = y[12]
+def _sincos_near(th, th0, c0, s0):
+    """cos and sin of th, given those of a nearby th0: the angle-addition formula with the
+    Taylor series of the difference (libm when |th - th0| >= _NEAR)."""
+    d = th - th0
+    if not abs(d) < _NEAR:
+        return np.cos(th), np.sin(th)
+    e = d * d
+    sd = _SIN[6]
+    cd = _COS[6]
+    for q in range(5, -1, -1):  # Horner's rule in d^2
+        sd = _SIN[q] + e * sd
+        cd = _COS[q] + e * cd
+    sd *= d
+    return c0 * cd - s0 * sd, s0 * cd + c0 * sd
+
+
+@njit
+def angles(y, curv, n, anchor, cs, first):
+    """cos and sin of theta_i = psi_i - psi_1 at y for the curved tubes, into cs (2, n).
+
+    At a step's first RK4 stage (``first``) they come from libm and are kept in anchor (3, n:
+    theta, cos, sin); the later stages' angles lie within h |u_iz - u_1z| of that (over a batch
+    of random configurations of the reference robot: median 0.001 rad, 99th percentile 0.06,
+    under 1e-4 of them past 0.25), where the angle-addition formula with a short Taylor series
+    of the difference costs a fraction of libm's sin and cos and agrees with them to rounding.
+    libm's sin and cos had been a third of an integration's time."""
+    for i in range(n):
+        if curv[i]:
+            th = y[12 + i] - y[12]
+            if first:
+                c, s = np.cos(th), np.sin(th)
+                anchor[0, i], anchor[1, i], anchor[2, i] = th, c, s
+            else:
+                c, s = _sincos_near(th, anchor[0, i], anchor[1, i], anchor[2, i])
+            cs[0, i], cs[1, i] = c, s
+
+
+@njit
+def tube_constants(P, n, C):
+    """C (2, n): each tube's k kappa and -(k / c) kappa, the precurvature's terms in u_xy and
+    in the torsion equation."""
+    for i in range(n):
+        C[0, i] = P[_K, i] * P[_KAPPA, i]
+        C[1, i] = -(P[_K, i] / P[_C, i]) * P[_KAPPA, i]
+
+
+@njit
+def stiffness(P, pres, n):
+    """The sum of the present tubes' bending stiffnesses (1 where none is present)."""
     K = 0.0
-    s0 = 0.0
-    s1 = 0.0
     for i in range(n):
         if pres[i]:
             K += P[_K, i]
+    return K if K > 0 else 1.0
+
+
+@njit
+def rhs(y, F, n, K, C, curv, cs, out):
+    """y' of the state equations (``CosseratModel._rhs``), written into out, on a step with
+    stiffness K (:func:`stiffness`) and curved tubes curv; C from :func:`tube_constants`; cs
+    (2, n) holds cos and sin of theta_i at y for the curved tubes (:func:`angles`)."""
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(n):
         if curv[i]:
-            th = y[12 + i] - psi0
-            c, s = np.cos(th), np.sin(th)
-            cs[0, i], cs[1, i] = c, s
-            kk = P[_K, i] * P[_KAPPA, i]
-            s0 += c * kk
-            s1 += s * kk
-    if not K > 0:
-        K = 1.0
+            s0 += cs[0, i] * C[0, i]
+            s1 += cs[1, i] * C[0, i]
     mo = 12 + 2 * n
     m0, m1, m2 = y[mo], y[mo + 1], y[mo + 2]
     # R is stored row-major at y[3:12]; (R^T m)_xy
@@ -167,7 +223,7 @@ def rhs(P, y, F, pres, curv, n, out, cs):
         out[12 + i] = y[12 + n + i]
         if curv[i]:
             uiy = -cs[1, i] * ux + cs[0, i] * uy
-            out[12 + n + i] = -(P[_K, i] / P[_C, i]) * uiy * P[_KAPPA, i]
+            out[12 + n + i] = C[1, i] * uiy
         else:
             out[12 + n + i] = 0.0
     d0, d1, d2 = y[5], y[8], y[11]
@@ -177,18 +233,12 @@ def rhs(P, y, F, pres, curv, n, out, cs):
 
 
 @njit
-def rhs_tangent(P, y, dY, F, pres, curv, n, out, dout, cs, tmp):
-    """y' and its directional derivatives dY' = (df/dy) dY (dY: (ny, m) columns; cs (2, n) and
-    tmp (2, m) are work space), except the rows of p (0-2), which nothing reads. Loops run over
-    the columns innermost, on contiguous rows."""
-    rhs(P, y, F, pres, curv, n, out, cs)  # cs: only the curved tubes' entries are used below
+def rhs_tangent(y, dY, F, n, K, C, curv, cs, out, dout, tmp):
+    """y' and its directional derivatives dY' = (df/dy) dY (dY: (ny, m) columns; cs (2, n) as
+    in :func:`rhs`; tmp (2, m) is work space), except the rows of p (0-2), which nothing reads.
+    Loops run over the columns innermost, on contiguous rows."""
+    rhs(y, F, n, K, C, curv, cs, out)
     nx = dY.shape[1]
-    K = 0.0
-    for i in range(n):
-        if pres[i]:
-            K += P[_K, i]
-    if not K > 0:
-        K = 1.0
     mo = 12 + 2 * n
     m0, m1, m2 = y[mo], y[mo + 1], y[mo + 2]
     mb0 = y[3] * m0 + y[6] * m1 + y[9] * m2
@@ -197,9 +247,8 @@ def rhs_tangent(P, y, dY, F, pres, curv, n, out, dout, cs, tmp):
     s1 = 0.0
     for i in range(n):
         if curv[i]:
-            kk = P[_K, i] * P[_KAPPA, i]
-            s0 += cs[0, i] * kk
-            s1 += cs[1, i] * kk
+            s0 += cs[0, i] * C[0, i]
+            s1 += cs[1, i] * C[0, i]
     ux = (mb0 + s0) / K
     uy = (mb1 + s1) / K
     uz = y[12 + n]
@@ -224,8 +273,7 @@ def rhs_tangent(P, y, dY, F, pres, curv, n, out, dout, cs, tmp):
         )
     for i in range(n):
         if curv[i]:
-            kk = P[_K, i] * P[_KAPPA, i]
-            c, s = cs[0, i] * kk, cs[1, i] * kk
+            c, s = cs[0, i] * C[0, i], cs[1, i] * C[0, i]
             for col in range(nx):
                 dth = dY[12 + i, col] - dY[12, col]
                 dux[col] -= s * dth
@@ -247,7 +295,7 @@ def rhs_tangent(P, y, dY, F, pres, curv, n, out, dout, cs, tmp):
             dout[12 + i, col] = dY[12 + n + i, col]
         if curv[i]:
             c, s = cs[0, i], cs[1, i]
-            f = -(P[_K, i] / P[_C, i]) * P[_KAPPA, i]
+            f = C[1, i]
             for col in range(nx):
                 dth = dY[12 + i, col] - dY[12, col]
                 duiy = -c * dth * ux - s * dux[col] - s * dth * uy + c * duy[col]
@@ -303,23 +351,31 @@ def integrate(P, x, beta, alpha, F, g, y, states):
     acc = np.empty(ny)
     yt = np.empty(ny)
     cs = np.empty((2, n))
+    anchor = np.empty((3, n))
+    C = np.empty((2, n))
+    tube_constants(P, n, C)
     for j in range(h.shape[0]):
         hj = h[j]
         if hj > 0:
-            pres, curv = present[j], curved[j]
-            rhs(P, y, F, pres, curv, n, k, cs)
+            curv = curved[j]
+            K = stiffness(P, present[j], n)
+            angles(y, curv, n, anchor, cs, True)
+            rhs(y, F, n, K, C, curv, cs, k)
             for q in range(ny):
                 acc[q] = k[q]
                 yt[q] = y[q] + 0.5 * hj * k[q]
-            rhs(P, yt, F, pres, curv, n, k, cs)
+            angles(yt, curv, n, anchor, cs, False)
+            rhs(yt, F, n, K, C, curv, cs, k)
             for q in range(ny):
                 acc[q] += 2.0 * k[q]
                 yt[q] = y[q] + 0.5 * hj * k[q]
-            rhs(P, yt, F, pres, curv, n, k, cs)
+            angles(yt, curv, n, anchor, cs, False)
+            rhs(yt, F, n, K, C, curv, cs, k)
             for q in range(ny):
                 acc[q] += 2.0 * k[q]
                 yt[q] = y[q] + hj * k[q]
-            rhs(P, yt, F, pres, curv, n, k, cs)
+            angles(yt, curv, n, anchor, cs, False)
+            rhs(yt, F, n, K, C, curv, cs, k)
             for q in range(ny):
                 y[q] = y[q] + (hj / 6.0) * (acc[q] + k[q])
         if keep:
@@ -359,13 +415,18 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
     dacc = np.zeros((ny, nx))
     dyt = np.zeros((ny, nx))
     cs = np.empty((2, n))
+    anchor = np.empty((3, n))
+    C = np.empty((2, n))
+    tube_constants(P, n, C)
     tmp = np.empty((2, nx))
     for j in range(h.shape[0]):
         hj = h[j]
         if not hj > 0:
             continue
-        pres, curv = present[j], curved[j]
-        rhs_tangent(P, y, dY, F, pres, curv, n, k, dk, cs, tmp)
+        curv = curved[j]
+        K = stiffness(P, present[j], n)
+        angles(y, curv, n, anchor, cs, True)
+        rhs_tangent(y, dY, F, n, K, C, curv, cs, k, dk, tmp)
         for q in range(ny):
             acc[q] = k[q]
             yt[q] = y[q] + 0.5 * hj * k[q]
@@ -373,7 +434,8 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
             for col in range(nx):
                 dacc[q, col] = dk[q, col]
                 dyt[q, col] = dY[q, col] + 0.5 * hj * dk[q, col]
-        rhs_tangent(P, yt, dyt, F, pres, curv, n, k, dk, cs, tmp)
+        angles(yt, curv, n, anchor, cs, False)
+        rhs_tangent(yt, dyt, F, n, K, C, curv, cs, k, dk, tmp)
         for q in range(ny):
             acc[q] += 2.0 * k[q]
             yt[q] = y[q] + 0.5 * hj * k[q]
@@ -381,7 +443,8 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
             for col in range(nx):
                 dacc[q, col] += 2.0 * dk[q, col]
                 dyt[q, col] = dY[q, col] + 0.5 * hj * dk[q, col]
-        rhs_tangent(P, yt, dyt, F, pres, curv, n, k, dk, cs, tmp)
+        angles(yt, curv, n, anchor, cs, False)
+        rhs_tangent(yt, dyt, F, n, K, C, curv, cs, k, dk, tmp)
         for q in range(ny):
             acc[q] += 2.0 * k[q]
             yt[q] = y[q] + hj * k[q]
@@ -389,7 +452,8 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
             for col in range(nx):
                 dacc[q, col] += 2.0 * dk[q, col]
                 dyt[q, col] = dY[q, col] + hj * dk[q, col]
-        rhs_tangent(P, yt, dyt, F, pres, curv, n, k, dk, cs, tmp)
+        angles(yt, curv, n, anchor, cs, False)
+        rhs_tangent(yt, dyt, F, n, K, C, curv, cs, k, dk, tmp)
         for q in range(ny):
             y[q] = y[q] + (hj / 6.0) * (acc[q] + k[q])
         for q in range(3, ny):
@@ -744,11 +808,16 @@ def guess(P, beta, alpha, out):
         D[i] = spring[i] + 2.0 * acc
     phi = alpha.copy()
     gr = np.empty(n)
+    S = np.zeros((n, n))  # sin(phi_i - phi_j), one sine per pair (sin is odd to the bit)
     for _ in range(GUESS_ITERATIONS):
+        for i in range(n):
+            for j in range(i + 1, n):
+                S[i, j] = np.sin(phi[i] - phi[j])
+                S[j, i] = -S[i, j]
         for i in range(n):
             acc = spring[i] * (phi[i] - alpha[i])
             for j in range(n):
-                acc += W[i, j] * np.sin(phi[i] - phi[j])
+                acc += W[i, j] * S[i, j]
             gr[i] = acc
         for i in range(n):
             phi[i] -= gr[i] / D[i]
