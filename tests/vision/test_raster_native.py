@@ -95,9 +95,10 @@ def test_the_band_and_a_segmentation_do_not_depend_on_the_kernels(kernels, monke
     # to rounding (not to the bit; tested on its own above). Over the 74-96 L-BFGS iterations
     # of a frame those rounding differences grow along the energy's flat directions: on the
     # orthogonal data set's seeds 0-4 the two paths' corrections differed by 1e-10 to 3e-7
-    # (seed 2 past 1e-7 with either CTR kernel version), with the same masks and iteration
-    # counts and every iteration's energy within 4e-10 relative. So: same mask, same iterations, the
-    # same energy to 1e-11, and corrections that agree far below what moves a pixel.
+    # with the CTR kernels of 994cbf0 and by 1e-10 to 2e-6 with the next (seed 2 both times),
+    # with the same masks and iteration counts and every iteration's energy within 4e-10
+    # relative. So, on this frame (3e-8): same mask, same iterations, the same energy to 1e-11,
+    # and corrections that agree far below what moves a pixel.
     np.testing.assert_array_equal(slow.mask, fast[0].mask)
     np.testing.assert_allclose(
         slow.curvature_correction, fast[0].curvature_correction, rtol=0, atol=1e-6
