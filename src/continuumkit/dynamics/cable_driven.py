@@ -239,7 +239,7 @@ class CableDrivenModel:
         >>> model.kineto_static([6.0, 0.0, 0.0]).round(4)          # 6 N on cable 0
         array([0.    , 0.6604])
         >>> run = model.simulate(np.tile([6.0, 0.0, 0.0], (300, 1)), dt=1 / 150)
-        >>> run.x[-1].round(4)                                      # settled after 2 s
+        >>> run.x[-1].round(4) + 0.0                # settled after 2 s (+ 0.0: no -0.)
         array([0.    , 0.6604])
     """
 
