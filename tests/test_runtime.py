@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from continuumkit import runtime
 
@@ -148,3 +149,39 @@ def test_an_unusable_kernel_cache_folder_turns_the_kernel_cache_off(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["None", "True"]
+
+
+def test_the_slp_vectorizer_is_on_only_inside_its_block():
+    """numba leaves LLVM's SLP vectorizer off by default; ``native.slp_vectorizer`` turns it
+    on for the kernels compiled in its block (the CTR batch's warm-up) and restores the
+    setting, also when the block raises."""
+    import numba
+
+    from continuumkit import native
+
+    before = numba.config.SLP_VECTORIZE
+    with native.slp_vectorizer():
+        assert numba.config.SLP_VECTORIZE == 1
+    assert numba.config.SLP_VECTORIZE == before
+    with pytest.raises(RuntimeError), native.slp_vectorizer():
+        raise RuntimeError("a failed compile")
+    assert numba.config.SLP_VECTORIZE == before
+
+
+def test_a_kernel_modules_cache_version_follows_the_modules_it_calls(tmp_path, monkeypatch):
+    """numba's cache checks a function's own file only: a kernel module that calls another's
+    kernels is versioned (its readiness marker, its cache subfolder) by both sources."""
+    import importlib
+
+    from continuumkit import native
+
+    (tmp_path / "ck_kernels_dep.py").write_text("X = 1\n")
+    (tmp_path / "ck_kernels_top.py").write_text("Y = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    both = ("ck_kernels_top", "ck_kernels_dep")
+    before = native._sources_digest(both)
+    top_only = native._sources_digest(both[:1])
+    (tmp_path / "ck_kernels_dep.py").write_text("X = 2\n")
+    assert native._sources_digest(both) != before
+    assert native._sources_digest(both[:1]) == top_only

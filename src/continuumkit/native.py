@@ -16,6 +16,11 @@ The cache: :func:`continuumkit.cachedir.native_dir` (``CONTINUUMKIT_CACHE_DIR`` 
 continuumkit's own functions only (numba fixes a function's cache location when it is
 decorated) and numba's global setting is restored at once. ``continuumkit warmup`` compiles
 the kernels ahead of time.
+
+A kernel module that calls another's kernels names it (``jit_for(__name__, depends)``,
+``Kernels(..., depends=)``): numba's cache checks a function's own source file only, so such a
+module is versioned by both sources. :func:`slp_vectorizer` turns on LLVM's SLP vectorizer
+(off in numba by default) for the kernels a warm-up compiles in its block.
 """
 
 from __future__ import annotations
@@ -37,7 +42,14 @@ import numpy as np
 
 from continuumkit.cachedir import native_dir
 
-__all__ = ["CACHE_FOLDER", "INTERPRETED_SUFFIX", "Kernels", "compile_into_cache", "jit_for"]
+__all__ = [
+    "CACHE_FOLDER",
+    "INTERPRETED_SUFFIX",
+    "Kernels",
+    "compile_into_cache",
+    "jit_for",
+    "slp_vectorizer",
+]
 
 
 def _usable(folder: Path | None) -> Path | None:
@@ -61,27 +73,46 @@ def _identity(fn):
     return fn
 
 
-def _njit(fn):
+def _njit(fn, folder: Path | None = None):
     import numba
 
     # error_model="numpy": a division by zero gives inf / nan as in NumPy (the root finders
     # treat a non-finite step as no step) instead of raising ZeroDivisionError
     options = {"nogil": True, "error_model": "numpy"}
-    if CACHE_FOLDER is None:
+    folder = folder or CACHE_FOLDER
+    if folder is None:
         return numba.njit(**options)(fn)
     saved = numba.config.CACHE_DIR
     if not saved:
-        numba.config.CACHE_DIR = str(CACHE_FOLDER)
+        numba.config.CACHE_DIR = str(folder)
     try:
         return numba.njit(cache=True, **options)(fn)
     finally:
         numba.config.CACHE_DIR = saved
 
 
-def jit_for(module_name: str) -> Callable:
+def _sources_digest(module_names) -> str:
+    """A digest of these modules' source files (found without importing them)."""
+    digest = hashlib.sha256()
+    for name in module_names:
+        digest.update(Path(importlib.util.find_spec(name).origin).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def jit_for(module_name: str, depends: tuple[str, ...] = ()) -> Callable:
     """The kernel decorator for the module named ``module_name``: numba's ``njit``, or the
-    identity in an interpreted twin."""
-    return _identity if module_name.endswith(INTERPRETED_SUFFIX) else _njit
+    identity in an interpreted twin.
+
+    ``depends``: the kernel modules whose kernels these call. numba's cache checks a function's
+    own source file only, so such functions are cached in a subfolder named by a digest of
+    those modules' sources: a change there compiles them anew instead of loading stale code.
+    """
+    if module_name.endswith(INTERPRETED_SUFFIX):
+        return _identity
+    if not depends or CACHE_FOLDER is None:
+        return _njit
+    folder = _usable(CACHE_FOLDER / f"{module_name}.{_sources_digest(depends)}")
+    return functools.partial(_njit, folder=folder)
 
 
 def _twin(module_name: str) -> ModuleType:
@@ -125,6 +156,8 @@ class Kernels:
         warm_up: ``"package.module:function"``, a function called with the compiled module
             that calls every entry kernel once with arguments of the types the library passes,
             so each compiles (or loads from the cache) before it is used.
+        depends: the kernel modules whose kernels this module's call (as given to
+            :func:`jit_for`): their sources are part of the cache's version.
 
     :meth:`get` returns the compiled module once it is ready, else the twin. Its first call
     loads the kernels at once when the cache holds this source version's, and otherwise starts
@@ -136,11 +169,12 @@ class Kernels:
     in-process. :meth:`wait` blocks until the compiled kernels are ready.
     """
 
-    def __init__(self, module_name: str, warm_up: str):
+    def __init__(self, module_name: str, warm_up: str, depends: tuple[str, ...] = ()):
         if ":" not in warm_up:
             raise ValueError(f"warm_up must be 'module:function', got {warm_up!r}")
         self._name = module_name
         self._warm_up = warm_up
+        self._depends = tuple(depends)
         self._ready = threading.Event()
         self._cached = threading.Event()  # the compiler process has finished
         self._lock = threading.RLock()
@@ -158,7 +192,7 @@ class Kernels:
         try:
             module = importlib.import_module(self._name)
             _call(self._warm_up, module)
-            marker = _marker(self._name)
+            marker = _marker(self._name, self._depends)
             if marker is not None:
                 with contextlib.suppress(OSError):  # a full disk costs a reload, not the kernels
                     marker.touch()
@@ -172,11 +206,11 @@ class Kernels:
         """The background thread: compile into the cache in another process, then leave the
         loading to the next call in the caller's thread (:meth:`_take_cached`); with the cache
         off, compile here."""
-        marker = _marker(self._name)
+        marker = _marker(self._name, self._depends)
         if marker is None:
             self._load()
             return
-        _compile_elsewhere(self._name, self._warm_up)
+        _compile_elsewhere(self._name, self._warm_up, self._depends)
         self._cached.set()
 
     def _take_cached(self) -> None:
@@ -192,7 +226,7 @@ class Kernels:
         with self._lock:
             if self._thread is not None or self._ready.is_set():
                 return
-            marker = _marker(self._name)
+            marker = _marker(self._name, self._depends)
             if marker is not None and marker.exists():
                 self._load()
                 return
@@ -236,28 +270,46 @@ class Kernels:
         return self._compiled
 
 
+@contextlib.contextmanager
+def slp_vectorizer():
+    """LLVM's SLP vectorizer on for the kernels that compile in this block (a warm-up calls
+    the kernels that want it here; loading them from the cache needs nothing). numba leaves it
+    off by default since LLVM miscompiled some code with it (numba PR 8852), so a kernel
+    compiled this way is tested against a scalar form to the bit. The setting is numba's
+    global one, restored at once: a function compiled meanwhile in another thread gets it
+    too."""
+    import numba
+
+    saved = numba.config.SLP_VECTORIZE
+    numba.config.SLP_VECTORIZE = 1
+    try:
+        yield
+    finally:
+        numba.config.SLP_VECTORIZE = saved
+
+
 def _call(ref: str, *args):
     module, _, name = ref.partition(":")
     return getattr(importlib.import_module(module), name)(*args)
 
 
 @functools.cache  # the source does not change within a process
-def _marker(module_name: str) -> Path | None:
+def _marker(module_name: str, depends: tuple[str, ...] = ()) -> Path | None:
     """The file that says this source version's kernels are in the cache (None: cache off):
     named by a digest of the kernel module's source, numba's and Python's versions."""
     if CACHE_FOLDER is None:
         return None
-    source = Path(importlib.util.find_spec(module_name).origin).read_bytes()
-    key = source + importlib.metadata.version("numba").encode() + sys.version.encode()
+    key = _sources_digest((module_name, *depends)).encode()
+    key += importlib.metadata.version("numba").encode() + sys.version.encode()
     return CACHE_FOLDER / f"{module_name}.{hashlib.sha256(key).hexdigest()[:16]}.ready"
 
 
-def _compile_elsewhere(module_name: str, warm_up: str) -> None:
+def _compile_elsewhere(module_name: str, warm_up: str, depends: tuple[str, ...] = ()) -> None:
     """Run :func:`compile_into_cache` in a new Python process and wait for it. Its failure is
     not an error here: the caller then compiles in-process."""
     code = (
         "from continuumkit.native import compile_into_cache\n"
-        f"compile_into_cache({module_name!r}, {warm_up!r})\n"
+        f"compile_into_cache({module_name!r}, {warm_up!r}, {tuple(depends)!r})\n"
     )
     try:
         subprocess.run(  # the environment is inherited: the same cache folder
@@ -272,7 +324,7 @@ def _compile_elsewhere(module_name: str, warm_up: str) -> None:
         pass
 
 
-def compile_into_cache(module_name: str, warm_up: str) -> None:
+def compile_into_cache(module_name: str, warm_up: str, depends: tuple[str, ...] = ()) -> None:
     """Compile a kernel module into the cache, one process at a time per cache folder (the
     body of the compiler process :class:`Kernels` starts; at low priority where the OS has
     one). A process that finds the kernels already there returns at once."""
@@ -281,7 +333,7 @@ def compile_into_cache(module_name: str, warm_up: str) -> None:
             os.nice(10)
         except OSError:
             pass
-    marker = _marker(module_name)
+    marker = _marker(module_name, tuple(depends))
     if marker is None:
         return
     marker.parent.mkdir(parents=True, exist_ok=True)

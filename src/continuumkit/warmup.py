@@ -33,9 +33,10 @@ def _constant_curvature() -> None:
 
 def _ctr() -> None:
     from continuumkit.kinematics import ConcentricTubeRobot
-    from continuumkit.kinematics.concentric_tube import KERNELS
+    from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
 
     KERNELS.wait()  # the numba kernels (the default backend), compiled or loaded
+    LANE_KERNELS.wait()  # the batch's SIMD lanes
     for backend in ("numba", "jax"):
         robot = ConcentricTubeRobot.reference(backend=backend)
         shape = robot.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0])

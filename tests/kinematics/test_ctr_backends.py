@@ -14,13 +14,14 @@ from hypothesis import strategies as st
 
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.kinematics import cosserat_native as cn
-from continuumkit.kinematics.concentric_tube import KERNELS
+from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
 from continuumkit.kinematics.cosserat_ctr import CosseratModel
 
 
 @pytest.fixture(scope="module")
 def robots():
     KERNELS.wait()
+    LANE_KERNELS.wait()
     return {b: ConcentricTubeRobot.reference(backend=b) for b in ("numba", "python", "jax")}
 
 
@@ -110,6 +111,87 @@ def test_batches_agree(robots):
         np.testing.assert_allclose(shape.tip_position, tips_n[i], rtol=0, atol=1e-9)
 
 
+def _raw_batch(kernel, robot, betas, alphas, forces, moments, x0, has_guess):
+    B = betas.shape[0]
+    tips, xs = np.empty((B, 3)), np.empty((B, robot.n_tubes + 2))
+    conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
+    kernel(
+        robot._P,
+        robot._restarts,
+        betas,
+        alphas,
+        forces,
+        moments,
+        x0,
+        has_guess,
+        robot.tol,
+        robot.max_iterations,
+        robot._restart_budget,
+        robot.n_steps,
+        robot._coarse_steps,
+        robot._jacobian_steps,
+        tips,
+        xs,
+        conv,
+        rnorm,
+    )
+    return tips, xs, conv, rnorm
+
+
+@pytest.mark.parametrize("case", ["free", "loaded", "guessed", "two tubes"])
+def test_the_lane_batch_is_the_scalar_batch_to_the_bit(robots, case):
+    """The batch integrates four configurations in lockstep as 4-tuples that LLVM vectorizes;
+    each lane performs the scalar kernels' floating-point operations in their order, so tips,
+    shooting vectors, verdicts and residuals equal the scalar batch's to the bit: with padding
+    lanes (41 is not a multiple of four), unconverged members and the pass with restarts
+    (large random wrenches), initial guesses, and another tube count and grid."""
+    robot = robots["numba"]
+    if case == "two tubes":
+        robot = ConcentricTubeRobot(robot.tubes[:2], backend="numba", n_steps=48)
+    B, n = 41, robot.n_tubes
+    rng = np.random.default_rng(11)
+    betas, alphas = robot.sample_joints(B, rng=7)
+    forces, moments = np.zeros((B, 3)), np.zeros((B, 3))
+    x0, has_guess = np.zeros((B, n + 2)), np.zeros(B, dtype=bool)
+    if case == "loaded":
+        forces, moments = rng.normal(0.0, 0.5, (B, 3)), rng.normal(0.0, 0.02, (B, 3))
+    if case == "guessed":
+        x0, has_guess = rng.normal(0.0, 3.0, (B, n + 2)), np.ones(B, dtype=bool)
+    args = (robot, betas, alphas, forces, moments, x0, has_guess)
+    lanes = _raw_batch(LANE_KERNELS.wait().batch, *args)
+    scalar = _raw_batch(cn.batch, *args)
+    for a, b in zip(lanes, scalar, strict=True):
+        np.testing.assert_array_equal(a, b)
+    if case == "loaded":  # the restart pass and the unconverged verdicts were exercised
+        assert 0 < lanes[2].sum() < B
+    else:
+        assert lanes[2].all()
+
+
+@pytest.mark.parametrize("n_steps", [4, 8, 16, 64])
+def test_the_lane_grids_are_the_scalar_grids(robots, n_steps):
+    """lane_grid fills the grids interval by interval: the same step lengths, stiffnesses and
+    curved masks as grid's step-by-step search, to the bit, also when the intervals outnumber
+    the steps (4)."""
+    robot = robots["numba"]
+    P, n = robot._P, robot.n_tubes
+    betas, _ = robot.sample_joints(40, rng=2)
+    betas[:4] = [[-0.1, -0.1, -0.1], [0.0, 0.0, 0.0], [-0.2, -0.05, 0.0], betas[4, ::-1]]
+    cl = LANE_KERNELS.wait()
+    h = np.empty((n_steps, cl.LANES))
+    K = np.empty((n_steps, cl.LANES))
+    cm = np.empty((n_steps, n, cl.LANES), dtype=bool)
+    for first in range(0, 40, cl.LANES):
+        members = np.arange(first, first + cl.LANES)
+        cl.lane_grid(P, betas, members, n_steps, h, K, cm)
+        for lane, b in enumerate(members):
+            _, hb, present, curved = cn.make_grid(P, betas[b], n_steps)
+            np.testing.assert_array_equal(h[:, lane], hb)
+            np.testing.assert_array_equal(cm[:, :, lane], curved)
+            stiff = [cn.stiffness(P, present[j], n) for j in range(n_steps)]
+            np.testing.assert_array_equal(K[:, lane], stiff)
+
+
 def test_the_tangent_jacobian_is_the_derivative_of_the_residual(robots):
     """The hand-written tangent-linear equations against jax.jacfwd of the JAX residual (the
     same discrete map) and against central differences of the kernels' own residual."""
@@ -164,14 +246,15 @@ def test_the_kernels_compile_once_for_every_robot_and_size(robots):
     or wrench (a new one would be a compile in a real-time loop)."""
     two = ConcentricTubeRobot(robots["numba"].tubes[:2], backend="numba", n_steps=48)
     for robot in (robots["numba"], two):
-        b, a = robot.sample_joints(9, rng=4)
+        b, a = robot.sample_joints(41, rng=4)
         shape = robot.solve(b[0], a[0], tip_force=[0.0, 0.02, 0.0])
         robot.solve(b[1], a[1], initial_guess=shape)
         robot.solve(b[2], a[2], initial_guess=shape.shooting)
-        for n in (1, 5, 9):
+        for n in (1, 5, 9, 33, 41):  # 33 and 41 in SIMD lanes
             robot.tip_positions(b[:n], a[:n])
     assert len(cn.solve.signatures) == 1
     assert len(cn.batch.signatures) == 1
+    assert len(LANE_KERNELS.wait().batch.signatures) == 1
 
 
 def test_backend_is_validated():

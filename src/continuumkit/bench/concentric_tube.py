@@ -18,7 +18,7 @@ import numpy as np
 
 from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.kinematics import ConcentricTubeRobot
-from continuumkit.kinematics.concentric_tube import KERNELS
+from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
 
 
 def _reference_solver():
@@ -44,6 +44,7 @@ def _measure(robot, quick: bool) -> dict:
     t0 = time.perf_counter()
     if robot.backend == "numba":
         KERNELS.wait()
+        LANE_KERNELS.wait()  # the batch's SIMD lanes (else the scalar batch kernel runs)
     robot.solve(betas[0], alphas[0])
     out["compile_single"] = time.perf_counter() - t0
     t0 = time.perf_counter()

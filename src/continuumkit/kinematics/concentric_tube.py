@@ -54,6 +54,7 @@ _RESTART_BUDGET = 8  # Newton iterations per restart
 _CHUNK = 16  # configurations per vmapped batch solve (fixed size: compiled once)
 _ROBUST_CHUNK = 1  # members per robust re-solve (vmapped, the slowest member would set the pace)
 _INTERPRETED_BATCH = 8  # the largest batch "auto" solves interpreted while the kernels compile
+_LANE_BATCH = 32  # the smallest batch that asks for the SIMD-lane kernels (cosserat_lanes)
 
 
 def warm_up_kernels(kernels) -> None:
@@ -88,6 +89,14 @@ def warm_up_kernels(kernels) -> None:
         rot,
         s_nodes,
     )
+    _warm_batch(kernels)
+
+
+def _warm_batch(kernels) -> None:
+    """A one-tube batch of one configuration through ``kernels.batch``."""
+    P = np.array([[0.01], [0.008], [10.0], [0.05], [0.1]])
+    restarts = np.zeros((1, 3))
+    b, a, w, x0 = np.array([-0.02]), np.array([0.3]), np.zeros(3), np.zeros(3)
     tips, xs, conv, rnorm = np.empty((1, 3)), np.empty((1, 3)), np.zeros(1, bool), np.empty(1)
     kernels.batch(
         P,
@@ -111,8 +120,21 @@ def warm_up_kernels(kernels) -> None:
     )
 
 
+def warm_up_lane_kernels(kernels) -> None:
+    """Compile (or load) the SIMD-lane batch of :mod:`~continuumkit.kinematics.cosserat_lanes`,
+    with LLVM's SLP vectorizer on: its 4-tuples become AVX vectors."""
+    with native.slp_vectorizer():
+        _warm_batch(kernels)
+
+
 #: the numba kernels of the CTR model, served by their interpreted twin until they are compiled
 KERNELS = native.Kernels("continuumkit.kinematics.cosserat_native", f"{__name__}:warm_up_kernels")
+#: the batch in SIMD lanes (the same answers, ~1.8x as fast), compiled after KERNELS
+LANE_KERNELS = native.Kernels(
+    "continuumkit.kinematics.cosserat_lanes",
+    f"{__name__}:warm_up_lane_kernels",
+    depends=("continuumkit.kinematics.cosserat_native",),
+)
 
 
 def _same(u: np.ndarray, v: np.ndarray) -> bool:
@@ -662,7 +684,7 @@ class ConcentricTubeRobot:
         if self.backend == "jax":
             self._batch_jax(b, a, F, M, x0, has_guess, tips, x, conv, rnorm)
         else:
-            self._kernels(B).batch(
+            self._batch_kernel(B)(
                 self._P,
                 self._restarts,
                 b,
@@ -721,6 +743,17 @@ class ConcentricTubeRobot:
                 sub = sub[better]
                 tips[sub], x[sub] = out.tip[better], out.x[better]
                 conv[sub], rnorm[sub] = out.converged[better], out.residual[better]
+
+    def _batch_kernel(self, configurations: int):
+        """The native batch kernel: the SIMD lanes once compiled (a batch of _LANE_BATCH or
+        more starts their compilation, once the solver's kernels are ready), else the scalar
+        kernel; both give the same answers to the bit."""
+        kernels = self._kernels(configurations)
+        if self.backend != "python" and KERNELS.ready and configurations >= _LANE_BATCH:
+            lanes = LANE_KERNELS.compiled()
+            if lanes is not None:
+                return lanes.batch
+        return kernels.batch
 
     def _kernels(self, configurations: int = 1):
         """The native kernels this robot's backend calls for that many configurations: with

@@ -383,12 +383,10 @@ def integrate(P, x, beta, alpha, F, g, y, states):
 
 
 @njit
-def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
-    """RK4 of the state and of its derivatives with respect to x (dY: (ny, n + 2))."""
-    _, h, present, curved = g
-    n = beta.shape[0]
-    ny, nx = dY.shape
+def initial_tangent(P, x, beta, alpha, n, y, dY):
+    """y(0) (:func:`initial_state`) and its derivatives dY(0) (ny, n + 2) with respect to x."""
     initial_state(P, x, beta, alpha, n, y)
+    ny, nx = dY.shape
     for q in range(ny):
         for col in range(nx):
             dY[q, col] = 0.0
@@ -407,6 +405,15 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
     dpsi = -beta[0]  # only x_0 moves psi_1
     dY[3, 0], dY[4, 0] = -s * dpsi, -c * dpsi
     dY[6, 0], dY[7, 0] = c * dpsi, -s * dpsi
+
+
+@njit
+def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
+    """RK4 of the state and of its derivatives with respect to x (dY: (ny, n + 2))."""
+    _, h, present, curved = g
+    n = beta.shape[0]
+    ny, nx = dY.shape
+    initial_tangent(P, x, beta, alpha, n, y, dY)
     k = np.empty(ny)
     acc = np.empty(ny)
     yt = np.empty(ny)
