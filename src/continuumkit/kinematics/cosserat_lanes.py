@@ -25,28 +25,28 @@ import math
 import numpy as np
 
 from continuumkit.kinematics.cosserat_native import (
-    _COS,
-    _K,
-    _LEN,
-    _LS,
-    _NEAR,
-    _SIN,
     BATCH_BROYDEN,
     BATCH_HALVINGS,
     BATCH_ITERATIONS,
     COARSE_TOL_FACTOR,
+    COS_SERIES,
+    NEAR,
     REFINE_BUDGET,
-    _finite,
-    _merit,
-    _norm_inf,
+    ROW_K,
+    ROW_LEN,
+    ROW_LS,
+    SIN_SERIES,
     batch_member,
     breakpoints,
+    finite,
     guess,
     initial_state,
     initial_tangent,
     jacobian_from_tip,
     lin_solve,
     make_grid,
+    merit,
+    norm_inf,
     residual_from_tip,
     tube_constants,
 )
@@ -154,10 +154,10 @@ def lane_grid(P, betas, members, n_steps, h, Kst, cm):
                 mid = sj + 0.5 * hj
                 K = 0.0
                 for i in range(n):
-                    pres = mid < beta[i] + P[_LEN, i]
+                    pres = mid < beta[i] + P[ROW_LEN, i]
                     if pres:
-                        K += P[_K, i]
-                    cm[j, i, lane] = pres and mid > beta[i] + P[_LS, i]
+                        K += P[ROW_K, i]
+                    cm[j, i, lane] = pres and mid > beta[i] + P[ROW_LS, i]
                 h[j, lane] = hj
                 Kst[j, lane] = K if K > 0 else 1.0
                 j += 1
@@ -185,17 +185,17 @@ def angles_lanes(y, cm, n, anchor, cs, first):
         else:  # _sincos_near in every lane at once, then libm where a lane is far
             d = _sub(th, _ld(anchor[0], i))
             e = _mul(d, d)
-            sd = _bc(_SIN[6])
-            cd = _bc(_COS[6])
+            sd = _bc(SIN_SERIES[6])
+            cd = _bc(COS_SERIES[6])
             for q in range(5, -1, -1):
-                sd = _add(_bc(_SIN[q]), _mul(e, sd))
-                cd = _add(_bc(_COS[q]), _mul(e, cd))
+                sd = _add(_bc(SIN_SERIES[q]), _mul(e, sd))
+                cd = _add(_bc(COS_SERIES[q]), _mul(e, cd))
             sd = _mul(sd, d)
             c0, s0 = _ld(anchor[1], i), _ld(anchor[2], i)
             _st(cs, 2 * i, _sub(_mul(c0, cd), _mul(s0, sd)))
             _st(cs, 2 * i + 1, _add(_mul(s0, cd), _mul(c0, sd)))
             for lane in range(LANES):
-                if cm[i, lane] and not abs(d[lane]) < _NEAR:
+                if cm[i, lane] and not abs(d[lane]) < NEAR:
                     cs[2 * i, lane], cs[2 * i + 1, lane] = np.cos(th[lane]), np.sin(th[lane])
 
 
@@ -328,12 +328,12 @@ def broyden_lanes(P, betas, alphas, F, Ms, members, lg, C, X, R, J, TIP, tol, ma
     ok = np.ones(LANES, np.bool_)
     act = np.empty(LANES, np.bool_)
     for lane in range(LANES):
-        if not _finite(R[lane]):
+        if not finite(R[lane]):
             R[lane, :] = np.inf
     while True:
         busy = False
         for lane in range(LANES):
-            act[lane] = live[lane] and _norm_inf(R[lane]) > tol and it[lane] < max_it and ok[lane]
+            act[lane] = live[lane] and norm_inf(R[lane]) > tol and it[lane] < max_it and ok[lane]
             busy = busy or act[lane]
         if not busy:
             break
@@ -342,7 +342,7 @@ def broyden_lanes(P, betas, alphas, F, Ms, members, lg, C, X, R, J, TIP, tol, ma
             if act[lane]:
                 dx = DX[lane]
                 lin_solve(J[lane], R[lane], dx)
-                if _finite(dx):
+                if finite(dx):
                     for q in range(nx):
                         dx[q] = -dx[q]
                 else:
@@ -354,7 +354,7 @@ def broyden_lanes(P, betas, alphas, F, Ms, members, lg, C, X, R, J, TIP, tol, ma
             if not act[lane]:
                 continue
             r, r1, x, x1, dx, Jl = R[lane], R1[lane], X[lane], X1[lane], DX[lane], J[lane]
-            if not _finite(r1):
+            if not finite(r1):
                 r1[:] = np.inf
             s_new, s_old, dd = 0.0, 0.0, 0.0
             for q in range(nx):
@@ -376,7 +376,7 @@ def broyden_lanes(P, betas, alphas, F, Ms, members, lg, C, X, R, J, TIP, tol, ma
                 r[:] = r1
                 TIP[lane, :] = TIP1[lane]
     for lane in range(LANES):
-        out[0, lane] = _norm_inf(R[lane])
+        out[0, lane] = norm_inf(R[lane])
         out[1, lane] = 1.0 if out[0, lane] <= tol else 0.0
 
 
@@ -566,7 +566,7 @@ def newton_lanes(
     residual_lanes(P, X, betas, alphas, F, Ms, members, lg, C, R, TIP, y, yl)
     redo = False
     for lane in range(LANES):
-        need[lane] = live[lane] and not _finite(R[lane])
+        need[lane] = live[lane] and not finite(R[lane])
         redo = redo or need[lane]
     if redo:  # a non-finite start: from zero instead
         for lane in range(LANES):
@@ -585,7 +585,7 @@ def newton_lanes(
     while True:
         busy = False
         for lane in range(LANES):
-            act[lane] = live[lane] and not stopped[lane] and _norm_inf(R[lane]) > tol
+            act[lane] = live[lane] and not stopped[lane] and norm_inf(R[lane]) > tol
             act[lane] = act[lane] and it[lane] < max_it
             busy = busy or act[lane]
         if not busy:
@@ -603,12 +603,12 @@ def newton_lanes(
             jacobian_from_tip(P, betas[b], Ms[b], yl, dYl, J[lane])
             dx = DX[lane]
             lin_solve(J[lane], R[lane], dx)
-            if _finite(dx):
+            if finite(dx):
                 for q in range(nx):
                     dx[q] = -dx[q]
             else:
                 dx[:] = 0.0
-            f0[lane] = _merit(R[lane])
+            f0[lane] = merit(R[lane])
             a[lane] = 1.0
             tries[lane] = 0
             for q in range(nx):
@@ -618,7 +618,7 @@ def newton_lanes(
             more = False
             for lane in range(LANES):
                 need[lane] = act[lane] and tries[lane] < halvings
-                need[lane] = need[lane] and _merit(Rn[lane]) > (1.0 - 2e-4 * a[lane]) * f0[lane]
+                need[lane] = need[lane] and merit(Rn[lane]) > (1.0 - 2e-4 * a[lane]) * f0[lane]
                 more = more or need[lane]
             if not more:
                 break
@@ -636,7 +636,7 @@ def newton_lanes(
             if not act[lane]:
                 continue
             it[lane] += 1
-            if _merit(Rn[lane]) < f0[lane]:
+            if merit(Rn[lane]) < f0[lane]:
                 X[lane, :] = Xn[lane]
                 R[lane, :] = Rn[lane]
             else:  # a failed line search keeps the last finite iterate and stops

@@ -47,7 +47,8 @@ REFINE_BUDGET = 4
 COARSE_TOL_FACTOR = 1e3
 GUESS_ITERATIONS = 30
 
-_K, _C, _KAPPA, _LS, _LEN = 0, 1, 2, 3, 4
+#: the rows of the parameter array P: k, c, kappa, straight length, length
+ROW_K, ROW_C, ROW_KAPPA, ROW_LS, ROW_LEN = 0, 1, 2, 3, 4
 
 
 # -- the grid -------------------------------------------------------------------------------------
@@ -61,11 +62,11 @@ def breakpoints(P, beta):
     b = np.empty(2 * n + 1)
     L = -np.inf
     for i in range(n):
-        L = max(L, beta[i] + P[_LEN, i])
+        L = max(L, beta[i] + P[ROW_LEN, i])
     b[0] = 0.0
     for i in range(n):
-        b[1 + i] = min(max(beta[i] + P[_LEN, i], 0.0), L)
-        b[1 + n + i] = min(max(beta[i] + P[_LS, i], 0.0), L)
+        b[1 + i] = min(max(beta[i] + P[ROW_LEN, i], 0.0), L)
+        b[1 + n + i] = min(max(beta[i] + P[ROW_LS, i], 0.0), L)
     b.sort()
     return b, L
 
@@ -105,9 +106,9 @@ def grid(P, beta, n_steps, start, h, present, curved):
         start[j] = sj
         mid = sj + 0.5 * hj
         for i in range(n):
-            pres = mid < beta[i] + P[_LEN, i]
+            pres = mid < beta[i] + P[ROW_LEN, i]
             present[j, i] = pres
-            curved[j, i] = pres and mid > beta[i] + P[_LS, i]
+            curved[j, i] = pres and mid > beta[i] + P[ROW_LS, i]
     return int(total), L
 
 
@@ -129,25 +130,25 @@ def make_grid(P, beta, n_steps):
 
 
 # Taylor coefficients of sin(d) / d and cos(d) in d^2, to d^12: below the rounding of 1 for
-# |d| < _NEAR (the last term left out, d^14 / 14!, is ~4e-20 there)
-_SIN = (1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880, -1 / 39916800, 1 / 6227020800)
-_COS = (1.0, -1 / 2, 1 / 24, -1 / 720, 1 / 40320, -1 / 3628800, 1 / 479001600)
-_NEAR = 0.25
+# |d| < NEAR (the last term left out, d^14 / 14!, is ~4e-20 there)
+SIN_SERIES = (1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880, -1 / 39916800, 1 / 6227020800)
+COS_SERIES = (1.0, -1 / 2, 1 / 24, -1 / 720, 1 / 40320, -1 / 3628800, 1 / 479001600)
+NEAR = 0.25
 
 
 @njit
 def _sincos_near(th, th0, c0, s0):
     """cos and sin of th, given those of a nearby th0: the angle-addition formula with the
-    Taylor series of the difference (libm when |th - th0| >= _NEAR)."""
+    Taylor series of the difference (libm when |th - th0| >= NEAR)."""
     d = th - th0
-    if not abs(d) < _NEAR:
+    if not abs(d) < NEAR:
         return np.cos(th), np.sin(th)
     e = d * d
-    sd = _SIN[6]
-    cd = _COS[6]
+    sd = SIN_SERIES[6]
+    cd = COS_SERIES[6]
     for q in range(5, -1, -1):  # Horner's rule in d^2
-        sd = _SIN[q] + e * sd
-        cd = _COS[q] + e * cd
+        sd = SIN_SERIES[q] + e * sd
+        cd = COS_SERIES[q] + e * cd
     sd *= d
     return c0 * cd - s0 * sd, s0 * cd + c0 * sd
 
@@ -178,8 +179,8 @@ def tube_constants(P, n, C):
     """C (2, n): each tube's k kappa and -(k / c) kappa, the precurvature's terms in u_xy and
     in the torsion equation."""
     for i in range(n):
-        C[0, i] = P[_K, i] * P[_KAPPA, i]
-        C[1, i] = -(P[_K, i] / P[_C, i]) * P[_KAPPA, i]
+        C[0, i] = P[ROW_K, i] * P[ROW_KAPPA, i]
+        C[1, i] = -(P[ROW_K, i] / P[ROW_C, i]) * P[ROW_KAPPA, i]
 
 
 @njit
@@ -188,7 +189,7 @@ def stiffness(P, pres, n):
     K = 0.0
     for i in range(n):
         if pres[i]:
-            K += P[_K, i]
+            K += P[ROW_K, i]
     return K if K > 0 else 1.0
 
 
@@ -319,8 +320,8 @@ def initial_state(P, x, beta, alpha, n, y):
     Ksum = 0.0
     cu = 0.0
     for i in range(n):
-        Ksum += P[_K, i]
-        cu += P[_C, i] * x[i]
+        Ksum += P[ROW_K, i]
+        cu += P[ROW_C, i] * x[i]
     for q in range(y.shape[0]):
         y[q] = 0.0
     for i in range(n):
@@ -395,11 +396,11 @@ def initial_tangent(P, x, beta, alpha, n, y, dY):
     mo = 12 + 2 * n
     Ksum = 0.0
     for i in range(n):
-        Ksum += P[_K, i]
+        Ksum += P[ROW_K, i]
     for i in range(n):
         dY[12 + n + i, i] = 1.0
         dY[12 + i, i] = -beta[i]
-        dY[mo + 2, i] = P[_C, i]
+        dY[mo + 2, i] = P[ROW_C, i]
     dY[mo, n] = Ksum
     dY[mo + 1, n + 1] = Ksum
     dpsi = -beta[0]  # only x_0 moves psi_1
@@ -475,7 +476,7 @@ def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
 def _last_tube(P, beta):
     best, last = -np.inf, 0
     for i in range(beta.shape[0]):
-        e = beta[i] + P[_LEN, i]
+        e = beta[i] + P[ROW_LEN, i]
         if e > best:
             best, last = e, i
     return last
@@ -490,13 +491,13 @@ def residual_from_tip(P, beta, M, y, r):
     mo = 12 + 2 * n
     Ksum = 0.0
     for i in range(n):
-        Ksum += P[_K, i]
+        Ksum += P[ROW_K, i]
     # R^T M (z) and R^T (m - M) (x, y); R row-major at y[3:12]
     tz = y[5] * M[0] + y[8] * M[1] + y[11] * M[2]
     e0, e1, e2 = y[mo] - M[0], y[mo + 1] - M[1], y[mo + 2] - M[2]
     for i in range(n):
         r[i] = y[12 + n + i]
-    r[last] -= tz / P[_C, last]
+    r[last] -= tz / P[ROW_C, last]
     r[n] = (y[3] * e0 + y[6] * e1 + y[9] * e2) / Ksum
     r[n + 1] = (y[4] * e0 + y[7] * e1 + y[10] * e2) / Ksum
 
@@ -509,13 +510,13 @@ def jacobian_from_tip(P, beta, M, y, dY, J):
     mo = 12 + 2 * n
     Ksum = 0.0
     for i in range(n):
-        Ksum += P[_K, i]
+        Ksum += P[ROW_K, i]
     e0, e1, e2 = y[mo] - M[0], y[mo + 1] - M[1], y[mo + 2] - M[2]
     for col in range(dY.shape[1]):
         for i in range(n):
             J[i, col] = dY[12 + n + i, col]
         dtz = dY[5, col] * M[0] + dY[8, col] * M[1] + dY[11, col] * M[2]
-        J[last, col] -= dtz / P[_C, last]
+        J[last, col] -= dtz / P[ROW_C, last]
         d0, d1, d2 = dY[mo, col], dY[mo + 1, col], dY[mo + 2, col]
         J[n, col] = (
             dY[3, col] * e0 + dY[6, col] * e1 + dY[9, col] * e2 + y[3] * d0 + y[6] * d1 + y[9] * d2
@@ -591,7 +592,7 @@ def lin_solve(A, b, out):
 
 
 @njit
-def _finite(v):
+def finite(v):
     for q in range(v.shape[0]):
         if not np.isfinite(v[q]):
             return False
@@ -599,8 +600,8 @@ def _finite(v):
 
 
 @njit
-def _norm_inf(r):
-    if not _finite(r):
+def norm_inf(r):
+    if not finite(r):
         return np.inf
     best = 0.0
     for q in range(r.shape[0]):
@@ -609,8 +610,8 @@ def _norm_inf(r):
 
 
 @njit
-def _merit(r):
-    if not _finite(r):
+def merit(r):
+    if not finite(r):
         return np.inf
     acc = 0.0
     for q in range(r.shape[0]):
@@ -637,7 +638,7 @@ def newton_into(P, beta, alpha, F, M, g, g_jac, x0, tol, max_it, max_halvings, x
     tip = np.empty(3)
     x[:] = x0
     residual(P, x, beta, alpha, F, M, g, r, tip)
-    if not _finite(r):
+    if not finite(r):
         x[:] = 0.0
         residual(P, x, beta, alpha, F, M, g, r, tip)
     J[:, :] = 0.0
@@ -647,33 +648,33 @@ def newton_into(P, beta, alpha, F, M, g, g_jac, x0, tol, max_it, max_halvings, x
     x_new = np.empty(nx)
     r_new = np.empty(nx)
     it = 0
-    while _norm_inf(r) > tol and it < max_it:
+    while norm_inf(r) > tol and it < max_it:
         residual_and_jacobian(P, x, beta, alpha, F, M, g_jac, r_new, J)
         lin_solve(J, r, dx)
-        if _finite(dx):
+        if finite(dx):
             for q in range(nx):
                 dx[q] = -dx[q]
         else:
             dx[:] = 0.0
-        f0 = _merit(r)
+        f0 = merit(r)
         a = 1.0
         for q in range(nx):
             x_new[q] = x[q] + dx[q]
         residual(P, x_new, beta, alpha, F, M, g, r_new, tip)
         tries = 0
-        while _merit(r_new) > (1.0 - 2e-4 * a) * f0 and tries < max_halvings:
+        while merit(r_new) > (1.0 - 2e-4 * a) * f0 and tries < max_halvings:
             a = 0.5 * a
             for q in range(nx):
                 x_new[q] = x[q] + a * dx[q]
             residual(P, x_new, beta, alpha, F, M, g, r_new, tip)
             tries += 1
         it += 1
-        if _merit(r_new) < f0:
+        if merit(r_new) < f0:
             x[:] = x_new
             r[:] = r_new
         else:  # a failed line search keeps the last finite iterate and stops
             break
-    res = _norm_inf(r)
+    res = norm_inf(r)
     return res <= tol, it, res
 
 
@@ -696,7 +697,7 @@ def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip, st
     r = r0.copy()
     x[:] = x0
     J[:, :] = J0
-    if not _finite(r):
+    if not finite(r):
         r[:] = np.inf
     dx = np.empty(nx)
     x1 = np.empty(nx)
@@ -704,9 +705,9 @@ def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip, st
     tip1 = np.empty(3)
     it = 0
     ok = True
-    while _norm_inf(r) > tol and it < max_it and ok:
+    while norm_inf(r) > tol and it < max_it and ok:
         lin_solve(J, r, dx)
-        if _finite(dx):
+        if finite(dx):
             for q in range(nx):
                 dx[q] = -dx[q]
         else:
@@ -714,7 +715,7 @@ def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip, st
         for q in range(nx):
             x1[q] = x[q] + dx[q]
         residual_keeping(P, x1, beta, alpha, F, M, g, r1, tip1, trial)
-        if not _finite(r1):
+        if not finite(r1):
             r1[:] = np.inf
         s_new, s_old, dd = 0.0, 0.0, 0.0
         for q in range(nx):
@@ -736,7 +737,7 @@ def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip, st
             r[:] = r1
             tip[:] = tip1
             states[:, :] = trial
-    res = _norm_inf(r)
+    res = norm_inf(r)
     return res <= tol, it, res
 
 
@@ -788,10 +789,10 @@ def guess(P, beta, alpha, out):
         mid = 0.5 * (b[q + 1] + b[q])
         K = 0.0
         for i in range(n):
-            present = mid < beta[i] + P[_LEN, i]
+            present = mid < beta[i] + P[ROW_LEN, i]
             if present:
-                K += P[_K, i]
-            curved[i] = present and mid > beta[i] + P[_LS, i]
+                K += P[ROW_K, i]
+            curved[i] = present and mid > beta[i] + P[ROW_LS, i]
         w = seg / K if K > 0 else 0.0
         for i in range(n):
             if curved[i]:
@@ -804,11 +805,11 @@ def guess(P, beta, alpha, out):
     D = np.empty(n)
     for i in range(n):
         for j in range(n):
-            W[i, j] *= P[_K, i] * P[_KAPPA, i] * P[_K, j] * P[_KAPPA, j]
+            W[i, j] *= P[ROW_K, i] * P[ROW_KAPPA, i] * P[ROW_K, j] * P[ROW_KAPPA, j]
     for i in range(n):
-        lev = max(beta[i] + P[_LS, i], 0.0) - beta[i] + 0.5 * curved_len[i]
+        lev = max(beta[i] + P[ROW_LS, i], 0.0) - beta[i] + 0.5 * curved_len[i]
         lever[i] = max(lev, 1e-9 * L)
-        spring[i] = P[_C, i] / lever[i]
+        spring[i] = P[ROW_C, i] / lever[i]
         acc = 0.0
         for j in range(n):
             acc += abs(W[i, j])
@@ -846,7 +847,7 @@ def tip_error(P, x, J, beta, alpha, F, M, g_half, tip):
     residual(P, x, beta, alpha, F, M, g_half, r_h, tip_h)
     dx = np.empty(nx)
     lin_solve(J, r_h, dx)
-    if not _finite(dx):
+    if not finite(dx):
         dx[:] = 0.0
     xh = np.empty(nx)
     for q in range(nx):
