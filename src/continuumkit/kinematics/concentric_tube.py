@@ -129,7 +129,7 @@ def warm_up_lane_kernels(kernels) -> None:
 
 #: the numba kernels of the CTR model, served by their interpreted twin until they are compiled
 KERNELS = native.Kernels("continuumkit.kinematics.cosserat_native", f"{__name__}:warm_up_kernels")
-#: the batch in SIMD lanes (the same answers, ~1.8x as fast), compiled after KERNELS
+#: the batch in SIMD lanes (the same answers, ~1.7x as fast), compiled after KERNELS
 LANE_KERNELS = native.Kernels(
     "continuumkit.kinematics.cosserat_lanes",
     f"{__name__}:warm_up_lane_kernels",

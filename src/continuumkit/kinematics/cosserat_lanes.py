@@ -1,5 +1,5 @@
 """A batch of concentric-tube solves in SIMD lanes: :func:`batch` returns the answers of
-:func:`continuumkit.kinematics.cosserat_native.batch` to the bit, about 1.8 times as fast.
+:func:`continuumkit.kinematics.cosserat_native.batch` to the bit, about 1.7 times as fast.
 
 LANES configurations integrate in lockstep. Every quantity of the state equations is a 4-tuple,
 one entry per configuration, which LLVM's SLP vectorizer turns into AVX instructions (these
