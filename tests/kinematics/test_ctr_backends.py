@@ -170,9 +170,8 @@ def test_the_lane_batch_is_the_scalar_batch_to_the_bit(robots, case):
 
 @pytest.mark.parametrize("n_steps", [4, 8, 16, 64])
 def test_the_lane_grids_are_the_scalar_grids(robots, n_steps):
-    """lane_grid fills the grids interval by interval: the same step lengths, stiffnesses and
-    curved masks as grid's step-by-step search, to the bit, also when the intervals outnumber
-    the steps (4)."""
+    """lane_grid lays the lanes' grids side by side: the same step lengths, stiffnesses and
+    curved masks as grid's, to the bit, also when the intervals outnumber the steps (4)."""
     robot = robots["numba"]
     P, n = robot._P, robot.n_tubes
     betas, _ = robot.sample_joints(40, rng=2)

@@ -20,8 +20,6 @@ until they are ready, batches run on the scalar kernel, with the same answers.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from continuumkit.kinematics.cosserat_native import (
@@ -32,13 +30,10 @@ from continuumkit.kinematics.cosserat_native import (
     COS_SERIES,
     NEAR,
     REFINE_BUDGET,
-    ROW_K,
-    ROW_LEN,
-    ROW_LS,
     SIN_SERIES,
     batch_member,
-    breakpoints,
     finite,
+    grid,
     guess,
     initial_state,
     initial_tangent,
@@ -48,6 +43,7 @@ from continuumkit.kinematics.cosserat_native import (
     merit,
     norm_inf,
     residual_from_tip,
+    stiffness,
     tube_constants,
 )
 from continuumkit.native import jit_for
@@ -133,40 +129,19 @@ def _where(m, a, b):
 def lane_grid(P, betas, members, n_steps, h, Kst, cm):
     """The grids (:func:`grid`) of the lanes' configurations betas[members] side by side: step
     lengths h and stiffnesses Kst (:func:`stiffness`) (n_steps, LANES), curved masks cm
-    (n_steps, n, LANES). The same values as :func:`grid`'s, filled interval by interval."""
+    (n_steps, n, LANES)."""
     n = betas.shape[1]
+    start = np.empty(n_steps)
+    hh = np.empty(n_steps)
+    pres = np.empty((n_steps, n), np.bool_)
+    curv = np.empty((n_steps, n), np.bool_)
     for lane in range(LANES):
-        beta = betas[members[lane]]
-        b, L = breakpoints(P, beta)
-        n_int = b.shape[0] - 1
-        total = 0.0
-        j = 0
-        for q in range(n_int):
-            seg = b[q + 1] - b[q]
-            cnt = 0.0
-            if seg > 0:
-                cnt = max(math.ceil((n_steps - n_int) * seg / L), 1.0)
-            total += cnt
-            hj = seg / max(cnt, 1.0)
-            first = total - cnt  # grid's cum[q] - counts[q]
-            while j < total and j < n_steps:
-                sj = b[q] + (j - first) * hj
-                mid = sj + 0.5 * hj
-                K = 0.0
-                for i in range(n):
-                    pres = mid < beta[i] + P[ROW_LEN, i]
-                    if pres:
-                        K += P[ROW_K, i]
-                    cm[j, i, lane] = pres and mid > beta[i] + P[ROW_LS, i]
-                h[j, lane] = hj
-                Kst[j, lane] = K if K > 0 else 1.0
-                j += 1
-        while j < n_steps:  # padding steps: h = 0 at s = L (no tube present)
-            h[j, lane] = 0.0
-            Kst[j, lane] = 1.0
+        grid(P, betas[members[lane]], n_steps, start, hh, pres, curv)
+        for j in range(n_steps):
+            h[j, lane] = hh[j]
+            Kst[j, lane] = stiffness(P, pres[j], n)
             for i in range(n):
-                cm[j, i, lane] = False
-            j += 1
+                cm[j, i, lane] = curv[j, i]
 
 
 @njit

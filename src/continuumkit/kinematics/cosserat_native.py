@@ -74,41 +74,35 @@ def breakpoints(P, beta):
 @njit
 def grid(P, beta, n_steps, start, h, present, curved):
     """Fill the aligned grid of ``n_steps`` steps (step starts, lengths, tube masks at each
-    step's midpoint); return the steps used (the rest have h = 0 and sit at s = L)."""
+    step's midpoint); return the steps used (the rest have h = 0 and sit at s = L). Each
+    interval between breakpoints gets max(ceil((n_steps - intervals) seg / L), 1) equal
+    steps, filled interval by interval."""
     n = beta.shape[0]
     b, L = breakpoints(P, beta)
-    m = b.shape[0]
-    n_int = m - 1
-    counts = np.empty(n_int)
-    cum = np.empty(n_int)
+    n_int = b.shape[0] - 1
     total = 0.0
+    j = 0
     for q in range(n_int):
         seg = b[q + 1] - b[q]
         cnt = 0.0
         if seg > 0:
             cnt = max(math.ceil((n_steps - n_int) * seg / L), 1.0)
-        counts[q] = cnt
         total += cnt
-        cum[q] = total
-    for j in range(n_steps):
-        q = 0
-        for r in range(n_int):
-            if j >= cum[r]:
-                q += 1
-        q = min(max(q, 0), n_int - 1)
-        if j < total:
-            hj = (b[q + 1] - b[q]) / max(counts[q], 1.0)
-            sj = b[q] + (j - (cum[q] - counts[q])) * hj
-        else:
-            hj = 0.0
-            sj = L
-        h[j] = hj
-        start[j] = sj
-        mid = sj + 0.5 * hj
+        hj = seg / max(cnt, 1.0)
+        first = total - cnt  # the interval's first step
+        while j < total and j < n_steps:
+            start[j] = b[q] + (j - first) * hj
+            h[j] = hj
+            j += 1
+    for k in range(j, n_steps):  # padding
+        start[k] = L
+        h[k] = 0.0
+    for k in range(n_steps):
+        mid = start[k] + 0.5 * h[k]
         for i in range(n):
             pres = mid < beta[i] + P[ROW_LEN, i]
-            present[j, i] = pres
-            curved[j, i] = pres and mid > beta[i] + P[ROW_LS, i]
+            present[k, i] = pres
+            curved[k, i] = pres and mid > beta[i] + P[ROW_LS, i]
     return int(total), L
 
 
