@@ -261,6 +261,8 @@ class Kernels:
 
     def wait(self) -> ModuleType:
         """The compiled module, compiling (or loading) it first if need be."""
+        if self._compiled is not None:  # a solver's every call: no lock
+            return self._compiled
         self.start()
         while not self._ready.is_set():
             if self._cached.wait(0.05):

@@ -359,6 +359,34 @@ def test_coarse_grid_changes_the_path_not_the_solution(robot):
 def test_joint_limits_are_validated(robot, beta, match):
     with pytest.raises(ValueError, match=match):
         robot.solve(beta, np.zeros(len(beta)))
+    with pytest.raises(ValueError, match=match):  # float64 arrays take the control loop's path
+        robot.solve(np.asarray(beta, dtype=float), np.zeros(len(beta)))
+
+
+def test_the_fast_joint_check_agrees_with_the_general_one(robot):
+    """float64 (N,) arrays are checked on Python floats; any other input by the general checks:
+    both accept and reject the same joints, limits included (equal betas, equal tube ends)."""
+    rng = np.random.default_rng(3)
+    lengths = robot._lengths
+    cases = [robot.sample_joints(1, rng)[0][0] for _ in range(200)]
+    cases += [rng.uniform(-0.3, 0.02, 3) for _ in range(400)]
+    cases += [np.array([-0.1, -0.1, -0.08]), np.array([0.0, 0.0, 0.0])]
+    cases += [lengths[-1] - lengths - 0.01]  # every tube ends at the same place
+    cases += [np.array([-0.12, -0.10, np.inf]), np.array([-np.inf, -0.1, -0.08])]
+    alphas = [np.zeros(3), np.array([0.0, np.nan, 0.0]), np.array([np.inf, 0.0, 0.0])]
+    accepted = 0
+    for beta in cases:
+        for alpha in alphas:
+            outcomes = []
+            for b, a in ((beta, alpha), (beta.tolist(), alpha.tolist())):
+                try:
+                    got = robot._joints(b, a, batched=False)
+                    outcomes.append(("ok", got[0].tolist(), got[1].tolist()))
+                except ValueError as exc:
+                    outcomes.append(("error", str(exc)))
+            assert outcomes[0] == outcomes[1], (beta, alpha)
+            accepted += outcomes[0][0] == "ok"
+    assert 200 <= accepted < len(cases) * len(alphas)
 
 
 def test_other_bad_input(robot):

@@ -150,12 +150,6 @@ def _plain_vector(v, n: int) -> bool:
     return type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
 
 
-def _norm(v: np.ndarray) -> float:
-    """Euclidean norm of a small array (cheaper than np.linalg.norm's dispatch)."""
-    f = v.ravel()
-    return math.sqrt(float(f @ f))
-
-
 class _Root(NamedTuple):
     x: np.ndarray
     converged: bool
@@ -244,6 +238,7 @@ class ConcentricTubeRobot:
                     f"tubes[{i - 1}] (outer diameter {tubes[i - 1].outer_diameter})"
                 )
         self.tubes = tubes
+        self._n = len(tubes)  # read by the hot paths: an attribute, not a len() per read
         self.n_steps = as_int(n_steps, "n_steps", minimum=4 * len(tubes))
         self.tol = as_scalar(tol, "tol", positive=True)
         self.max_iterations = as_int(max_iterations, "max_iterations", minimum=1)
@@ -268,6 +263,7 @@ class ConcentricTubeRobot:
         self._restart_budget = min(self.max_iterations, _RESTART_BUDGET)
         # continuation scales betas by the longest tube, so a tube length is worth a radian
         self._beta_scale = 1.0 / float(np.max(self._lengths))
+        self._step_scale = [self._beta_scale] * len(tubes) + [1.0] * len(tubes)
         # the native kernels' robot parameters (rows k, c, kappa, straight length, length)
         self._P = np.ascontiguousarray(
             np.stack([self._k, self._c, self._kappa, self._ls, self._lengths])
@@ -305,7 +301,7 @@ class ConcentricTubeRobot:
 
     @property
     def n_tubes(self) -> int:
-        return len(self.tubes)
+        return self._n
 
     def sample_joints(self, n: int, rng: np.random.Generator | int | None = None):
         """Random joint values inside the limits, e.g. for tests and learning data.
@@ -338,14 +334,17 @@ class ConcentricTubeRobot:
         if not batched and _plain_vector(beta, n) and _plain_vector(alpha, n):
             # a control loop's case: float64 (N,) arrays, checked on a few Python floats
             bl, al = beta.tolist(), alpha.tolist()
-            if all(map(math.isfinite, bl)) and all(map(math.isfinite, al)):
-                el = [u + v for u, v in zip(bl, self._length_list, strict=True)]
-                if not (
-                    max(bl) > 0
-                    or any(u > v for u, v in itertools.pairwise(bl))
-                    or any(u < v for u, v in itertools.pairwise(el))
-                    or el[-1] <= 0
-                ):
+            if math.isfinite(sum(bl) + sum(al)):  # (an inf or nan in either makes it so)
+                # the limits below, in one pass: beta_i <= 0, non-decreasing, ends beta_i +
+                # length_i non-increasing, the last end > 0
+                last_b, last_e, inside = -math.inf, math.inf, True
+                for u, ell in zip(bl, self._length_list, strict=True):
+                    e = u + ell
+                    if u > 0 or u < last_b or e > last_e:
+                        inside = False
+                        break
+                    last_b, last_e = u, e
+                if inside and last_e > 0:
                     return np.ascontiguousarray(beta), np.ascontiguousarray(alpha)
             # otherwise the general checks below name what is wrong
         b = as_float_array(beta, "betas" if batched else "beta", trailing=(n,))
@@ -448,29 +447,34 @@ class ConcentricTubeRobot:
             and the tip's integration error (``integration_error <= tip_tolerance``).
         """
         b, a = self._joints(beta, alpha, batched=False)
-        F = self._wrench(tip_force, "tip_force", (3,))
-        M = self._wrench(tip_moment, "tip_moment", (3,))
+        n = self._n
+        joints, wrench = np.empty((2, n)), np.zeros((2, 3))
+        joints[0], joints[1] = b, a
+        if tip_force is not None:
+            wrench[0] = self._wrench(tip_force, "tip_force", (3,))
+        if tip_moment is not None:
+            wrench[1] = self._wrench(tip_moment, "tip_moment", (3,))
+        F, M = wrench  # the rows: contiguous views, as the kernels take them
         if start is not None:
             if initial_guess is not None:
                 raise ValueError("give start or initial_guess, not both")
             if isinstance(start, str):
                 if start not in ("lumped", "zero"):
                     raise ValueError(f"start must be 'lumped', 'zero' or a shape, got {start!r}")
-                initial_guess = np.zeros(self.n_tubes + 2) if start == "zero" else None
+                initial_guess = np.zeros(n + 2) if start == "zero" else None
             else:
                 initial_guess = start
-        x0 = self._guess(initial_guess, (self.n_tubes + 2,))
+        x0 = self._guess(initial_guess, (n + 2,))
         J0 = getattr(initial_guess, "jacobian", None)
         warm = J0 is not None
-        joints, wrench = np.empty((2, self.n_tubes)), np.empty((2, 3))
-        joints[0], joints[1], wrench[0], wrench[1] = b, a, F, M
         previous, steps = None, None
-        if isinstance(initial_guess, CTRShape) and initial_guess.joints is not None:
+        from_shape = isinstance(initial_guess, CTRShape)
+        if from_shape and initial_guess.joints is not None:
             previous = (initial_guess.joints, initial_guess.wrench, initial_guess.shooting)
             steps = self._joint_steps(initial_guess, joints, wrench)
             if warm:
                 x0 = self._secant_predictor(initial_guess, joints, wrench, x0, steps)
-        J0 = np.eye(self.n_tubes + 2) if J0 is None else J0
+        J0 = np.eye(n + 2) if J0 is None else J0
         has_guess = initial_guess is not None
         solve_one = self._solve_jax if self.backend == "jax" else self._solve_native
         out = solve_one(b, a, F, M, x0, J0, has_guess, warm=warm)
@@ -480,11 +484,11 @@ class ConcentricTubeRobot:
             out = solve_one(b, a, F, M, out.root.x, J0, True, warm=False)
         n_used, iters = out.n_used, out.root.iterations + extra
         snapped = None
-        if isinstance(initial_guess, CTRShape):
+        if from_shape:
             snapped = self._snapped(initial_guess, joints, wrench, out.root.x, steps)
         states, s_nodes = out.states[: n_used + 1], out.s_nodes[: n_used + 1]
         rotations = out.rotations[: n_used + 1]  # projected back to SO(3) in the solve
-        y = split_state(states, self.n_tubes)
+        y = split_state(states, n)
         shape = CTRShape(
             arclength=s_nodes,
             positions=y.position,
@@ -510,7 +514,7 @@ class ConcentricTubeRobot:
         )
         if shape.root_converged and not shape.converged:  # a root, but too coarse a grid
             shape = self._refined(shape, b, a, F, M, refine)
-            if isinstance(initial_guess, CTRShape):
+            if from_shape:
                 snapped = self._snapped(initial_guess, joints, wrench, shape.shooting, steps)
                 shape = replace(shape, snapped=snapped)
         if check_stability:
@@ -572,33 +576,33 @@ class ConcentricTubeRobot:
             steps = self._joint_steps(guess, joints, wrench)
         if steps is None:
             return None
-        d_old, d_new = steps
-        dq_old = math.sqrt(sum(u * u for u in d_old))
-        dq_new = math.sqrt(sum(u * u for u in d_new))
-        if dq_old == 0.0 or dq_new == 0.0:
+        _, _, sq_old, sq_new = steps
+        if sq_old == 0.0 or sq_new == 0.0:
             return None
-        x_prev = guess.previous[2]
-        rate_old = _norm(guess.shooting - x_prev) / dq_old
-        rate_new = _norm(shooting - guess.shooting) / dq_new
+        # plain floats: a few times cheaper than NumPy calls on N + 2 numbers
+        x_new, x_guess = shooting.tolist(), guess.shooting.tolist()
+        rate_old = math.dist(x_guess, guess.previous[2].tolist()) / math.sqrt(sq_old)
+        rate_new = math.dist(x_new, x_guess) / math.sqrt(sq_new)
         # a floor on the old rate: a branch that hardly moved would make any motion a "snap"
-        floor = 1e-3 * (_norm(guess.shooting) + 1.0)
+        floor = 1e-3 * (math.hypot(*x_guess) + 1.0)
         return bool(rate_new > SNAP_RATIO * max(rate_old, floor))
 
     def _joint_steps(self, guess: CTRShape, joints, wrench):
         """The joint step that led to ``guess`` and the one from it to ``joints``, betas scaled
         by the longest tube (so a tube length is worth a radian), as two lists of floats; None
         without a usable history (no previous solution, a different or changing tip wrench,
-        an unconverged guess). Plain floats: cheaper than NumPy on 2 N numbers."""
+        an unconverged guess), with the squares of their lengths. Plain floats: cheaper than
+        NumPy on 2 N numbers."""
         if guess.previous is None or guess.joints is None or not guess.converged:
             return None
         q_prev, w_prev, _ = guess.previous
         if not (_same(w_prev, guess.wrench) and _same(wrench, guess.wrench)):
             return None
-        scale = [self._beta_scale] * self.n_tubes + [1.0] * self.n_tubes
-        qp, qg, qn = (q.ravel().tolist() for q in (q_prev, guess.joints, joints))
+        scale = self._step_scale
+        qp, qg, qn = q_prev.ravel().tolist(), guess.joints.ravel().tolist(), joints.ravel().tolist()
         d_old = [(g - p) * c for g, p, c in zip(qg, qp, scale, strict=True)]
         d_new = [(n - g) * c for n, g, c in zip(qn, qg, scale, strict=True)]
-        return d_old, d_new
+        return d_old, d_new, sum([u * u for u in d_old]), sum([u * u for u in d_new])
 
     def _refined(self, shape: CTRShape, b, a, F, M, refine: bool) -> CTRShape:
         """The shape on doubled grids until its integration error meets ``tip_tolerance`` (up to
@@ -642,11 +646,10 @@ class ConcentricTubeRobot:
             steps = self._joint_steps(guess, joints, wrench)
         if steps is None:
             return x0
-        d_old, d_new = steps
-        den = sum(u * u for u in d_old)
+        d_old, d_new, den, _ = steps
         if den == 0.0:
             return x0
-        t = min(max(sum(u * v for u, v in zip(d_new, d_old, strict=True)) / den, 0.0), 2.0)
+        t = min(max(sum([u * v for u, v in zip(d_new, d_old, strict=True)]) / den, 0.0), 2.0)
         return x0 + t * (x0 - guess.previous[2])
 
     def tip_positions(
@@ -766,9 +769,9 @@ class ConcentricTubeRobot:
         return KERNELS.get()
 
     def _solve_native(self, b, a, F, M, x0, J0, has_guess, warm: bool) -> _Solved:
-        N, nx = self.n_steps, self.n_tubes + 2
+        N, nx = self.n_steps, self._n + 2
         x, J = np.empty(nx), np.empty((nx, nx))
-        states = np.empty((N + 1, 15 + 2 * self.n_tubes))
+        states = np.empty((N + 1, 15 + 2 * self._n))
         rotations, s_nodes = np.empty((N + 1, 3, 3)), np.empty(N + 1)
         conv, its, res, n_used, err = self._kernels().solve(
             self._P,
