@@ -209,6 +209,36 @@ def test_fusing_only_the_nearest_experts(fitted):
         model.predict(xt, nearest=0)
 
 
+def test_a_few_pairs_are_predicted_on_the_host_as_on_the_device(fitted):
+    """ExpertStack.predict_pairs runs up to HOST_PAIRS (expert, input) pairs in NumPy: the
+    device program's answers to rounding, on the 1-D model and on a 3-D, two-output one."""
+    from continuumkit.learning.bounds import predict_pairs
+    from continuumkit.learning.expert_stack import HOST_PAIRS
+
+    rng = np.random.default_rng(0)
+    X3 = rng.uniform(-2, 2, (300, 3))
+    Y3 = np.stack([np.sin(X3).sum(1), np.cos(X3[:, 0])], 1)
+    m3 = OGPoE(num_inducing=10, cluster_size=1.5, max_iter=20).fit(X3, Y3, batch_size=50)
+    for model in (fitted[0], m3):
+        stack = model._stacked()
+        assert stack.n_experts >= 2
+        experts = rng.integers(0, stack.n_experts, HOST_PAIRS)
+        Xs = rng.normal(size=(HOST_PAIRS, model.n_features_in_))
+        host_mean, host_var = stack.predict_pairs(experts, Xs, 256)
+        dev_mean, dev_var = (
+            np.asarray(v)[:, 0] for v in predict_pairs(*stack._arrays, experts, Xs)
+        )
+        assert host_mean.shape == dev_mean.shape == (HOST_PAIRS, model.n_outputs_)
+        np.testing.assert_allclose(host_mean, dev_mean, rtol=1e-10, atol=1e-12)
+        # sf^2 - k' V k cancels: its rounding is relative to sf^2, not to the difference
+        scale = float(np.max(stack.prior_variance))
+        np.testing.assert_allclose(host_var, dev_var, rtol=1e-9, atol=1e-9 * scale)
+        assert np.all(host_var >= 0)
+        # one query fused from its nearest experts takes the host path
+        many = stack.predict_pairs(experts[:3], Xs[:3], 256)
+        np.testing.assert_allclose(many[0], dev_mean[:3], rtol=1e-10, atol=1e-12)
+
+
 def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
     """A batch over four clusters with max_batch_updates=2: two experts are updated (the two
     with most samples), the others' samples wait and are learned by a later batch; a save with
