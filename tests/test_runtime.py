@@ -185,3 +185,36 @@ def test_a_kernel_modules_cache_version_follows_the_modules_it_calls(tmp_path, m
     (tmp_path / "ck_kernels_dep.py").write_text("X = 2\n")
     assert native._sources_digest(both) != before
     assert native._sources_digest(both[:1]) == top_only
+
+
+def test_a_dependent_kernel_module_is_versioned_under_a_users_numba_cache_dir(
+    tmp_path, monkeypatch
+):
+    """With NUMBA_CACHE_DIR set by the user, a kernel module that calls another's kernels
+    still caches in a subfolder named by both sources (else a change of the other module would
+    load stale machine code); a module without dependencies uses the user's folder as is."""
+    import importlib
+
+    import numba
+
+    from continuumkit import native
+
+    if native.CACHE_FOLDER is None:
+        pytest.skip("kernel caching is off in this process")
+    (tmp_path / "ck_kernels_dep2.py").write_text("X = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    user = tmp_path / "user-cache"
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(user))
+
+    def add_one(x):
+        return x + 1
+
+    dependent = native.jit_for("ck_top2", ("ck_kernels_dep2",))(add_one)
+    plain = native.jit_for("ck_top2")(add_one)
+    assert numba.config.CACHE_DIR == str(user)  # restored after decorating
+    sub = user / f"ck_top2.{native._sources_digest(('ck_kernels_dep2',))}"
+    assert Path(dependent._cache._cache_path).is_relative_to(sub)
+    assert Path(plain._cache._cache_path).is_relative_to(user)
+    assert not Path(plain._cache._cache_path).is_relative_to(sub)
+    assert dependent(1) == 2

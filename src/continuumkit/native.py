@@ -12,7 +12,8 @@ kernels in ~0.3 s. :class:`Kernels` serves the twin until the compiled kernels a
 fresh process's first answer never waits for the compiler.
 
 The cache: :func:`continuumkit.cachedir.native_dir` (``CONTINUUMKIT_CACHE_DIR`` moves it,
-``off`` disables it); a ``NUMBA_CACHE_DIR`` the user set is left alone. The folder is applied to
+``off`` disables it); a ``NUMBA_CACHE_DIR`` the user set is left alone (a module that calls
+another's kernels caches in a versioned subfolder of it, as below). The folder is applied to
 continuumkit's own functions only (numba fixes a function's cache location when it is
 decorated) and numba's global setting is restored at once. ``continuumkit warmup`` compiles
 the kernels ahead of time.
@@ -73,18 +74,19 @@ def _identity(fn):
     return fn
 
 
-def _njit(fn, folder: Path | None = None):
+def _njit(fn, folder: Path | None = None, versioned: bool = False):
+    """numba's njit of fn, cached in ``folder`` when ``versioned`` (None there: not cached),
+    else in the user's NUMBA_CACHE_DIR if set, else in CACHE_FOLDER."""
     import numba
 
     # error_model="numpy": a division by zero gives inf / nan as in NumPy (the root finders
     # treat a non-finite step as no step) instead of raising ZeroDivisionError
     options = {"nogil": True, "error_model": "numpy"}
-    folder = folder or CACHE_FOLDER
-    if folder is None:
-        return numba.njit(**options)(fn)
     saved = numba.config.CACHE_DIR
-    if not saved:
-        numba.config.CACHE_DIR = str(folder)
+    target = folder if versioned else (saved or CACHE_FOLDER)
+    if target is None:
+        return numba.njit(**options)(fn)
+    numba.config.CACHE_DIR = str(target)
     try:
         return numba.njit(cache=True, **options)(fn)
     finally:
@@ -106,13 +108,18 @@ def jit_for(module_name: str, depends: tuple[str, ...] = ()) -> Callable:
     ``depends``: the kernel modules whose kernels these call. numba's cache checks a function's
     own source file only, so such functions are cached in a subfolder named by a digest of
     those modules' sources: a change there compiles them anew instead of loading stale code.
+    The subfolder lies in the user's NUMBA_CACHE_DIR when one is set (else in
+    :data:`CACHE_FOLDER`); where it cannot be made, these functions are not cached.
     """
     if module_name.endswith(INTERPRETED_SUFFIX):
         return _identity
     if not depends or CACHE_FOLDER is None:
         return _njit
-    folder = _usable(CACHE_FOLDER / f"{module_name}.{_sources_digest(depends)}")
-    return functools.partial(_njit, folder=folder)
+    import numba
+
+    base = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else CACHE_FOLDER
+    folder = _usable(base / f"{module_name}.{_sources_digest(depends)}")
+    return functools.partial(_njit, folder=folder, versioned=True)
 
 
 def _twin(module_name: str) -> ModuleType:
