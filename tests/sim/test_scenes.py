@@ -64,3 +64,16 @@ def test_camera_error_is_calibrated_to_the_requested_prior_iou():
     assert shift == pytest.approx(0.5e-3)
     with pytest.raises(ValueError, match="prior_iou"):
         scenes.make_dataset("orthogonal", n_images=1, prior_iou=1.5)
+
+
+def test_an_unreachable_prior_iou_takes_the_nearest_with_a_warning():
+    """A drawn error that no camera shift within the range brings to the target IoU (seed 8 of
+    the full orthogonal-occluded set at 0.28; here a target no prior reaches) gives the dataset
+    whose prior is nearest to it instead of failing."""
+    with pytest.warns(UserWarning, match="using the nearest") as caught:
+        ds = scenes.make_dataset("orthogonal", n_images=2, seed=1, prior_iou=0.95)
+    reached = float(str(caught[0].message).split("nearest, ")[1].split(" ")[0])
+    assert len(ds.frames) == 2
+    assert _prior_iou(ds) == pytest.approx(reached, abs=1e-3) and reached < 0.95
+    best_calibrated = scenes.make_dataset("orthogonal", n_images=2, seed=1, prior_iou=0.2)
+    assert _prior_iou(ds) > _prior_iou(best_calibrated)

@@ -31,6 +31,7 @@ recorded joint values, the prior built from them with the nominal model.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import jax.numpy as jnp
@@ -205,7 +206,9 @@ def _calibrated_shift(camera, rot_err, across, sign, priors, truths, target):
     """Signed shift [m] along ``across`` (camera frame) whose mean prior IoU is ``target``.
 
     The IoU is unimodal in the shift (largest where the shift cancels the robot's own error):
-    the root nearest to zero is taken, on the drawn ``sign``'s side when both are as near.
+    the root nearest to zero is taken, on the drawn ``sign``'s side when both are as near. Where
+    no shift within the range reaches ``target`` (a drawn error that leaves the prior's IoU above
+    or below it everywhere), the grid shift whose IoU is nearest to it, with a warning.
     """
     R, t0 = rot_err @ camera.R, rot_err @ camera.t
     prior_masks = [hard_mask(camera, p.centerline(), p.radius) for p in priors]
@@ -224,8 +227,12 @@ def _calibrated_shift(camera, rot_err, across, sign, priors, truths, target):
 
     grid = np.linspace(0.0, _MAX_SHIFT_M, 17)
     best = None
+    nearest = (np.inf, 0.0, np.nan)  # (|IoU - target|, shift, IoU) on the grid: the fallback
     for direction in (sign, -sign):
         values = [mean_iou(direction * g) for g in grid]
+        for g, v in zip(grid, values, strict=True):
+            if abs(v - target) < nearest[0]:
+                nearest = (abs(v - target), direction * g, v)
         for i in range(len(grid) - 1):
             if (values[i] - target) * (values[i + 1] - target) <= 0:
                 lo, hi = grid[i], grid[i + 1]
@@ -242,9 +249,12 @@ def _calibrated_shift(camera, rot_err, across, sign, priors, truths, target):
                     best = direction * root
                 break
     if best is None:
-        raise RuntimeError(
-            f"no camera shift within {_MAX_SHIFT_M * 1e3:.0f} mm gives the prior an IoU of {target}"
+        warnings.warn(
+            f"no camera shift within {_MAX_SHIFT_M * 1e3:.0f} mm gives the prior an IoU of "
+            f"{target}: using the nearest, {nearest[2]:.3f} at {nearest[1] * 1e3:.2f} mm",
+            stacklevel=3,
         )
+        return nearest[1]
     return best
 
 
