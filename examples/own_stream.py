@@ -54,9 +54,10 @@ def main(argv=None) -> int:
         max_iter=50,
     )
     errors = []
-    with OnlineLearner(model) as learner:
-        learner.submit(X[: args.batch], y[: args.batch])
-        learner.wait()  # the first model (the first call compiles: seconds)
+    # the first model, and every update program a merged update of up to 4 batches needs
+    # compiled now (seconds) rather than in the middle of the stream
+    model.partial_fit(X[: args.batch], y[: args.batch]).warm_up(4 * args.batch)
+    with OnlineLearner(model, max_merge=4 * args.batch) as learner:
         for lo in range(args.batch, X.shape[0], args.batch):
             Xb, yb = X[lo : lo + args.batch], y[lo : lo + args.batch]
             # predict the batch before it is learned, from the last complete model (never waits)

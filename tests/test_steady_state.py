@@ -130,6 +130,34 @@ def test_ogpoe_partial_fit_any_batch_size_up_to_the_largest_bucket():
     assert model.n_experts == 1
 
 
+def test_ogpoe_warm_up_compiles_every_update_size_and_changes_nothing():
+    """After ``warm_up(64)`` a stream whose batches DP-means splits over several experts (so
+    per-expert sample counts the batches themselves never show) compiles nothing, and the
+    model trains exactly as an unwarmed copy does."""
+    X, y = _stream(700, 3, 2)
+    model = ck.learning.OGPoE(num_inducing=10, cluster_size=1.5, max_iter=10, seed=0)
+    model.partial_fit(X[:40], y[:40])
+    twin = model.snapshot()
+    assert model.warm_up(64) is model
+    sizes = [64, 5, 37, 12, 60, 1, 23, 64, 9, 50]
+    with CompileCounter() as counter:
+        pos = 40
+        for n in sizes:
+            model.partial_fit(X[pos : pos + n], y[pos : pos + n])
+            pos += n
+    assert counter.programs == 0
+    assert model.n_experts > 3  # the batches were split over several experts
+    pos = 40
+    for n in sizes:
+        twin.partial_fit(X[pos : pos + n], y[pos : pos + n])
+        pos += n
+    np.testing.assert_array_equal(model.predict(X[:50]), twin.predict(X[:50]))
+    with pytest.raises(RuntimeError, match="not fitted"):
+        ck.learning.OGPoE().warm_up()
+    with pytest.raises(ValueError, match="max_samples"):
+        model.warm_up(0)
+
+
 def test_ogpoe_predict_any_batch_size_and_a_growing_number_of_experts():
     X, y = _stream(600, 2, 1)
     model = ck.learning.OGPoE(num_inducing=8, cluster_size=1.0, max_iter=10, seed=0)

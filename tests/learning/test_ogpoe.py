@@ -258,7 +258,8 @@ def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
     model.partial_fit(*batch([10, 10, 10, 10]))  # first batch: one SGPR expert on all of it
     model.partial_fit(*batch([10, 10, 10, 10]))
     assert model.history_["experts_updated"][-1] == 2
-    assert model._pending.n_samples > 0
+    assert model.pending_samples == 20  # two clusters' 10 samples each wait
+    assert OGPoE().pending_samples == 0
     seen_before = sum(e.n_seen for e in model.experts_)
     # a save with samples waiting round-trips them
     import tempfile
@@ -278,7 +279,7 @@ def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
     sizes = [5 if k in waiting else 0 for k in range(4)]
     total_waiting = model._pending.n_samples
     model.partial_fit(*batch(sizes))
-    assert model.history_["experts_updated"][-1] == 2 and model._pending.n_samples == 0
+    assert model.history_["experts_updated"][-1] == 2 and model.pending_samples == 0
     assert sum(e.n_seen for e in model.experts_) == seen_before + total_waiting + sum(sizes)
     assert sum(model.history_["dropped_samples"]) == 0
     # the same stream without a bound updates every touched expert at once
@@ -286,7 +287,7 @@ def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
     rng = np.random.default_rng(0)
     free.partial_fit(*batch([10, 10, 10, 10]))
     free.partial_fit(*batch([10, 10, 10, 10]))
-    assert free.history_["experts_updated"][-1] == 4
+    assert free.history_["experts_updated"][-1] == 4 and free.pending_samples == 0
 
 
 def _trajectory_stream(n, seed=0):

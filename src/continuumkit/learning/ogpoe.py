@@ -56,6 +56,7 @@ from continuumkit.learning.sparse_gp import (
     swap_inducing_inputs,
 )
 from continuumkit.learning.update_plan import PendingSamples
+from continuumkit.padding import bucket_size
 from continuumkit.params import Estimator
 
 __all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
@@ -278,6 +279,12 @@ class OGPoE(Estimator):
         return len(self.experts_) if self.is_fitted else 0
 
     @property
+    def pending_samples(self) -> int:
+        """Samples seen but not yet in any expert: with ``max_batch_updates``, those waiting
+        for their expert's next update (0 without it, and before any data)."""
+        return self._pending.n_samples if self.is_fitted else 0
+
+    @property
     def cluster_centers_(self) -> np.ndarray:
         """Cluster means in input units, (K, D)."""
         return self._dp.cluster_centers_ * self.x_scale_ + self.x_mean_
@@ -375,6 +382,42 @@ class OGPoE(Estimator):
             self.history_["n_seen"].append(self.history_["n_seen"][-1] + X.shape[0])
         self.history_["update_s"].append(time.perf_counter() - t0)
         self._stack = None
+        return self
+
+    def warm_up(self, max_samples: int = 512) -> OGPoE:
+        """Compile the expert-update programs for every padded sample count an update of up to
+        ``max_samples`` samples per expert can take, so that no update of a running stream
+        stops to compile.
+
+        An expert's new samples are padded to a power of two (at least 8) and each padded size
+        is its own program; which sizes a stream reaches depends on how DP-means splits its
+        batches, so a few batches of the stream do not reliably reach them all. Each size is
+        compiled by one update of the first expert on placeholder samples (its inducing inputs
+        repeated, zero targets); the result is discarded and the model, its random state
+        included, is left as it was. With a persistent compilation cache a later process loads
+        the programs instead of compiling them. For an :class:`OnlineLearner` give its
+        ``max_merge`` (plus ``4 * num_inducing`` with ``max_batch_updates``, which carries
+        waiting samples over).
+
+        Raises:
+            RuntimeError: the model is not fitted (its shapes are not known yet).
+        """
+        max_samples = as_int(max_samples, "max_samples", minimum=1)
+        if not self.is_fitted:
+            raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
+        state = self.experts_[0]
+        rng = copy.deepcopy(self._rng)
+        try:
+            size = bucket_size(1)
+            while True:
+                rows = np.resize(np.arange(state.inducing_inputs.shape[0]), size)
+                Xs = state.inducing_inputs[rows]
+                self._update_expert(state, Xs, np.zeros((size, self.n_outputs_)))
+                if size >= max_samples:
+                    break
+                size *= 2
+        finally:
+            self._rng = rng
         return self
 
     def _scale(self, X, R):

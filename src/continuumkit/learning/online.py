@@ -13,6 +13,11 @@ arrive); ``"drop_oldest"`` also caps the backlog at ``max_backlog`` samples, dro
 queued batches first (counted in :attr:`OnlineLearner.dropped_samples`), so the backlog and the
 model's staleness stay bounded whatever the rates. :attr:`OnlineLearner.lag_s` is the staleness
 of the served model: the age of the oldest submitted sample it does not include yet.
+
+Compile before streaming: an OGPoE update compiles a program for each padded number of samples
+an expert receives, the first time it occurs (seconds, during which the backlog grows). Call
+``model.warm_up(max_merge)`` on the fitted model before the learner starts
+(:meth:`~continuumkit.learning.OGPoE.warm_up`).
 """
 
 from __future__ import annotations
