@@ -197,7 +197,6 @@ def osgpr_objective_and_grad(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, 
     )
     p = Y.shape[1]
     N = jnp.sum(w)
-    sigma = jnp.sqrt(noise)
     eye = jnp.eye(M, dtype=Kbb_j.dtype)
     Yw = Y * w[:, None]
     Lb = jnp.linalg.cholesky(Kbb_j)
@@ -205,8 +204,8 @@ def osgpr_objective_and_grad(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, 
     c = KfY / noise + Kba @ Sainv_ma
     Lbinv = lower_solve(Lb, eye)  # Lb^-1: every solve with Lb below is a product with it
     W = Lbinv @ Kba
-    Lbinv_Kbf = Lbinv @ Kbf / sigma
-    d1 = Lbinv_Kbf @ Lbinv_Kbf.T
+    KK = Kbf @ Kbf.T  # the one (M, M) product over the batch; the rest is (M, M) algebra
+    d1 = (Lbinv @ KK) @ Lbinv.T / noise
     WP = W @ P
     Dm = eye + d1 + WP @ W.T
     eps = jitter * jnp.mean(jnp.diag(Dm))
@@ -230,22 +229,23 @@ def osgpr_objective_and_grad(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, 
     M_, n = alpha.shape[0], Yw.shape[0]
     a_alpha, a_y, a_m = a_all[:, :M_], a_all[:, M_ : M_ + n], a_all[:, M_ + n :]
     G = -0.5 * a_alpha - 0.5 * p * (T.T @ T)
-    B = Lbinv.T @ (Lbinv_Kbf * sigma)
-    C = Lbinv.T @ W
-    CP = C @ P
+    Kinv = Lbinv.T @ Lbinv  # K_bb^-1
+    CP = Lbinv.T @ WP  # C P
     # Sigma with D's jitter is (1 + eps) K_bb + K_bf K_fb / sigma^2 + K_ba P K_ab, and
     # eps = jitter (1 + tr(K_bb^-1 (K_bf K_fb / sigma^2 + K_ba P K_ab)) / M) moves with them:
     # gamma = dF/d eps * d eps / d tr(...)
     gamma = jnp.sum(G * Kbb_j) * jitter / M
-    quad = B @ B.T / noise + CP @ C.T
-    g_bb = (1.0 + eps) * G + 0.5 * p * (Lbinv.T @ Lbinv) - (0.5 * p + gamma) * quad
-    GKbf = G @ Kbf
-    g_bf = (2.0 * GKbf + a_y + (p + 2.0 * gamma) * B) / noise
+    # B B' / sigma^2 + C P C' = Lb^-T (D - I) Lb^-1, D - I = d1 + W P W' as built above
+    quad = Lbinv.T @ (Dm - eye) @ Lbinv
+    g_bb = (1.0 + eps) * G + 0.5 * p * Kinv - (0.5 * p + gamma) * quad
+    # 2 G K_bf + (p + 2 gamma) B = (2 G + (p + 2 gamma) K_bb^-1) K_bf: one product over the batch
+    g_bf = ((2.0 * G + (p + 2.0 * gamma) * Kinv) @ Kbf + a_y) / noise
     g_ba = 2.0 * (G @ Kba) @ P + a_m + (p + 2.0 * gamma) * CP
     g_aa = -0.5 * p * P
     g_noise = (
         -0.5 * N * p / noise
-        + (0.5 * jnp.sum(Yw * Yw) - jnp.sum(GKbf * Kbf) - jnp.sum(alpha * KfY)) / noise**2
+        # sum(G K_bf * K_bf) = sum(G * K_bf K_fb), G symmetric
+        + (0.5 * jnp.sum(Yw * Yw) - jnp.sum(G * KK) - jnp.sum(alpha * KfY)) / noise**2
         + 0.5 * p * trace / noise**2
         - (0.5 * p + gamma) * tr_d1 / noise
     )
