@@ -277,7 +277,7 @@ def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
     # a batch on the waiting clusters only: they are updated with their waiting samples too
     waiting = sorted(model._pending.items)
     sizes = [5 if k in waiting else 0 for k in range(4)]
-    total_waiting = model._pending.n_samples
+    total_waiting = model.pending_samples
     model.partial_fit(*batch(sizes))
     assert model.history_["experts_updated"][-1] == 2 and model.pending_samples == 0
     assert sum(e.n_seen for e in model.experts_) == seen_before + total_waiting + sum(sizes)

@@ -77,8 +77,7 @@ def bench(quick: bool) -> list[BenchResult]:
             max_batch_updates=max_batch_updates,
         )
         m.fit(X[:400], y[:400], batch_size=100)
-        # every padded per-expert size an update can take (waiting samples: up to 4 M more)
-        return m.warm_up(max_merge + (0 if max_batch_updates is None else 4 * 50))
+        return m.warm_up(max_merge)  # every padded per-expert size an update can take
 
     def stream(m):
         learner = OnlineLearner(m, max_merge=max_merge)

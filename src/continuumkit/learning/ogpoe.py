@@ -385,9 +385,10 @@ class OGPoE(Estimator):
         return self
 
     def warm_up(self, max_samples: int = 512) -> OGPoE:
-        """Compile the expert-update programs for every padded sample count an update of up to
-        ``max_samples`` samples per expert can take, so that no update of a running stream
-        stops to compile.
+        """Compile the expert-update programs for every padded sample count a batch of up to
+        ``max_samples`` samples can give an expert (with ``max_batch_updates``, plus the
+        samples an expert may have waiting, ``4 * num_inducing``), so that no update of a
+        running stream stops to compile.
 
         An expert's new samples are padded to a power of two (at least 8) and each padded size
         is its own program; which sizes a stream reaches depends on how DP-means splits its
@@ -396,8 +397,7 @@ class OGPoE(Estimator):
         repeated, zero targets); the result is discarded and the model, its random state
         included, is left as it was. With a persistent compilation cache a later process loads
         the programs instead of compiling them. For an :class:`OnlineLearner` give its
-        ``max_merge`` (plus ``4 * num_inducing`` with ``max_batch_updates``, which carries
-        waiting samples over).
+        ``max_merge``.
 
         Raises:
             RuntimeError: the model is not fitted (its shapes are not known yet).
@@ -405,6 +405,8 @@ class OGPoE(Estimator):
         max_samples = as_int(max_samples, "max_samples", minimum=1)
         if not self.is_fitted:
             raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
+        if self.max_batch_updates is not None:
+            max_samples += self._pending.capacity  # waiting samples join the next update
         state = self.experts_[0]
         rng = copy.deepcopy(self._rng)
         try:
