@@ -116,7 +116,7 @@ def _ogpoe() -> None:
     y = np.sin(X[:, :3]).sum(axis=1)
     model = OGPoE(num_inducing=50, cluster_size=1e3, seed=0)
     pos = 0
-    for n in (128, 128, 64, 32, 16, 8):  # one update per padded batch size
+    for n in (128, 128, 64, 32):  # one update per padded batch size (32 is the smallest)
         model.partial_fit(X[pos : pos + n], y[pos : pos + n])
         pos += n
     for n in (1, 2, 3, 5, 9, 17, 33, 65, 129):  # one prediction per padded query count
@@ -134,7 +134,7 @@ def _segmentation() -> None:
 
     # the segmentation's kernels (distance image, band pixels, the energy and its gradient):
     # with them a frame runs no JAX program, so there are no per-band-size programs to compile
-    # (warm_up_bands compiles those of the JAX energy, which serves only until the kernels load)
+    # (warm_up_bands compiles those of the JAX energy, which serves only if they fail to compile)
     KERNELS.wait()
     bg = ColorRangeBackground()
     for size in SEGMENTATION_IMAGE_SIZES:

@@ -45,6 +45,7 @@ from continuumkit.learning.ogpoe_io import FORMAT_VERSION, load_model, save_mode
 from continuumkit.learning.scaling import check_scaled, given_scale, identity_scale, mean_std
 from continuumkit.learning.shared_hyperparameters import SharedHyperparameters
 from continuumkit.learning.sparse_gp import (
+    MIN_PADDED_BATCH,
     GPState,
     check_forgetting,
     check_xy,
@@ -390,7 +391,7 @@ class OGPoE(Estimator):
         samples an expert may have waiting, ``4 * num_inducing``), so that no update of a
         running stream stops to compile.
 
-        An expert's new samples are padded to a power of two (at least 8) and each padded size
+        An expert's new samples are padded to a power of two (at least 32) and each padded size
         is its own program; which sizes a stream reaches depends on how DP-means splits its
         batches, so a few batches of the stream do not reliably reach them all. Each size is
         compiled by one update of the first expert on placeholder samples (its inducing inputs
@@ -410,7 +411,7 @@ class OGPoE(Estimator):
         state = self.experts_[0]
         rng = copy.deepcopy(self._rng)
         try:
-            size = bucket_size(1)
+            size = bucket_size(1, minimum=MIN_PADDED_BATCH)
             while True:
                 rows = np.resize(np.arange(state.inducing_inputs.shape[0]), size)
                 Xs = state.inducing_inputs[rows]

@@ -30,8 +30,8 @@ reported on the state. A factorisation that fails at the largest jitter raises
 by a projected L-BFGS compiled with the bound into one program (``continuumkit.optim.lbfgs_box``;
 SciPy's L-BFGS-B with ``optimizer="scipy"``), so box bounds (l_i <= 2 lambda) hold at every
 iterate and an update makes no Python round trip per iteration. Batches
-are padded to a power-of-two size with a 0/1 mask, so streams of varying batch sizes compile a
-handful of times only.
+are padded to a power-of-two size of at least :data:`MIN_PADDED_BATCH` with a 0/1 mask, so
+streams of varying batch sizes compile a handful of times only.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ from continuumkit.optim import NONFINITE_START, lbfgs_box, minimize_lbfgsb
 from continuumkit.padding import bucket_size
 
 __all__ = [
+    "MIN_PADDED_BATCH",
     "CholeskyError",
     "GPState",
     "check_xy",
@@ -75,6 +76,10 @@ __all__ = [
 
 JITTER_START = 1e-8
 JITTER_MAX = 1e-2
+#: the smallest padded batch of a fit or an update: one optimiser program serves every batch of
+#: up to 32 samples (each padded size compiles its own, ~3-5 s on one core). A padded row costs
+#: little: an iteration's cost is dominated by the M x M factorisations, not the n x M products
+MIN_PADDED_BATCH = 32
 
 
 class CholeskyError(ConvergenceError):
@@ -132,7 +137,7 @@ class GPState:
 
 def _pad(X, Y):
     n = X.shape[0]
-    size = bucket_size(n)
+    size = bucket_size(n, minimum=MIN_PADDED_BATCH)
     Xp = np.zeros((size, X.shape[1]))
     Yp = np.zeros((size, Y.shape[1]))
     w = np.zeros(size)
