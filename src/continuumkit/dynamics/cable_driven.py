@@ -359,9 +359,7 @@ class CableDrivenModel:
         pull = np.zeros(self.n_cables) if pull is None else pull
         s0 = self.equilibrium(pull)
         pull = as_float_array(pull, "pull", trailing=(self.n_cables,), ndim=1)
-        F = None
-        A = np.asarray(jax.jacfwd(lambda s: self._f(s, jnp.asarray(pull), F))(jnp.asarray(s0)))
-        B = np.asarray(jax.jacfwd(lambda u: self._f(jnp.asarray(s0), u, F))(jnp.asarray(pull)))
+        A, B = (np.asarray(m) for m in self._jacobians_jit(jnp.asarray(s0), jnp.asarray(pull)))
         n = self.n_cables
         C = np.zeros((2 + n, self.state_size))
         C[:2, :2] = np.eye(2)
@@ -389,6 +387,11 @@ class CableDrivenModel:
     @cached_property
     def _derivative_jit(self):
         return jax.jit(lambda s, u, F: self._f(s, u, F))
+
+    @cached_property
+    def _jacobians_jit(self):
+        # one program (op by op, forward-mode autodiff compiled ~80 small programs, ~7 s cold)
+        return jax.jit(jax.jacfwd(lambda s, u: self._f(s, u, None), argnums=(0, 1)))
 
     @cached_property
     def _simulate_jit(self):

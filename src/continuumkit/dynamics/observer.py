@@ -153,8 +153,8 @@ class HighGainObserver:
     def initial_state(self, q, pull):
         """A start consistent with rest: no motor motion, cable lengths q + pull / Ks."""
         n, Ks = self.model.n_cables, self.model.params.cable_stiffness
-        q = jnp.asarray(q)
-        return jnp.concatenate([jnp.zeros(n), q + jnp.asarray(pull) / Ks, jnp.zeros(n)])
+        q = np.asarray(q, dtype=float)  # NumPy: eager jnp compiled a program per operation
+        return np.concatenate([np.zeros(n), q + np.asarray(pull, dtype=float) / Ks, np.zeros(n)])
 
     # -- stateful NumPy interface --------------------------------------------------------------
 

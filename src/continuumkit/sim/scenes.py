@@ -34,7 +34,6 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass, field
 
-import jax.numpy as jnp
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
@@ -44,7 +43,7 @@ from continuumkit.kinematics import ConcentricTubeRobot, Tube
 from continuumkit.vision.camera import PinholeCamera
 from continuumkit.vision.metrics import iou
 from continuumkit.vision.prior import ShapePrior
-from continuumkit.vision.silhouette import hard_mask, project_tube
+from continuumkit.vision.silhouette import hard_mask, project_tube_jit
 
 __all__ = [
     "DATASETS",
@@ -133,9 +132,7 @@ def render_tube(camera: PinholeCamera, positions, radius, light=0.5):
     w, h = camera.image_size
     p = np.asarray(positions, dtype=float)
     r = np.broadcast_to(np.asarray(radius, dtype=float), (p.shape[0],))
-    c, rho, z = (
-        np.asarray(a) for a in project_tube(camera.params(), jnp.asarray(p), jnp.asarray(r))
-    )
+    c, rho, z = (np.asarray(a) for a in project_tube_jit(camera.params(), p, r))
     cover, shade, depth = np.zeros((h, w)), np.zeros((h, w)), np.full((h, w), np.inf)
     pad = rho.max() + 2
     u0, u1 = max(int(c[:, 0].min() - pad), 0), min(int(c[:, 0].max() + pad) + 1, w)

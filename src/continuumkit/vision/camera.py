@@ -156,7 +156,7 @@ class PinholeCamera:
         Xc = X @ self.R.T + self.t
         if np.any(Xc[..., 2] <= 0):
             raise ValueError("points must lie in front of the camera (camera z > 0)")
-        return np.asarray(project_camera_points(self.params(), jnp.asarray(Xc)))
+        return np.asarray(_project_camera_points_jit(self.params(), Xc))
 
     def params(self) -> tuple:
         """The camera as a tuple of arrays (K, R, t, dist) for the traceable functions."""
@@ -181,6 +181,9 @@ def project_camera_points(params, Xc: jax.Array) -> jax.Array:
     u = K[0, 0] * xy[..., 0] + K[0, 1] * xy[..., 1] + K[0, 2]
     v = K[1, 1] * xy[..., 1] + K[1, 2]
     return jnp.stack([u, v], axis=-1)
+
+
+_project_camera_points_jit = jax.jit(project_camera_points)
 
 
 def project_world_points(params, X: jax.Array):

@@ -50,6 +50,9 @@ def capsule_distance(pixels: jax.Array, centres: jax.Array, radii: jax.Array) ->
 
 
 _capsule_distance_jit = jax.jit(capsule_distance)
+#: project_tube as one program, for callers outside a trace (op by op, its ~40 operations each
+#: compiled a program of their own: ~4 s of a scene's first rendering)
+project_tube_jit = jax.jit(project_tube)
 
 
 def _check(camera, positions, radius):
@@ -269,7 +272,7 @@ def signed_distance(camera: PinholeCamera, positions, radius, pixels) -> np.ndar
     """
     p, r = _check(camera, positions, radius)
     px = as_float_array(pixels, "pixels", trailing=(2,), ndim=2)
-    centres, radii, _ = project_tube(camera.params(), jnp.asarray(p), jnp.asarray(r))
+    centres, radii, _ = project_tube_jit(camera.params(), p, r)
     return np.asarray(_capsule_distance_jit(jnp.asarray(px), centres, radii))
 
 
@@ -285,7 +288,7 @@ def hard_mask(camera: PinholeCamera, positions, radius) -> np.ndarray:
         8
     """
     p, r = _check(camera, positions, radius)
-    centres, radii, _ = (np.asarray(a) for a in project_tube(camera.params(), p, r))
+    centres, radii, _ = (np.asarray(a) for a in project_tube_jit(camera.params(), p, r))
     return distance_image(camera, centres, radii, margin=1.0) <= 0.0
 
 
@@ -293,6 +296,6 @@ def soft_mask(camera: PinholeCamera, positions, radius, width: float = 1.0) -> n
     """(h, w) soft silhouette sigmoid(-d / width) in [0, 1] (``width`` in pixels, > 0)."""
     width = as_scalar(width, "width", positive=True)
     p, r = _check(camera, positions, radius)
-    centres, radii, _ = (np.asarray(a) for a in project_tube(camera.params(), p, r))
+    centres, radii, _ = (np.asarray(a) for a in project_tube_jit(camera.params(), p, r))
     d = distance_image(camera, centres, radii, margin=12.0 * width)
     return np.where(np.isfinite(d), 1.0 / (1.0 + np.exp(np.clip(d / width, -50, 50))), 0.0)
