@@ -71,7 +71,26 @@ def test_background_removal_equals_the_numpy_form(kernels, monkeypatch):
 
 
 def _numpy_only(monkeypatch):
+    """As where the kernels failed to compile: NumPy forms, and the segmentation's JAX energy."""
+
+    def failed():
+        raise RuntimeError("compiling failed (simulated)")
+
     monkeypatch.setattr(raster.KERNELS, "compiled", lambda: None)
+    monkeypatch.setattr(raster.KERNELS, "wait", failed)
+
+
+def test_a_segmentation_waits_for_kernels_still_compiling(kernels, monkeypatch):
+    """segment_robot's first call waits for the kernels (not the JAX energy, whose compile cost
+    as much); only kernels that failed to compile leave it the JAX form."""
+    from continuumkit.vision import segmentation as seg
+
+    waited = []
+    monkeypatch.setattr(raster.KERNELS, "compiled", lambda: None)  # still compiling
+    monkeypatch.setattr(raster.KERNELS, "wait", lambda: waited.append(1) or kernels)
+    assert seg._raster_kernels() is kernels and waited == [1]
+    _numpy_only(monkeypatch)
+    assert seg._raster_kernels() is None
 
 
 def test_the_band_and_a_segmentation_do_not_depend_on_the_kernels(kernels, monkeypatch):

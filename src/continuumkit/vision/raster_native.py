@@ -10,8 +10,9 @@ colour-range background mask; and the energy of Eq. (5.5) on a band with its gra
 :meth:`continuumkit.vision.ColorRangeBackground.mask` call them once they are compiled
 (:data:`continuumkit.vision.raster.KERNELS`) and their vectorised NumPy forms until then;
 both evaluate the same expressions in the same order, so they return the same arrays to the bit
-(tested). The energy kernels are the exception: ``segment_robot`` uses them once compiled and the
-JAX energy until then, and the two agree to rounding, not to the bit (tested to 1e-10).
+(tested). The energy kernels are the exception: ``segment_robot`` waits for them and uses the
+JAX energy only where they fail to compile, and the two agree to rounding, not to the bit
+(tested to 1e-10).
 """
 
 from __future__ import annotations

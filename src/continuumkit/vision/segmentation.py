@@ -25,13 +25,16 @@ the cost grows with the contour length, not the image area. The band is rebuilt 
 contour leaves it. L-BFGS (SciPy) on the value and exact gradient: from the compiled kernels
 (:func:`~continuumkit.vision.raster_native.prior_projection`, the projected prior and its
 forward-mode tangents; :func:`~continuumkit.vision.raster_native.band_energy`, the band's sums
-and their gradient) once they are ready, from the JAX program :data:`energy_and_grad` until
-then (the same function in double precision: they agree to rounding). Coarse to fine over an
-image pyramid (block means, the camera scaled with the image); for the JAX program the band is
-padded to a few static sizes so a new frame does not recompile. Each round of L-BFGS-B runs in
-a box (trust region) in which no centerline point moves by more than half the band, to first
-order, so the band approximation stays valid; rounds repeat from a rebuilt band while the
-optimum lies on the box.
+and their gradient). The first segmentation of a process whose cache lacks them waits for
+their compilation (~15 s on one core, once per machine and version); the JAX program
+:data:`energy_and_grad`, the same function in double precision (they agree to rounding),
+serves where they cannot be compiled: compiling it and its projection took as long as the
+kernels on the same core, and while the kernels compiled beside it each went slower. Coarse to
+fine over an image pyramid (block means, the camera scaled with the image); for the JAX program
+the band is padded to a few static sizes so a new frame does not recompile. Each round of
+L-BFGS-B runs in a box (trust region) in which no centerline point moves by more than half the
+band, to first order, so the band approximation stays valid; rounds repeat from a rebuilt band
+while the optimum lies on the box.
 Warm start a sequence from the previous frame's du (:func:`segment_sequence`); a warm-started
 frame runs at full resolution only by default (the coarse level is for large initial offsets).
 
@@ -408,6 +411,18 @@ def warm_up_bands(
     return len(sizes)
 
 
+def _raster_kernels():
+    """The compiled kernels, waiting for them if need be (module docstring); None where they
+    failed to compile."""
+    kernels = RASTER.compiled()
+    if kernels is None:
+        try:
+            kernels = RASTER.wait()
+        except RuntimeError:
+            return None
+    return kernels
+
+
 @single_blas_thread()
 def segment_robot(
     image,
@@ -492,7 +507,7 @@ def segment_robot(
     B = _check_background(background, rgb)
     squares = mask_colours(rgb, B)  # I' = I o M in place (as_image returned a new array)
 
-    kernels = RASTER.compiled()  # one form for the whole call: the answer is one function's
+    kernels = _raster_kernels()  # one form for the whole call: the answer is one function's
     if kernels is not None:
         model = _NativeModel(kernels, shape_prior, knots, weights)
     else:
