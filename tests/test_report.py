@@ -9,7 +9,7 @@ def test_report_has_tables_figures_and_failures(tmp_path):
     failure = Failure("broken", "RuntimeError: boom", str(tmp_path / "logs" / "broken.log"))
     paths = write_report([result, failure], tmp_path)
     md = paths["md"].read_text()
-    assert "| tip_x_m | 0.07355163 |" in md
+    assert "| tip_x_m | 0.07355 |" in md  # four significant figures
     assert "FAILED" in md and "RuntimeError: boom" in md
     # the source cited once, and what a quick run is
     assert md.count("Source: Watson, doctoral dissertation") == 1
@@ -33,6 +33,12 @@ def test_format_value():
     assert format_value(1.5e-9) == "1.500e-09"
     assert format_value(3) == "3"
     assert format_value(True) == "yes"
+    # four significant figures, whole numbers from 1,000 up
+    assert format_value(31.18681) == "31.19"
+    assert format_value(0.06771234) == "0.06771"
+    assert format_value(999.96) == "1000"
+    assert format_value(21441.3) == "21441"
+    assert format_value(-4.0) == "-4"
 
 
 def test_claims_are_checked_in_words_and_reported(tmp_path):

@@ -52,6 +52,9 @@ class Failure:
 
 
 def format_value(x: Any) -> str:
+    """A table value to four significant figures (whole numbers from 1,000 up, scientific
+    below 1e-3 and from 1e6): what a simulation run's figures mean, not their last digits;
+    ``results.json`` keeps them in full."""
     if x is None:
         return "—"
     if isinstance(x, bool):
@@ -63,7 +66,9 @@ def format_value(x: Any) -> str:
             return str(x)
         if x != 0 and (abs(x) < 1e-3 or abs(x) >= 1e6):
             return f"{x:.3e}"
-        return f"{x:.7g}"
+        if abs(x) >= 1000:
+            return f"{x:.0f}"
+        return f"{x:.4g}"
     try:
         return format_value(float(x))
     except (TypeError, ValueError):
