@@ -242,8 +242,8 @@ def project_prior(prior_arrays, basis, C, radius, cam):
 
 class _JaxModel:
     """The corrected prior's projection and the energy of Eq. (5.5) with its gradient, in JAX
-    (:func:`project_prior`, :data:`energy_and_grad`): what a segmentation uses until the compiled
-    kernels are ready (:class:`_NativeModel` computes the same function)."""
+    (:func:`project_prior`, :data:`energy_and_grad`): what a segmentation uses where the
+    compiled kernels failed to compile (:class:`_NativeModel` computes the same function)."""
 
     def __init__(self, shape_prior: ShapePrior, knots: int, weights: SegmentationWeights):
         self.knots = knots
@@ -414,13 +414,10 @@ def warm_up_bands(
 def _raster_kernels():
     """The compiled kernels, waiting for them if need be (module docstring); None where they
     failed to compile."""
-    kernels = RASTER.compiled()
-    if kernels is None:
-        try:
-            kernels = RASTER.wait()
-        except RuntimeError:
-            return None
-    return kernels
+    try:
+        return RASTER.wait()
+    except RuntimeError:
+        return None
 
 
 @single_blas_thread()
