@@ -35,6 +35,9 @@ def test_quick_run_scores_every_method_on_every_test_trajectory():
     # the global expert joins the fusion: same clusters as the lambda-5 shared mode, other scores
     assert m["n_experts_shared_global"] == m["n_experts_shared_l5"]
     assert m["nmse_ogpoe_shared_global_mean"] != m["nmse_ogpoe_shared_l5_mean"]
+    # the linear-mean global expert (a larger reservoir: its own shared fit)
+    assert m["n_experts_shared_global_linear"] >= 1
+    assert m["nmse_ratio_ogpoe_shared_global_linear_to_sgpr"] > 0
     assert len(r.tables["normalised MSE on trajectories off the training one"]) == 3
     # the reference refitted from other initial inducing inputs: other fits, scored the same way
     restarts = [

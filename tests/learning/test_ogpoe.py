@@ -358,6 +358,28 @@ def test_shared_mode_learns_a_time_ordered_stream():
     assert rmse["published"] < 0.05 and rmse["shared"] < 0.05, rmse
 
 
+def _reservoir_posterior(sh, R, xt):
+    """The SGPR posterior on the reservoir's inputs and targets R with the shared kernel and
+    the global expert's inducing inputs, computed here: its mean, variance at xt and sf^2."""
+    kernel = SquaredExponential(sh.lengthscale, sh.variance)
+    g = fit_sgpr(sh.X, R, sh.inducing_inputs, kernel, sh.noise_variance, optimize=False)
+    gm, gv = predict_state(g, xt)
+    return gm, gv, g.variance
+
+
+def _fused_with(model, xt, gm, gv, prior_variance):
+    """GPoE (the public ``aggregate``) of the model's local experts and one more expert."""
+    means, std = model.predict_experts(xt)
+    prior = np.array([e.variance for e in model.experts_])
+    fused, _, _ = aggregate(
+        "gpoe",
+        np.concatenate([means, gm[None]]),
+        np.concatenate([std**2, gv[None]]),
+        np.append(prior, prior_variance),
+    )
+    return fused[:, 0], means, std, prior
+
+
 def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
     """global_expert=True: the fused prediction is GPoE (the public ``aggregate``) over the
     local experts plus one more, the SGPR posterior on the reservoir with the shared kernel and
@@ -376,28 +398,13 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
         model.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
     sh = model._shared
     assert sh.inducing_inputs.shape == (10, 2)
-    g = fit_sgpr(
-        sh.X,
-        sh.R,
-        sh.inducing_inputs,
-        SquaredExponential(sh.lengthscale, sh.variance),
-        sh.noise_variance,
-        optimize=False,
-    )
     xt = np.column_stack([np.linspace(-3, 3, 40), np.linspace(-2, 2, 40)])
-    gm, gv = predict_state(g, xt)
-    means, std = model.predict_experts(xt)
-    prior = np.array([e.variance for e in model.experts_])
-    expected, _, _ = aggregate(
-        "gpoe",
-        np.concatenate([means, gm[None]]),
-        np.concatenate([std**2, gv[None]]),
-        np.append(prior, g.variance),
-    )
-    np.testing.assert_allclose(model.predict(xt), expected[:, 0], rtol=1e-9, atol=1e-12)
+    gm, gv, g_variance = _reservoir_posterior(sh, sh.R, xt)
+    expected, means, std, prior = _fused_with(model, xt, gm, gv, g_variance)
+    np.testing.assert_allclose(model.predict(xt), expected, rtol=1e-9, atol=1e-12)
     # without the global expert the fusion differs (it carries weight)
     plain, _, _ = aggregate("gpoe", means, std**2, prior)
-    assert np.max(np.abs(plain[:, 0] - expected[:, 0])) > 1e-3
+    assert np.max(np.abs(plain[:, 0] - expected)) > 1e-3
     # nearest: the global expert joins each input's nearest experts
     near = model.predict(xt, nearest=1)
     k = np.argmin(model._dp.distances(xt), axis=1)
@@ -405,7 +412,7 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
         "gpoe",
         np.stack([means[k, np.arange(40)], gm]),
         np.stack([std[k, np.arange(40)] ** 2, gv]),
-        np.stack([prior[k], np.full(40, g.variance)]),
+        np.stack([prior[k], np.full(40, g_variance)]),
     )
     np.testing.assert_allclose(near, nm[:, 0], rtol=1e-9, atol=1e-12)
     # nle picks an expert by distance: the global expert is not one of the candidates
@@ -422,11 +429,57 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
     np.testing.assert_array_equal(model._shared.inducing_inputs, loaded._shared.inducing_inputs)
 
 
+def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
+    """global_mean='linear': the global expert is an affine least-squares map of the reservoir
+    (computed here by the normal equations) plus the SGPR posterior of the residual, fused by
+    GPoE; far from the data the fused prediction follows that plane (the zero-mean global
+    expert reverts to the output mean there); a save round-trips it and further training."""
+    rng = np.random.default_rng(3)
+    X, _ = _trajectory_stream(1200)
+    y = 0.8 * X[:, 0] - 0.5 * X[:, 1] + 0.3 * np.sin(2 * X[:, 0]) + 0.05 * rng.standard_normal(1200)
+    kw = dict(num_inducing=10, cluster_size=1.5, max_iter=30, mode="shared", standardize=False)
+    model = OGPoE(global_expert=True, global_mean="linear", **kw)
+    zero = OGPoE(global_expert=True, **kw)
+    for lo in range(0, 1000, 100):
+        model.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
+        zero.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
+    sh = model._shared
+    A = np.hstack([sh.X, np.ones((sh.X.shape[0], 1))])
+    W = np.linalg.solve(A.T @ A, A.T @ sh.R)
+    xt = np.column_stack([np.linspace(-3, 3, 40), np.linspace(-2, 2, 40)])
+    gm, gv, g_variance = _reservoir_posterior(sh, sh.R - A @ W, xt)
+    gm = gm + np.hstack([xt, np.ones((40, 1))]) @ W
+    expected = _fused_with(model, xt, gm, gv, g_variance)[0]
+    np.testing.assert_allclose(model.predict(xt), expected, rtol=1e-8, atol=1e-10)
+    assert abs(W[0, 0] - 0.8) < 0.3 and abs(W[1, 0] + 0.5) < 0.1, W  # the target's trend
+    # far outside the data (|x0| <= 2.2 there) the zero-mean model reverts to the output mean,
+    # the linear one follows the trend (not exactly the plane: the shared lengthscales, fitted
+    # to y itself, are long, so the residual posterior is not back at 0 there yet)
+    far = np.array([[8.0, -6.0], [-9.0, 5.0]])
+    truth = 0.8 * far[:, 0] - 0.5 * far[:, 1] + 0.3 * np.sin(2 * far[:, 0])
+    err_linear = np.abs(model.predict(far) - truth)
+    err_zero = np.abs(zero.predict(far) - truth)
+    assert np.all(err_zero > 5) and np.all(err_linear < err_zero / 3), (err_linear, err_zero)
+    loaded = OGPoE.load(model.save(tmp_path / "linear.npz"))
+    assert loaded.global_mean == "linear"
+    assert np.array_equal(model.predict(xt), loaded.predict(xt))
+    for m in (model, loaded):
+        for lo in range(1000, 1200, 100):
+            m.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
+    assert np.array_equal(model.predict(far), loaded.predict(far))
+
+
 def test_global_expert_validation():
     with pytest.raises(ValueError, match="global_expert"):
         OGPoE(global_expert=True).fit(np.zeros((5, 1)), np.zeros(5))
     with pytest.raises(TypeError, match="global_expert"):
         OGPoE(mode="shared", global_expert="yes").fit(np.zeros((5, 1)), np.zeros(5))
+    with pytest.raises(ValueError, match="global_mean"):
+        OGPoE(mode="shared", global_expert=True, global_mean="quadratic").fit(
+            np.zeros((5, 1)), np.zeros(5)
+        )
+    with pytest.raises(ValueError, match="global_mean='linear' needs global_expert"):
+        OGPoE(mode="shared", global_mean="linear").fit(np.zeros((5, 1)), np.zeros(5))
 
 
 def test_mode_and_reservoir_validation():

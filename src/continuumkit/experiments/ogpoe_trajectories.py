@@ -21,7 +21,11 @@ updates per batch (``max_batch_updates=2``, ``ogpoe_k2``: a bounded cost per bat
 addition), OGPoE with one hyperparameter set shared by its experts (``mode="shared"``: an SGPR
 fitted to a uniform reservoir of the stream, inducing inputs chosen by variance; an addition)
 at lambda = 3.5 (``ogpoe_shared``) and at lambda = 5 (``ogpoe_shared_l5``: fewer, larger
-experts; lambda chosen on this stream's seeds 0-3), an offline SGPR (M = 50) fitted on the whole
+experts; lambda chosen on this stream's seeds 0-3), the lambda-5 shared mode with the reservoir's
+SGPR posterior fused as one more expert (``ogpoe_shared_global``) and the same with an affine
+least-squares prior mean for that expert (``ogpoe_shared_global_linear``: the torques are
+linear in the joint accelerations, which the 1.3x faster test trajectory takes beyond the
+trained range), an offline SGPR (M = 50) fitted on the whole
 training stream at once, and an exact GP on a random subset of it. Inputs and target are
 standardised with the training stream's statistics; the score is the normalised MSE (MSE over
 the test target's variance). Also reported: the number of experts, the median and
@@ -69,6 +73,7 @@ _METHODS = (
     "ogpoe_shared",
     "ogpoe_shared_l5",
     "ogpoe_shared_global",
+    "ogpoe_shared_global_linear",
     "offline_sgpr",
     "exact_gp_subset",
 )
@@ -246,10 +251,15 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     steady_k2 = _stream(bounded, Xs, ys)
     # one hyperparameter set for all experts (an addition), at lambda 3.5 and 5, and at 5 with
     # the reservoir's SGPR posterior fused as one more expert (an addition)
+    # and with an affine prior mean for the global expert (an addition)
     options = {
-        "ogpoe_shared": (_LAMBDA, False),
-        "ogpoe_shared_l5": (_LAMBDA_SHARED, False),
-        "ogpoe_shared_global": (_LAMBDA_SHARED, True),
+        "ogpoe_shared": (_LAMBDA, {}),
+        "ogpoe_shared_l5": (_LAMBDA_SHARED, {}),
+        "ogpoe_shared_global": (_LAMBDA_SHARED, {"global_expert": True}),
+        "ogpoe_shared_global_linear": (
+            _LAMBDA_SHARED,
+            {"global_expert": True, "global_mean": "linear"},
+        ),
     }
     shared = {
         k: OGPoE(
@@ -258,9 +268,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             standardize=False,
             seed=seed,
             mode="shared",
-            global_expert=g,
+            **kw,
         )
-        for k, (lam, g) in options.items()
+        for k, (lam, kw) in options.items()
     }
     steady_shared = {k: _stream(m, Xs, ys) for k, m in shared.items()}
 
@@ -348,7 +358,10 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "and whenever the samples seen have doubled; inducing inputs swapped in by variance; "
             "lambda 5 was chosen on this stream's seeds 0-3); ogpoe_shared_global: the lambda-5 "
             "shared mode with global_expert=True (the SGPR posterior on that reservoir, "
-            "lengthscales uncapped, fused by GPoE as one more expert). The reference's own spread: "
+            "lengthscales uncapped, fused by GPoE as one more expert); ogpoe_shared_global_linear: "
+            "the same with global_mean='linear' (an affine least-squares map of the reservoir as "
+            "the global expert's prior mean, its posterior on the residual). "
+            "The reference's own spread: "
             f"the offline SGPR fitted again from {_SGPR_RESTARTS} other random initial inducing "
             "inputs reaches "
             f"{metrics['sgpr_restart_ratio_min']:.2f}-{metrics['sgpr_restart_ratio_max']:.2f} "

@@ -43,7 +43,7 @@ from continuumkit.learning.expert_stack import ExpertStack
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.ogpoe_io import FORMAT_VERSION, load_model, save_model
 from continuumkit.learning.scaling import check_scaled, given_scale, identity_scale, mean_std
-from continuumkit.learning.shared_hyperparameters import SharedHyperparameters
+from continuumkit.learning.shared_hyperparameters import SharedHyperparameters, affine_mean
 from continuumkit.learning.sparse_gp import (
     MIN_PADDED_BATCH,
     GPState,
@@ -69,6 +69,8 @@ PREDICT_CHUNK = 256
 _STANDARDIZE = (True, False, "inputs", "outputs")
 #: ``mode``: the published per-expert hyperparameters, or one set shared by all experts
 MODES = ("published", "shared")
+#: ``global_mean``: the global expert's prior mean
+GLOBAL_MEANS = ("zero", "linear")
 #: a later batch this many first-batch standard deviations out warns that the scaling is off
 _SCALE_WARNING = 10.0
 
@@ -142,6 +144,15 @@ class OGPoE(Estimator):
             and ``moe``, which pick experts by cluster distance, do not use it. On the arm's
             trajectory streams it lowered the nMSE ratio to the offline SGPR (see the OGPoE
             methods page).
+        global_mean: the global expert's prior mean, ``"zero"`` (the default) or ``"linear"``:
+            an ordinary least-squares affine map fitted to the reservoir at every batch, the
+            SGPR posterior then modelling the residual (an addition to the source). Far from
+            the data the global expert, and with it the fused prediction, then extrapolates that
+            plane instead of reverting to the output mean, as a robot's inverse dynamics does in
+            the joint accelerations (linear in them). On the arm's trajectory streams it lowered
+            the mean nMSE ratio to the offline SGPR over eight seeds (1.41 -> 1.31 on 6,000
+            samples, 1.00 -> 0.85 on 1,500; see the OGPoE methods page); a target with no
+            linear trend gains nothing from it. Needs ``global_expert=True``.
 
     Example:
         >>> import numpy as np
@@ -173,6 +184,7 @@ class OGPoE(Estimator):
         mode: str = "published",
         reservoir_size: int = 500,
         global_expert: bool = False,
+        global_mean: str = "zero",
     ):
         self.num_inducing = num_inducing
         self.cluster_size = cluster_size
@@ -193,6 +205,7 @@ class OGPoE(Estimator):
         self.mode = mode
         self.reservoir_size = reservoir_size
         self.global_expert = global_expert
+        self.global_mean = global_mean
 
     # ------------------------------------------------------------ parameters
 
@@ -227,6 +240,10 @@ class OGPoE(Estimator):
             raise TypeError(f"global_expert must be True or False, got {self.global_expert!r}")
         if self.global_expert and self.mode != "shared":
             raise ValueError("global_expert=True needs mode='shared' (it uses its reservoir)")
+        if self.global_mean not in GLOBAL_MEANS:
+            raise ValueError(f"global_mean must be one of {GLOBAL_MEANS}, got {self.global_mean!r}")
+        if self.global_mean == "linear" and not self.global_expert:
+            raise ValueError("global_mean='linear' needs global_expert=True (it is its mean)")
         self._given_input_scale(None)
 
     def _given_input_scale(self, n_features):
@@ -448,8 +465,11 @@ class OGPoE(Estimator):
             self._shared.follow(Xs)
             self._global = self._global_posterior()
 
-    def _global_posterior(self) -> GPState:
-        return self._shared.posterior(self.min_noise_variance, self.min_signal_variance)
+    def _global_posterior(self) -> tuple[GPState, np.ndarray | None]:
+        """The global expert's posterior and its linear mean's weights (None for zero)."""
+        return self._shared.posterior(
+            self.min_noise_variance, self.min_signal_variance, linear=self.global_mean == "linear"
+        )
 
     def _initial_expert(self, Xs, Rs) -> GPState:
         n, D = Xs.shape
@@ -551,8 +571,11 @@ class OGPoE(Estimator):
 
     def _with_global(self, X, means, var, prior_var):
         """The experts' predictions with the global expert's appended as one more expert."""
-        g = self._global
-        gm, gv = predict_state(g, (X - self.x_mean_) / self.x_scale_)
+        g, weights = self._global
+        Xs = (X - self.x_mean_) / self.x_scale_
+        gm, gv = predict_state(g, Xs)
+        if weights is not None:
+            gm = gm + affine_mean(Xs, weights)
         means = np.concatenate([means, gm[None]])
         var = np.concatenate([var, gv[None]])
         if prior_var.ndim == 1:
@@ -646,6 +669,7 @@ class OGPoE(Estimator):
             "mode": self.mode,
             "reservoir_size": self.reservoir_size,
             "global_expert": bool(self.global_expert),
+            "global_mean": self.global_mean,
         }
 
     def save(self, path) -> Path:

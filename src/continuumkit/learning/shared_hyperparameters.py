@@ -18,7 +18,10 @@ The same reservoir also gives a *global expert* (``OGPoE(mode="shared", global_e
 the SGPR posterior on the current reservoir with the shared hyperparameters, uncapped, and
 inducing inputs that start from the last fit's optimised ones and follow the stream by the
 variance rule of :func:`~continuumkit.learning.sparse_gp.swap_inducing_inputs`. It is a coarse
-model of the whole stream that the local experts refine where they have data.
+model of the whole stream that the local experts refine where they have data. With a linear
+mean (``OGPoE(..., global_mean="linear")``) an affine map fitted to the reservoir by least
+squares is its prior mean and the posterior models the residual, so far from every expert's
+data the fused prediction follows that plane rather than the output mean.
 """
 
 from __future__ import annotations
@@ -34,8 +37,25 @@ from continuumkit.learning.sparse_gp import (
     initial_inducing_inputs,
     swap_inducing_inputs,
 )
+from continuumkit.threads import single_blas_thread
 
-__all__ = ["SharedHyperparameters"]
+__all__ = ["SharedHyperparameters", "affine_mean", "fit_affine_mean"]
+
+
+def fit_affine_mean(X, R) -> np.ndarray:
+    """Least-squares weights W, (D + 1, p), of the affine map [X, 1] W ~ R (the minimum-norm
+    solution where inputs are collinear, e.g. a joint that never moved).
+
+    On one BLAS thread: LAPACK's threads would keep spinning after this small solve and slow
+    the expert updates that follow it (a 2-core machine: 50-70 ms more per batch)."""
+    A = np.hstack([X, np.ones((X.shape[0], 1))])
+    with single_blas_thread():
+        return np.linalg.lstsq(A, R, rcond=None)[0]
+
+
+def affine_mean(X, weights) -> np.ndarray:
+    """[X, 1] W: the affine map of :func:`fit_affine_mean` at X, (n, p)."""
+    return X @ weights[:-1] + weights[-1]
 
 
 class SharedHyperparameters:
@@ -106,13 +126,19 @@ class SharedHyperparameters:
         """Move the global expert's inducing inputs towards a new batch (variance rule)."""
         self.inducing_inputs = swap_inducing_inputs(self.inducing_inputs, X, self.kernel()[0])
 
-    def posterior(self, min_noise_variance: float, min_signal_variance: float) -> GPState:
+    def posterior(
+        self, min_noise_variance: float, min_signal_variance: float, linear: bool = False
+    ) -> tuple[GPState, np.ndarray | None]:
         """The global expert: SGPR's optimal q(u) on the reservoir, hyperparameters and
-        inducing inputs fixed (a deterministic function of this object's saved state)."""
+        inducing inputs fixed, and with ``linear`` the weights of its affine mean (fitted to
+        the reservoir; q(u) is then of the residual; None otherwise). A deterministic function
+        of this object's saved state."""
         kernel, noise = self.kernel()  # uncapped
-        return fit_sgpr(
+        weights = fit_affine_mean(self.X, self.R) if linear else None
+        R = self.R if weights is None else self.R - affine_mean(self.X, weights)
+        state = fit_sgpr(
             self.X,
-            self.R,
+            R,
             self.inducing_inputs,
             kernel,
             noise,
@@ -120,6 +146,7 @@ class SharedHyperparameters:
             min_signal_variance=min_signal_variance,
             optimize=False,
         )
+        return state, weights
 
     def kernel(self, lengthscale_max=None) -> tuple[SquaredExponential, float]:
         """The shared kernel (lengthscales capped at ``lengthscale_max``) and noise variance."""
