@@ -25,8 +25,8 @@ experts; lambda chosen on this stream's seeds 0-3), the lambda-5 shared mode wit
 SGPR posterior fused as one more expert (``ogpoe_shared_global``) and the same with an affine
 least-squares prior mean for that expert (``ogpoe_shared_global_linear``: the torques are
 linear in the joint accelerations, which the 1.3x faster test trajectory takes beyond the
-trained range), an offline SGPR (M = 50) fitted on the whole
-training stream at once, and an exact GP on a random subset of it. Inputs and target are
+trained range), an offline SGPR (M = 50) fitted on the whole training stream at once, and an
+exact GP on a random subset of it. Inputs and target are
 standardised with the training stream's statistics; the score is the normalised MSE (MSE over
 the test target's variance). Also reported: the number of experts, the median and
 99th-percentile ``partial_fit`` latency and the single-query prediction rate.
@@ -250,8 +250,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     )
     steady_k2 = _stream(bounded, Xs, ys)
     # one hyperparameter set for all experts (an addition), at lambda 3.5 and 5, and at 5 with
-    # the reservoir's SGPR posterior fused as one more expert (an addition)
-    # and with an affine prior mean for the global expert (an addition)
+    # the reservoir's SGPR posterior fused as one more expert, with and without an affine prior
+    # mean for it (additions)
     options = {
         "ogpoe_shared": (_LAMBDA, {}),
         "ogpoe_shared_l5": (_LAMBDA_SHARED, {}),
