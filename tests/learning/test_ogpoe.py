@@ -8,6 +8,7 @@ import pytest
 from continuumkit.learning import OGPoE, OnlineLearner
 from continuumkit.learning.aggregation import aggregate
 from continuumkit.learning.kernels import SquaredExponential
+from continuumkit.learning.shared_hyperparameters import SharedHyperparameters
 from continuumkit.learning.sparse_gp import fit_sgpr, predict_state
 
 
@@ -339,6 +340,46 @@ def test_shared_mode_fits_one_hyperparameter_set_from_a_uniform_reservoir(tmp_pa
     assert np.array_equal(a.predict(xt), loaded.predict(xt))
     # the snapshot trained on; the original did not move
     assert model._shared.n_seen == 1200
+
+
+def test_shared_starts_keep_the_highest_bound_of_their_draws(tmp_path):
+    """shared_starts=k: each refit fits the reservoir from k random initial inducing inputs and
+    keeps the highest collapsed bound. Checked against one-start fits drawn from the same
+    random stream one after another (the k candidates), and through a save round trip."""
+    X, y = _trajectory_stream(300, seed=3)
+    R = y[:, None]
+    one = SharedHyperparameters(500, 8, 30, seed=4)
+    three = SharedHyperparameters(500, 8, 30, seed=4, starts=3)
+    for sh in (one, three):
+        sh.add(X, R)  # under capacity: no draws for the reservoir
+    candidates = []
+    for _ in range(3):
+        one.fit(1e-6, 1e-2)
+        candidates.append((one.lower_bound, one.lengthscale.copy(), one.noise_variance))
+    three.fit(1e-6, 1e-2)
+    best = max(candidates, key=lambda c: c[0])
+    assert len({c[0] for c in candidates}) == 3  # the draws differ
+    assert three.lower_bound == best[0]
+    np.testing.assert_array_equal(three.lengthscale, best[1])
+    assert three.noise_variance == best[2]
+    # in OGPoE: validated, saved with the model, and training continues identically
+    with pytest.raises(ValueError, match="shared_starts"):
+        OGPoE(mode="shared", shared_starts=0).fit(np.zeros((5, 1)), np.zeros(5))
+    Xs, ys = _trajectory_stream(600, seed=5)
+    kw = dict(num_inducing=8, cluster_size=1.5, max_iter=20, mode="shared", reservoir_size=150)
+    model = OGPoE(shared_starts=2, **kw)
+    for lo in range(0, 300, 100):  # refits at 100 and 200 samples; the next at 400
+        model.partial_fit(Xs[lo : lo + 100], ys[lo : lo + 100])
+    loaded = OGPoE.load(model.save(tmp_path / "starts.npz"))
+    assert loaded.shared_starts == 2 and loaded._shared.starts == 2
+    assert loaded._shared.lower_bound == model._shared.lower_bound
+    for m in (model, loaded):
+        for lo in range(300, 600, 100):  # crosses the refit at 400 samples
+            m.partial_fit(Xs[lo : lo + 100], ys[lo : lo + 100])
+    assert model._shared.next_fit == loaded._shared.next_fit == 800
+    assert loaded._shared.lower_bound == model._shared.lower_bound
+    xt = np.linspace(-2, 2, 20)[:, None].repeat(2, axis=1)
+    assert np.array_equal(model.predict(xt), loaded.predict(xt))
 
 
 def test_shared_mode_learns_a_time_ordered_stream():

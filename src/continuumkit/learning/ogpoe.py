@@ -135,6 +135,12 @@ class OGPoE(Estimator):
             CTR's tip stream, with ``lengthscale_bound=8``, 1.23x; it is not better on every
             problem (see the OGPoE methods page).
         reservoir_size: samples kept for the shared fit (``mode="shared"``).
+        shared_starts: fits of each shared refit from other random initial inducing inputs,
+            the highest collapsed bound on the reservoir kept (``mode="shared"``; an addition).
+            1 (the default) is one fit. A refit happens O(log n) times over a stream of n
+            samples, so each start costs one SGPR on ``reservoir_size`` samples that often; on
+            the arm's hardest trajectory streams 3 starts on a 1,500-sample reservoir lowered
+            the nMSE ratio to the offline SGPR (see the OGPoE methods page).
         global_expert: with ``mode="shared"``, add one more expert to the fusion: the SGPR
             posterior on the shared fit's reservoir, a uniform sample of the whole stream, with
             the shared hyperparameters uncapped by ``lengthscale_bound`` (an addition to the
@@ -185,6 +191,7 @@ class OGPoE(Estimator):
         reservoir_size: int = 500,
         global_expert: bool = False,
         global_mean: str = "zero",
+        shared_starts: int = 1,
     ):
         self.num_inducing = num_inducing
         self.cluster_size = cluster_size
@@ -206,6 +213,7 @@ class OGPoE(Estimator):
         self.reservoir_size = reservoir_size
         self.global_expert = global_expert
         self.global_mean = global_mean
+        self.shared_starts = shared_starts
 
     # ------------------------------------------------------------ parameters
 
@@ -236,6 +244,7 @@ class OGPoE(Estimator):
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         as_int(self.reservoir_size, "reservoir_size", minimum=2)
+        as_int(self.shared_starts, "shared_starts", minimum=1)
         if not isinstance(self.global_expert, (bool, np.bool_)):
             raise TypeError(f"global_expert must be True or False, got {self.global_expert!r}")
         if self.global_expert and self.mode != "shared":
@@ -363,7 +372,11 @@ class OGPoE(Estimator):
             self._global = None
             if self.mode == "shared":
                 self._shared = SharedHyperparameters(
-                    self.reservoir_size, self.num_inducing, self.max_iter, self.seed
+                    self.reservoir_size,
+                    self.num_inducing,
+                    self.max_iter,
+                    self.seed,
+                    self.shared_starts,
                 )
                 self._refit_shared(Xs, Rs)
             self._dp.add_cluster(Xs)
@@ -670,6 +683,7 @@ class OGPoE(Estimator):
             "reservoir_size": self.reservoir_size,
             "global_expert": bool(self.global_expert),
             "global_mean": self.global_mean,
+            "shared_starts": self.shared_starts,
         }
 
     def save(self, path) -> Path:

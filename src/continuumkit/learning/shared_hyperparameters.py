@@ -66,12 +66,16 @@ class SharedHyperparameters:
         num_inducing: inducing inputs of the fitting SGPR.
         max_iter: optimiser iterations of each fit.
         seed: seeds the reservoir's choices and the fit's initial inducing inputs.
+        starts: fits of each refit, from as many random initial inducing inputs; the one with
+            the highest collapsed bound on the reservoir is kept (1: one fit, the first of
+            those draws).
     """
 
-    def __init__(self, capacity: int, num_inducing: int, max_iter: int, seed: int):
+    def __init__(self, capacity: int, num_inducing: int, max_iter: int, seed: int, starts: int = 1):
         self.capacity = int(capacity)
         self.num_inducing = int(num_inducing)
         self.max_iter = int(max_iter)
+        self.starts = int(starts)
         self.rng = np.random.default_rng([int(seed), 1])  # a stream of its own
         self.X = None  # (filled, D), rows in reservoir order
         self.R = None
@@ -81,6 +85,7 @@ class SharedHyperparameters:
         self.variance = None
         self.noise_variance = None
         self.inducing_inputs = None  # the global expert's, (M, D)
+        self.lower_bound = float("nan")  # the kept fit's collapsed bound on the reservoir
 
     def add(self, X, R) -> bool:
         """Offer a batch to the reservoir; True when a refit is due."""
@@ -99,23 +104,38 @@ class SharedHyperparameters:
         return self.n_seen >= self.next_fit
 
     def fit(self, min_noise_variance: float, min_signal_variance: float):
-        """Fit SGPR to the reservoir; sets the shared hyperparameters and the next refit."""
+        """Fit SGPR to the reservoir; sets the shared hyperparameters and the next refit.
+
+        With ``starts`` > 1 the fit is repeated from other random initial inducing inputs and
+        the highest bound wins: 21 ARD lengthscales fitted to a few hundred samples of one
+        trajectory have several optima that fit it alike and extrapolate differently, and a
+        single draw decides how well the model generalises off the trajectory."""
         X, R = self.X, self.R
         std = X.std(axis=0)
         ell = np.where(std > 0, std, 1.0)
         var = float(np.mean(R.var(axis=0))) if X.shape[0] > 1 else 1.0
         var = var if var > 1e-12 else 1.0
-        Z = initial_inducing_inputs(X, self.num_inducing, self.rng)
-        state = fit_sgpr(
-            X,
-            R,
-            Z,
-            SquaredExponential(ell, var),
-            0.1 * var,
-            min_noise_variance=min_noise_variance,
-            min_signal_variance=min_signal_variance,
-            max_iter=self.max_iter,
-        )
+        state = None
+        for _ in range(self.starts):
+            Z = initial_inducing_inputs(X, self.num_inducing, self.rng)
+            candidate = fit_sgpr(
+                X,
+                R,
+                Z,
+                SquaredExponential(ell, var),
+                0.1 * var,
+                min_noise_variance=min_noise_variance,
+                min_signal_variance=min_signal_variance,
+                max_iter=self.max_iter,
+            )
+            # a nan bound (a failed fit) never replaces a finite one
+            if (
+                state is None
+                or candidate.lower_bound > state.lower_bound
+                or (np.isnan(state.lower_bound) and not np.isnan(candidate.lower_bound))
+            ):
+                state = candidate
+        self.lower_bound = float(state.lower_bound)
         self.lengthscale = np.asarray(state.lengthscale, dtype=float)
         self.variance = float(state.variance)
         self.noise_variance = float(state.noise_variance)
@@ -173,6 +193,7 @@ class SharedHyperparameters:
             "variance": self.variance,
             "noise_variance": self.noise_variance,
             "rng": self.rng.bit_generator.state,
+            "lower_bound": self.lower_bound,
         }
 
     def arrays(self) -> dict:
@@ -182,8 +203,9 @@ class SharedHyperparameters:
         return out
 
     @classmethod
-    def restore(cls, capacity, num_inducing, max_iter, meta, X, R, lengthscale, Z=None):
-        out = cls(capacity, num_inducing, max_iter, 0)
+    def restore(cls, capacity, num_inducing, max_iter, meta, X, R, lengthscale, Z=None, starts=1):
+        out = cls(capacity, num_inducing, max_iter, 0, starts)
+        out.lower_bound = float(meta.get("lower_bound", float("nan")))  # absent in older files
         out.inducing_inputs = Z
         out.rng.bit_generator.state = meta["rng"]
         out.n_seen, out.next_fit = int(meta["n_seen"]), int(meta["next_fit"])
