@@ -138,9 +138,10 @@ class OGPoE(Estimator):
         shared_starts: fits of each shared refit from other random initial inducing inputs,
             the highest collapsed bound on the reservoir kept (``mode="shared"``; an addition).
             1 (the default) is one fit. A refit happens O(log n) times over a stream of n
-            samples, so each start costs one SGPR on ``reservoir_size`` samples that often; on
-            the arm's hardest trajectory streams 3 starts on a 1,500-sample reservoir lowered
-            the nMSE ratio to the offline SGPR (see the OGPoE methods page).
+            samples, so each start costs one SGPR on ``reservoir_size`` samples that often. On
+            the arm's 6,000-sample trajectory streams 3 starts on a 1,500-sample reservoir
+            lowered the nMSE ratio to the offline SGPR, on its 1,500-sample streams they raised
+            it (see the OGPoE methods page).
         global_expert: with ``mode="shared"``, add one more expert to the fusion: the SGPR
             posterior on the shared fit's reservoir, a uniform sample of the whole stream, with
             the shared hyperparameters uncapped by ``lengthscale_bound`` (an addition to the

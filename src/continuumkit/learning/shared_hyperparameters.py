@@ -115,26 +115,22 @@ class SharedHyperparameters:
         ell = np.where(std > 0, std, 1.0)
         var = float(np.mean(R.var(axis=0))) if X.shape[0] > 1 else 1.0
         var = var if var > 1e-12 else 1.0
-        state = None
-        for _ in range(self.starts):
-            Z = initial_inducing_inputs(X, self.num_inducing, self.rng)
-            candidate = fit_sgpr(
+        kernel = SquaredExponential(ell, var)
+        fits = [
+            fit_sgpr(
                 X,
                 R,
-                Z,
-                SquaredExponential(ell, var),
+                initial_inducing_inputs(X, self.num_inducing, self.rng),
+                kernel,
                 0.1 * var,
                 min_noise_variance=min_noise_variance,
                 min_signal_variance=min_signal_variance,
                 max_iter=self.max_iter,
             )
-            # a nan bound (a failed fit) never replaces a finite one
-            if (
-                state is None
-                or candidate.lower_bound > state.lower_bound
-                or (np.isnan(state.lower_bound) and not np.isnan(candidate.lower_bound))
-            ):
-                state = candidate
+            for _ in range(self.starts)
+        ]
+        # the first of the highest bounds; a nan bound (a failed fit) ranks below every other
+        state = max(fits, key=lambda s: -np.inf if np.isnan(s.lower_bound) else s.lower_bound)
         self.lower_bound = float(state.lower_bound)
         self.lengthscale = np.asarray(state.lengthscale, dtype=float)
         self.variance = float(state.variance)
