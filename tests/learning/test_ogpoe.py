@@ -382,6 +382,43 @@ def test_shared_starts_keep_the_highest_bound_of_their_draws(tmp_path):
     assert np.array_equal(model.predict(xt), loaded.predict(xt))
 
 
+def test_shared_refit_growth_sets_the_refit_schedule(tmp_path, monkeypatch):
+    """shared_refit_growth=g: the shared set is refitted at the first batch and whenever the
+    samples seen have grown by g since the last fit (2: doubling), also after a save round
+    trip; a factor of 1 or less is refused, naming the argument."""
+    fits = []
+    original = SharedHyperparameters.fit
+
+    def counted(self, *args, **kwargs):
+        fits.append(self.n_seen)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(SharedHyperparameters, "fit", counted)
+    X, y = _trajectory_stream(400, seed=2)
+    kw = dict(num_inducing=5, cluster_size=1.5, max_iter=5, mode="shared", reservoir_size=100)
+    OGPoE(**kw).fit(X, y, batch_size=20)
+    assert fits == [20, 40, 80, 160, 320]
+    fits.clear()
+    model = OGPoE(shared_refit_growth=1.5, **kw)
+    for lo in range(0, 200, 20):
+        model.partial_fit(X[lo : lo + 20], y[lo : lo + 20])
+    # due at ceil(1.5 n): 30 -> 40, 60, 90 -> 100, 150 -> 160
+    assert fits == [20, 40, 60, 100, 160]
+    loaded = OGPoE.load(model.save(tmp_path / "growth.npz"))
+    assert loaded.shared_refit_growth == 1.5 and loaded._shared.next_fit == 240
+    fits.clear()
+    for lo in range(200, 400, 20):
+        loaded.partial_fit(X[lo : lo + 20], y[lo : lo + 20])
+    assert fits == [240, 360]
+    for bad in (1.0, 0.5):
+        with pytest.raises(ValueError, match="shared_refit_growth"):
+            OGPoE(mode="shared", shared_refit_growth=bad).fit(np.zeros((5, 1)), np.zeros(5))
+    for lo in range(200, 400, 20):  # the original continues as the loaded copy did
+        model.partial_fit(X[lo : lo + 20], y[lo : lo + 20])
+    xt = np.linspace(-2, 2, 20)[:, None].repeat(2, axis=1)
+    assert np.array_equal(model.predict(xt), loaded.predict(xt))
+
+
 def test_shared_mode_learns_a_time_ordered_stream():
     """On a time-ordered stream, scored on the whole region swept, both modes learn the map
     (on this 2-D toy with 10 inducing inputs per expert they are about equal, RMSE 0.020

@@ -142,6 +142,15 @@ class OGPoE(Estimator):
             the arm's 6,000-sample trajectory streams 3 starts on a 1,500-sample reservoir
             lowered the nMSE ratio to the offline SGPR, on its 1,500-sample streams they raised
             it (see the OGPoE methods page).
+        shared_refit_growth: refit the shared set whenever the samples seen have grown by
+            this factor since the last fit (``mode="shared"``; > 1; an addition). 2 (the
+            default) doubles, so the last refit of a stream of n samples saw at least n / 2 of
+            them; a smaller factor refits more often (about log(n) / log(factor) refits in all)
+            and covers more of the stream's tail. With 1.41, three starts and a 1,500-sample
+            reservoir the mean nMSE ratio to an offline SGPR on the arm's trajectory streams
+            fell from 1.16 to 0.92 (6,000 samples) and from 1.05 to 0.95 (1,500), three model
+            seeds per stream, while the slowest batch, a refit, took 1.75 s against 0.33 s on
+            one core (see the OGPoE methods page).
         global_expert: with ``mode="shared"``, add one more expert to the fusion: the SGPR
             posterior on the shared fit's reservoir, a uniform sample of the whole stream, with
             the shared hyperparameters uncapped by ``lengthscale_bound`` (an addition to the
@@ -193,6 +202,7 @@ class OGPoE(Estimator):
         global_expert: bool = False,
         global_mean: str = "zero",
         shared_starts: int = 1,
+        shared_refit_growth: float = 2.0,
     ):
         self.num_inducing = num_inducing
         self.cluster_size = cluster_size
@@ -215,6 +225,7 @@ class OGPoE(Estimator):
         self.global_expert = global_expert
         self.global_mean = global_mean
         self.shared_starts = shared_starts
+        self.shared_refit_growth = shared_refit_growth
 
     # ------------------------------------------------------------ parameters
 
@@ -246,6 +257,9 @@ class OGPoE(Estimator):
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         as_int(self.reservoir_size, "reservoir_size", minimum=2)
         as_int(self.shared_starts, "shared_starts", minimum=1)
+        growth = as_scalar(self.shared_refit_growth, "shared_refit_growth", positive=True)
+        if not growth > 1:
+            raise ValueError(f"shared_refit_growth must be > 1, got {growth}")
         if not isinstance(self.global_expert, (bool, np.bool_)):
             raise TypeError(f"global_expert must be True or False, got {self.global_expert!r}")
         if self.global_expert and self.mode != "shared":
@@ -378,6 +392,7 @@ class OGPoE(Estimator):
                     self.max_iter,
                     self.seed,
                     self.shared_starts,
+                    self.shared_refit_growth,
                 )
                 self._refit_shared(Xs, Rs)
             self._dp.add_cluster(Xs)
@@ -685,6 +700,7 @@ class OGPoE(Estimator):
             "global_expert": bool(self.global_expert),
             "global_mean": self.global_mean,
             "shared_starts": self.shared_starts,
+            "shared_refit_growth": self.shared_refit_growth,
         }
 
     def save(self, path) -> Path:

@@ -218,6 +218,7 @@ def load_model(cls, path, mean_function=None):
                 f_shared["lengthscale"],
                 f_shared["Z"],
                 model.shared_starts,
+                model.shared_refit_growth,
             )
         except (TypeError, ValueError, KeyError) as exc:
             raise ValueError(f"{f.path}: meta['shared']['rng'] is not valid ({exc})") from None

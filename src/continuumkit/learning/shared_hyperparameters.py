@@ -7,8 +7,9 @@ own lengthscales, signal and noise variances on the online bound at every update
 Here a reservoir (Vitter's algorithm R) keeps a uniform random sample of every sample seen so
 far, whatever the stream's order; Titsias' SGPR is fitted to it (hyperparameters and inducing
 inputs on the collapsed bound) at the first batch and whenever the number of samples seen has
-doubled since the last fit, so the set is refitted O(log n) times over a stream of n samples
-and each fit costs at most one SGPR of ``capacity`` samples. The experts' updates then optimise
+doubled since the last fit (grown by ``growth``: 2 by default), so the set is refitted O(log n)
+times over a stream of n samples and each fit costs at most ``starts`` SGPR fits of
+``capacity`` samples. The experts' updates then optimise
 their inducing inputs only. (A schedule of ``capacity`` x 2^k left the sinc toy's 500-sample
 stream with the hyperparameters of its first 20 samples: RMSE 0.23 against 0.095 over ten
 seeds; on the arm's trajectory streams the two schedules were equal within the seeds' spread,
@@ -69,13 +70,25 @@ class SharedHyperparameters:
         starts: fits of each refit, from as many random initial inducing inputs; the one with
             the highest collapsed bound on the reservoir is kept (1: one fit, the first of
             those draws).
+        growth: refit when the samples seen have grown by this factor since the last fit
+            (2: doubling). Over a stream of n samples that is about log(n) / log(growth)
+            refits, the last one on the first n / growth samples or more.
     """
 
-    def __init__(self, capacity: int, num_inducing: int, max_iter: int, seed: int, starts: int = 1):
+    def __init__(
+        self,
+        capacity: int,
+        num_inducing: int,
+        max_iter: int,
+        seed: int,
+        starts: int = 1,
+        growth: float = 2.0,
+    ):
         self.capacity = int(capacity)
         self.num_inducing = int(num_inducing)
         self.max_iter = int(max_iter)
         self.starts = int(starts)
+        self.growth = float(growth)
         self.rng = np.random.default_rng([int(seed), 1])  # a stream of its own
         self.X = None  # (filled, D), rows in reservoir order
         self.R = None
@@ -136,7 +149,7 @@ class SharedHyperparameters:
         self.variance = float(state.variance)
         self.noise_variance = float(state.noise_variance)
         self.inducing_inputs = np.asarray(state.inducing_inputs, dtype=float)
-        self.next_fit = 2 * self.n_seen
+        self.next_fit = int(np.ceil(self.growth * self.n_seen))
 
     def follow(self, X):
         """Move the global expert's inducing inputs towards a new batch (variance rule)."""
@@ -199,8 +212,20 @@ class SharedHyperparameters:
         return out
 
     @classmethod
-    def restore(cls, capacity, num_inducing, max_iter, meta, X, R, lengthscale, Z=None, starts=1):
-        out = cls(capacity, num_inducing, max_iter, 0, starts)
+    def restore(
+        cls,
+        capacity,
+        num_inducing,
+        max_iter,
+        meta,
+        X,
+        R,
+        lengthscale,
+        Z=None,
+        starts=1,
+        growth=2.0,
+    ):
+        out = cls(capacity, num_inducing, max_iter, 0, starts, growth)
         out.lower_bound = float(meta.get("lower_bound", float("nan")))  # absent in older files
         out.inducing_inputs = Z
         out.rng.bit_generator.state = meta["rng"]
