@@ -38,6 +38,9 @@ def test_quick_run_scores_every_method_on_every_test_trajectory():
     # the linear-mean global expert (a larger reservoir: its own shared fit)
     assert m["n_experts_shared_global_linear"] >= 1
     assert m["nmse_ratio_ogpoe_shared_global_linear_to_sgpr"] > 0
+    # more starts, a larger sample and more refits: other hyperparameters, the same clusters
+    assert m["n_experts_shared_refits"] == m["n_experts_shared_global_linear"]
+    assert m["nmse_ogpoe_shared_refits_mean"] != m["nmse_ogpoe_shared_global_linear_mean"]
     assert len(r.tables["normalised MSE on trajectories off the training one"]) == 3
     # the reference refitted from other initial inducing inputs: other fits, scored the same way
     restarts = [

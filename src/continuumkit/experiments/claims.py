@@ -210,6 +210,13 @@ CLAIMS: dict[str, list[Claim]] = {
             "nMSE ratio {nmse_ratio_ogpoe_shared_global_linear_to_sgpr:.2f}",
         ),
         Claim(
+            "with three starts per shared refit on a 1,500-sample reservoir refitted every 1.41x "
+            "it is within 1.5x",
+            ("nmse_ratio_ogpoe_shared_refits_to_sgpr",),
+            lambda r: r <= 1.5,
+            "nMSE ratio {nmse_ratio_ogpoe_shared_refits_to_sgpr:.2f}",
+        ),
+        Claim(
             "on the CTR tip stream the shared mode is within 1.5x",
             ("nmse_ratio_ctr_ogpoe_shared_to_sgpr",),
             lambda r: r <= 1.5,

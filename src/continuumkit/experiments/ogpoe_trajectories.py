@@ -25,7 +25,11 @@ experts; lambda chosen on this stream's seeds 0-3), the lambda-5 shared mode wit
 SGPR posterior fused as one more expert (``ogpoe_shared_global``) and the same with an affine
 least-squares prior mean for that expert (``ogpoe_shared_global_linear``: the torques are
 linear in the joint accelerations, which the 1.3x faster test trajectory takes beyond the
-trained range), an offline SGPR (M = 50) fitted on the whole training stream at once, and an
+trained range), the same with three starts per shared refit on a 1,500-sample reservoir refitted
+whenever the samples seen grow by 1.41 (``ogpoe_shared_refits``: ``shared_starts=3,
+reservoir_size=1500, shared_refit_growth=1.41``; the hyperparameters are what limits the shared
+mode on the hardest streams, and these refits see more of the stream and keep the best of three
+fits), an offline SGPR (M = 50) fitted on the whole training stream at once, and an
 exact GP on a random subset of it. Inputs and target are
 standardised with the training stream's statistics; the score is the normalised MSE (MSE over
 the test target's variance). Also reported: the number of experts, the median and
@@ -66,6 +70,9 @@ _M, _LAMBDA, _BATCH = 50, 3.5, 100
 _LAMBDA_SHARED = 5.0
 _SGPR_RESTARTS = 2  # refits of the offline reference from other initial inducing inputs
 _TESTS = ("phase", "frequency", "region")
+_GLOBAL_LINEAR = {"global_expert": True, "global_mean": "linear"}
+# the shared refits of ogpoe_shared_refits: more starts, a larger sample, more of the stream
+_REFITS = {"shared_starts": 3, "reservoir_size": 1500, "shared_refit_growth": 1.41}
 _METHODS = (
     "ogpoe",
     "ogpoe_nearest8",
@@ -74,6 +81,7 @@ _METHODS = (
     "ogpoe_shared_l5",
     "ogpoe_shared_global",
     "ogpoe_shared_global_linear",
+    "ogpoe_shared_refits",
     "offline_sgpr",
     "exact_gp_subset",
 )
@@ -251,15 +259,13 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     steady_k2 = _stream(bounded, Xs, ys)
     # one hyperparameter set for all experts (an addition), at lambda 3.5 and 5, and at 5 with
     # the reservoir's SGPR posterior fused as one more expert, with and without an affine prior
-    # mean for it (additions)
+    # mean for it, and that with more thorough refits (additions)
     options = {
         "ogpoe_shared": (_LAMBDA, {}),
         "ogpoe_shared_l5": (_LAMBDA_SHARED, {}),
         "ogpoe_shared_global": (_LAMBDA_SHARED, {"global_expert": True}),
-        "ogpoe_shared_global_linear": (
-            _LAMBDA_SHARED,
-            {"global_expert": True, "global_mean": "linear"},
-        ),
+        "ogpoe_shared_global_linear": (_LAMBDA_SHARED, _GLOBAL_LINEAR),
+        "ogpoe_shared_refits": (_LAMBDA_SHARED, {**_GLOBAL_LINEAR, **_REFITS}),
     }
     shared = {
         k: OGPoE(
@@ -360,7 +366,11 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "shared mode with global_expert=True (the SGPR posterior on that reservoir, "
             "lengthscales uncapped, fused by GPoE as one more expert); ogpoe_shared_global_linear: "
             "the same with global_mean='linear' (an affine least-squares map of the reservoir as "
-            "the global expert's prior mean, its posterior on the residual). "
+            "the global expert's prior mean, its posterior on the residual); "
+            "ogpoe_shared_refits: the same with shared_starts=3, reservoir_size=1500, "
+            "shared_refit_growth=1.41 (each refit keeps the best collapsed bound of three fits "
+            "on up to 1,500 reservoir samples, refitted whenever the samples seen grow by 1.41 "
+            "instead of doubling). "
             "The reference's own spread: "
             f"the offline SGPR fitted again from {_SGPR_RESTARTS} other random initial inducing "
             "inputs reaches "
