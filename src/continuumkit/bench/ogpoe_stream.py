@@ -7,7 +7,11 @@ the stream's statistics). Each batch's ``partial_fit`` is timed after a first pa
 stream has compiled every program it needs, so the figures are steady-state costs; reported: the
 median and 99th-percentile batch, the worst, and the number of experts a batch updates (k: one
 expert update per cluster the batch's samples fall into); then the same stream with
-``max_batch_updates=2``.
+``max_batch_updates=2``; then ``mode="shared"`` at lambda 5 with the linear-mean global expert
+(the ``ogpoe_shared_global_linear`` row of ``ogpoe-trajectories``), whose slowest batches are
+the shared set's refits: with the defaults (one start on a 500-sample reservoir, refit when the
+samples seen double) and with three starts on a 1,500-sample reservoir refitted whenever they
+grow by 1.41.
 """
 
 from __future__ import annotations
@@ -20,10 +24,14 @@ from continuumkit.bench import BenchResult, register
 from continuumkit.learning import OGPoE
 from continuumkit.sim.arm import multisine_stream
 
+_SHARED = dict(cluster_size=5.0, mode="shared", global_expert=True, global_mean="linear")
+_SHARED_STARTS = dict(_SHARED, shared_starts=3, reservoir_size=1500, shared_refit_growth=1.41)
 
-def _stream_times(X, y, batch, max_batch_updates=None):
+
+def _stream_times(X, y, batch, max_batch_updates=None, **options):
+    options = {"cluster_size": 3.5, **options}
     model = OGPoE(
-        num_inducing=50, cluster_size=3.5, standardize=False, max_batch_updates=max_batch_updates
+        num_inducing=50, standardize=False, max_batch_updates=max_batch_updates, **options
     )
     times = []
     for lo in range(0, len(X), batch):
@@ -31,6 +39,20 @@ def _stream_times(X, y, batch, max_batch_updates=None):
         model.partial_fit(X[lo : lo + batch], y[lo : lo + batch])
         times.append(time.perf_counter() - t0)
     return np.array(times), model
+
+
+def _p99(label, later, notes) -> BenchResult:
+    """The 99th-percentile batch, against the median batch of the same stream."""
+    return BenchResult(
+        f"{label}, 99th percentile",
+        float(np.percentile(later, 99)),
+        "s",
+        higher_is_better=False,
+        baseline="median batch",
+        baseline_value=float(np.median(later)),
+        repeats=len(later),
+        notes=notes,
+    )
 
 
 @register("ogpoe-stream")
@@ -48,14 +70,7 @@ def bench(quick: bool) -> list[BenchResult]:
         f"per batch: median {np.median(k):.0f}, max {k.max()}; worst batch "
         f"{1e3 * later.max():.0f} ms"
     )
-    _stream_times(X, y, batch, 2)
-    times2, model2 = _stream_times(X, y, batch, 2)
-    later2 = times2[1:]
-    note2 = (
-        f"max_batch_updates=2: {model2.n_experts} experts; samples dropped "
-        f"{sum(model2.history_['dropped_samples'])}; worst batch {1e3 * later2.max():.0f} ms"
-    )
-    return [
+    results = [
         BenchResult(
             f"OGPoE partial_fit over a {n}-sample trajectory stream, median batch",
             float(np.median(later)),
@@ -64,24 +79,23 @@ def bench(quick: bool) -> list[BenchResult]:
             repeats=len(later),
             notes=note,
         ),
-        BenchResult(
-            f"OGPoE partial_fit over a {n}-sample trajectory stream, 99th percentile",
-            float(np.percentile(later, 99)),
-            "s",
-            higher_is_better=False,
-            baseline="median batch",
-            baseline_value=float(np.median(later)),
-            repeats=len(later),
-            notes=note,
-        ),
-        BenchResult(
-            "the same, at most 2 expert updates per batch, 99th percentile",
-            float(np.percentile(later2, 99)),
-            "s",
-            higher_is_better=False,
-            baseline="median batch",
-            baseline_value=float(np.median(later2)),
-            repeats=len(later2),
-            notes=note2,
-        ),
+        _p99(f"OGPoE partial_fit over a {n}-sample trajectory stream", later, note),
     ]
+    _stream_times(X, y, batch, 2)
+    times2, model2 = _stream_times(X, y, batch, 2)
+    later2 = times2[1:]
+    note2 = (
+        f"max_batch_updates=2: {model2.n_experts} experts; samples dropped "
+        f"{sum(model2.history_['dropped_samples'])}; worst batch {1e3 * later2.max():.0f} ms"
+    )
+    results.append(_p99("the same, at most 2 expert updates per batch", later2, note2))
+    for label, options in (
+        ("shared mode, lambda 5, linear-mean global expert", _SHARED),
+        ("the same, 3 starts, reservoir 1,500, refit growth 1.41", _SHARED_STARTS),
+    ):
+        _stream_times(X, y, batch, **options)
+        times3, model3 = _stream_times(X, y, batch, **options)
+        later3 = times3[1:]
+        note3 = f"{model3.n_experts} experts; worst batch (a refit) {1e3 * later3.max():.0f} ms"
+        results.append(_p99(label, later3, note3))
+    return results
