@@ -117,7 +117,11 @@ def _stream(n, d, seed):
 def test_ogpoe_partial_fit_any_batch_size_up_to_the_largest_bucket():
     # training batches are padded to powers of two: warm each bucket once (8, 16, 32)
     X, y = _stream(400, 3, 0)
-    model = ck.learning.OGPoE(num_inducing=10, cluster_size=100.0, max_iter=20, seed=0)
+    # the published mode: the shared mode's reservoir also passes through padded sizes as the
+    # stream starts (compiled by warm_up, below)
+    model = ck.learning.OGPoE(
+        num_inducing=10, cluster_size=100.0, max_iter=20, seed=0, mode="published"
+    )
     pos = 0
 
     def batch(n):
@@ -130,12 +134,14 @@ def test_ogpoe_partial_fit_any_batch_size_up_to_the_largest_bucket():
     assert model.n_experts == 1
 
 
-def test_ogpoe_warm_up_compiles_every_update_size_and_changes_nothing():
+@pytest.mark.parametrize("mode", ["shared", "published"])
+def test_ogpoe_warm_up_compiles_every_update_size_and_changes_nothing(mode):
     """After ``warm_up(64)`` a stream whose batches DP-means splits over several experts (so
     per-expert sample counts the batches themselves never show) compiles nothing, and the
-    model trains exactly as an unwarmed copy does."""
+    model trains exactly as an unwarmed copy does (in the shared mode the stream also takes the
+    reservoir through its padded sizes and refits, which warm_up compiles too)."""
     X, y = _stream(700, 3, 2)
-    model = ck.learning.OGPoE(num_inducing=10, cluster_size=1.5, max_iter=10, seed=0)
+    model = ck.learning.OGPoE(num_inducing=10, cluster_size=1.5, max_iter=10, seed=0, mode=mode)
     model.partial_fit(X[:40], y[:40])
     twin = model.snapshot()
     assert model.warm_up(64) is model

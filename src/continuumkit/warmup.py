@@ -114,13 +114,17 @@ def _ogpoe() -> None:
     rng = np.random.default_rng(0)
     X = rng.uniform(-1.0, 1.0, size=(1024, 21))
     y = np.sin(X[:, :3]).sum(axis=1)
-    model = OGPoE(num_inducing=50, cluster_size=1e3, seed=0)
-    pos = 0
-    for n in (128, 128, 64, 32):  # one update per padded batch size (32 is the smallest)
-        model.partial_fit(X[pos : pos + n], y[pos : pos + n])
-        pos += n
-    for n in (1, 2, 3, 5, 9, 17, 33, 65, 129):  # one prediction per padded query count
-        model.predict(X[:n])
+    for mode in ("shared", "published"):  # the default, and the source's method
+        model = OGPoE(num_inducing=50, cluster_size=1e3, seed=0, mode=mode)
+        # one update per padded batch size (32 is the smallest); the shared mode's reservoir
+        # then fills (500 samples) and is refitted at each padded size it passes
+        sizes = (128, 128, 64, 32) + ((128,) * 5 if mode == "shared" else ())
+        pos = 0
+        for n in sizes:
+            model.partial_fit(X[pos : pos + n], y[pos : pos + n])
+            pos += n
+        for n in (1, 2, 3, 5, 9, 17, 33, 65, 129):  # one prediction per padded query count
+            model.predict(X[:n])
 
 
 #: image sizes (width, height) whose segmentation programs ``warmup`` compiles

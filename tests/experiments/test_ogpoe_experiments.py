@@ -17,10 +17,14 @@ def test_quick_sinc():
         assert np.isfinite(r.metrics[key]) and key in r.published
     # the fused prediction is a usable fit of sinc, with a handful of experts
     assert r.metrics["rmse_gpoe"] < 0.15 and 2 <= r.metrics["n_experts"] <= 8
-    assert len(r.tables["conventions"]) == 4 and len(r.tables["lengthscale bound"]) == 4
+    assert len(r.tables["conventions"]) == 4 and len(r.tables["lengthscale bound"]) == 5
     assert np.isfinite(r.metrics["rmse_gpoe_published_bound_shared"])
     # the global expert: an SGPR of the whole (500-sample) stream fused with the experts
     assert r.metrics["rmse_gpoe_published_bound_shared_global"] < 0.15
+    # the library's defaults (that mode with the linear-mean global expert) fit it as well,
+    # and an exact GP on all the samples beats the published bound's flat optimum
+    assert r.metrics["rmse_gpoe_published_bound_defaults"] < 0.15
+    assert 0 < r.metrics["rmse_exact_gp"] < r.metrics["rmse_gpoe_published_bound"]
     assert r.figures["sinc_experts"][:8] == b"\x89PNG\r\n\x1a\n"
 
 

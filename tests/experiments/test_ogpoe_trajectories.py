@@ -41,6 +41,9 @@ def test_quick_run_scores_every_method_on_every_test_trajectory():
     # more starts, a larger sample and more refits: other hyperparameters, the same clusters
     assert m["n_experts_shared_refits"] == m["n_experts_shared_global_linear"]
     assert m["nmse_ogpoe_shared_refits_mean"] != m["nmse_ogpoe_shared_global_linear_mean"]
+    # the library's defaults: the lambda-3.5 shared mode's clusters, with the global expert
+    assert m["n_experts_defaults"] == m["n_experts_shared"]
+    assert m["nmse_ogpoe_defaults_mean"] != m["nmse_ogpoe_shared_mean"]
     assert len(r.tables["normalised MSE on trajectories off the training one"]) == 3
     # the reference refitted from other initial inducing inputs: other fits, scored the same way
     restarts = [
@@ -55,6 +58,7 @@ def test_quick_run_scores_every_method_on_every_test_trajectory():
             "ogpoe",
             "ogpoe_shared",
             "ogpoe_shared_global",
+            "ogpoe_defaults",
             "offline_sgpr",
             "exact_gp_subset",
         ):

@@ -1,5 +1,6 @@
 """OGPoE estimator: streaming, experts, hybrid mean function, persistence, background learner."""
 
+import json
 import threading
 
 import numpy as np
@@ -21,7 +22,9 @@ def _sinc_stream(n=200, seed=0):
 @pytest.fixture(scope="module")
 def fitted():
     X, y = _sinc_stream()
-    model = OGPoE(num_inducing=8, cluster_size=0.5, lengthscale_bound=1.0, max_iter=60)
+    model = OGPoE(
+        num_inducing=8, cluster_size=0.5, lengthscale_bound=1.0, max_iter=60, mode="published"
+    )
     return model.fit(X, y, batch_size=25), X, y
 
 
@@ -155,10 +158,12 @@ def test_online_learner_surfaces_training_errors():
     assert not any(t.name == "OnlineLearner" and t.is_alive() for t in threading.enumerate())
 
 
-def test_forgetting_lets_the_model_follow_a_target_that_changed(tmp_path):
+@pytest.mark.parametrize(("mode", "stays"), [("published", 0.25), ("shared", 0.15)])
+def test_forgetting_lets_the_model_follow_a_target_that_changed(tmp_path, mode, stays):
     # the same inputs, first labelled sin(x) then sin(x) + 0.3 (an obstacle removed, a tube
     # re-seated): without forgetting the update explains the conflict by a larger noise variance
-    # and keeps the old target; with it the old data fade and the model follows the new one
+    # (published) or averages both in its global expert (shared) and stays off the new target;
+    # with it the old data fade and the model follows the new one
     rng = np.random.default_rng(4)
     x = rng.uniform(-2, 2, (240, 1))
     noise = 0.05 * rng.standard_normal(240)
@@ -166,12 +171,12 @@ def test_forgetting_lets_the_model_follow_a_target_that_changed(tmp_path):
     xt = np.linspace(-1.8, 1.8, 30)[:, None]
     errors = {}
     for gamma in (1.0, 0.3):
-        model = OGPoE(num_inducing=10, cluster_size=10.0, max_iter=30, forgetting=gamma)
+        model = OGPoE(num_inducing=10, cluster_size=10.0, max_iter=30, forgetting=gamma, mode=mode)
         for lo in range(0, 240, 30):  # one stream: four batches of the old target, four new
             model.partial_fit(x[lo : lo + 30], (old if lo < 120 else new)[lo : lo + 30])
         errors[gamma] = np.max(np.abs(model.predict(xt) - (np.sin(xt[:, 0]) + 0.3)))
-    assert errors[1.0] > 0.25  # still on the old target (measured 0.31)
-    assert errors[0.3] < 0.1  # measured 0.035
+    assert errors[1.0] > stays  # off the new target (measured 0.31 published, 0.21 shared)
+    assert errors[0.3] < 0.1  # measured 0.035 / 0.038
     path = model.save(tmp_path / "forgetting.npz")
     assert OGPoE.load(path).forgetting == 0.3
     with pytest.raises(ValueError, match="forgetting"):
@@ -470,6 +475,7 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
         max_iter=30,
         mode="shared",
         global_expert=True,
+        global_mean="zero",
         standardize=False,  # the reservoir is in the model's units
     )
     for lo in range(0, 1000, 100):
@@ -517,7 +523,7 @@ def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
     y = 0.8 * X[:, 0] - 0.5 * X[:, 1] + 0.3 * np.sin(2 * X[:, 0]) + 0.05 * rng.standard_normal(1200)
     kw = dict(num_inducing=10, cluster_size=1.5, max_iter=30, mode="shared", standardize=False)
     model = OGPoE(global_expert=True, global_mean="linear", **kw)
-    zero = OGPoE(global_expert=True, **kw)
+    zero = OGPoE(global_expert=True, global_mean="zero", **kw)
     for lo in range(0, 1000, 100):
         model.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
         zero.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
@@ -549,7 +555,7 @@ def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
 
 def test_global_expert_validation():
     with pytest.raises(ValueError, match="global_expert"):
-        OGPoE(global_expert=True).fit(np.zeros((5, 1)), np.zeros(5))
+        OGPoE(mode="published", global_expert=True).fit(np.zeros((5, 1)), np.zeros(5))
     with pytest.raises(TypeError, match="global_expert"):
         OGPoE(mode="shared", global_expert="yes").fit(np.zeros((5, 1)), np.zeros(5))
     with pytest.raises(ValueError, match="global_mean"):
@@ -557,7 +563,45 @@ def test_global_expert_validation():
             np.zeros((5, 1)), np.zeros(5)
         )
     with pytest.raises(ValueError, match="global_mean='linear' needs global_expert"):
-        OGPoE(mode="shared", global_mean="linear").fit(np.zeros((5, 1)), np.zeros(5))
+        OGPoE(mode="shared", global_expert=False, global_mean="linear").fit(
+            np.zeros((5, 1)), np.zeros(5)
+        )
+    with pytest.raises(ValueError, match="global_mean='linear' needs global_expert"):
+        OGPoE(mode="published", global_mean="linear").fit(np.zeros((5, 1)), np.zeros(5))
+
+
+def test_defaults_are_the_shared_mode_with_the_linear_global_expert(tmp_path):
+    """The defaults: mode="shared" with the global expert and its linear mean ("auto"); the
+    published method without it; "auto" without the global expert when told to forget; the
+    resolved choice survives a save, and a file written before format 5 (no mode, no global
+    expert entries: the published defaults of then) loads as the published method."""
+    X, y = _trajectory_stream(400)
+    assert OGPoE().mode == "shared"
+    model = OGPoE(num_inducing=6, cluster_size=1.5, max_iter=10).fit(X, y, batch_size=100)
+    assert model._global is not None and model._global[1] is not None  # the affine weights
+    published = OGPoE(num_inducing=6, cluster_size=1.5, max_iter=10, mode="published")
+    assert published.fit(X, y, batch_size=100)._shared is None
+    forgetful = OGPoE(num_inducing=6, cluster_size=1.5, max_iter=10, forgetting=0.9)
+    assert forgetful.fit(X, y, batch_size=100)._global is None
+    loaded = OGPoE.load(model.save(tmp_path / "auto.npz"))
+    assert loaded.global_expert == "auto" and loaded.global_mean == "auto"
+    np.testing.assert_array_equal(loaded.predict(X[:20]), model.predict(X[:20]))
+    # an older file: the same model saved, then its parameters made those of format 4
+    path = published.save(tmp_path / "published.npz")
+    with np.load(path) as f:
+        entries = dict(f)
+    meta = json.loads(str(entries["meta"]))
+    for key in ("mode", "global_expert", "global_mean"):
+        del meta["params"][key]
+    meta["format_version"] = 4
+    entries["meta"] = np.array(json.dumps(meta))
+    entries["format_version"] = np.array(4)
+    np.savez(tmp_path / "old.npz", **entries)
+    old = OGPoE.load(tmp_path / "old.npz")
+    assert old.mode == "published" and old.global_expert is False
+    np.testing.assert_array_equal(old.predict(X[:20]), published.predict(X[:20]))
+    with pytest.raises(TypeError, match="global_expert must be True, False or 'auto'"):
+        OGPoE(global_expert="yes").fit(X[:5], y[:5])
 
 
 def test_mode_and_reservoir_validation():

@@ -82,7 +82,7 @@ def bench(quick: bool) -> list[BenchResult]:
     )
 
     # the whole estimator: a batch of 100 through DP-means and the experts it touches
-    model = OGPoE(num_inducing=50, cluster_size=3.5, standardize=False).fit(
+    model = OGPoE(num_inducing=50, cluster_size=3.5, standardize=False, mode="published").fit(
         X[:1000], y[:1000], batch_size=100
     )
     snaps = [model.snapshot() for _ in range(repeats + 1)]
@@ -102,9 +102,9 @@ def bench(quick: bool) -> list[BenchResult]:
     big = sarcos_like_stream(3000, 10, seed=1)
     yb_big, _ = big.target(1)
     Xbig = (big.X_train - big.X_train.mean(0)) / big.X_train.std(0)
-    many = OGPoE(num_inducing=50, cluster_size=2.4, standardize=False, max_iter=5).fit(
-        Xbig, (yb_big - yb_big.mean()) / yb_big.std(), batch_size=100
-    )
+    many = OGPoE(
+        num_inducing=50, cluster_size=2.4, standardize=False, max_iter=5, mode="published"
+    ).fit(Xbig, (yb_big - yb_big.mean()) / yb_big.std(), batch_size=100)
     many.predict(q)
     t_many = median_time(lambda: many.predict(q), repeats, 50)
     many.predict(q, nearest=8)

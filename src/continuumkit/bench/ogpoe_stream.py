@@ -29,7 +29,7 @@ _SHARED_STARTS = dict(_SHARED, shared_starts=3, reservoir_size=1500, shared_refi
 
 
 def _stream_times(X, y, batch, max_batch_updates=None, **options):
-    options = {"cluster_size": 3.5, **options}
+    options = {"cluster_size": 3.5, "mode": "published", **options}
     model = OGPoE(
         num_inducing=50, standardize=False, max_batch_updates=max_batch_updates, **options
     )

@@ -75,6 +75,7 @@ def bench(quick: bool) -> list[BenchResult]:
             cluster_size=3.5,
             standardize=False,
             max_batch_updates=max_batch_updates,
+            mode="published",
         )
         m.fit(X[:400], y[:400], batch_size=100)
         return m.warm_up(max_merge)  # every padded per-expert size an update can take

@@ -217,6 +217,14 @@ CLAIMS: dict[str, list[Claim]] = {
             "nMSE ratio {nmse_ratio_ogpoe_shared_refits_to_sgpr:.2f}",
         ),
         Claim(
+            "with the library's defaults (mode='shared' with the linear-mean global expert, "
+            "lambda 3.5) it is within 1.5x",
+            ("nmse_ratio_ogpoe_defaults_to_sgpr",),
+            lambda r: r <= 1.5,
+            "nMSE ratio {nmse_ratio_ogpoe_defaults_to_sgpr:.2f} "
+            "(published method: {nmse_ratio_ogpoe_to_sgpr:.2f})",
+        ),
+        Claim(
             "on the CTR tip stream the shared mode is within 1.5x",
             ("nmse_ratio_ctr_ogpoe_shared_to_sgpr",),
             lambda r: r <= 1.5,
@@ -228,6 +236,13 @@ CLAIMS: dict[str, list[Claim]] = {
             ("nmse_ratio_ctr_ogpoe_shared_global_to_sgpr",),
             lambda r: r <= 1.5,
             "nMSE ratio {nmse_ratio_ctr_ogpoe_shared_global_to_sgpr:.2f}",
+        ),
+        Claim(
+            "on the CTR tip stream the library's defaults (given the stream's input scale) are "
+            "within 1.5x",
+            ("nmse_ratio_ctr_ogpoe_defaults_to_sgpr",),
+            lambda r: r <= 1.5,
+            "nMSE ratio {nmse_ratio_ctr_ogpoe_defaults_to_sgpr:.2f}",
         ),
     ],
 }

@@ -201,7 +201,13 @@ def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
 def _initial_models(seed, model_fn, X_init, init_meas, forgetting=1.0):
     """The learned and hybrid OGPoE models after the initialisation samples (tips in m; the
     models learn mm, see :data:`_MM`)."""
-    options = dict(num_inducing=NUM_INDUCING, cluster_size=LAMBDA, seed=seed, forgetting=forgetting)
+    options = dict(
+        num_inducing=NUM_INDUCING,
+        cluster_size=LAMBDA,
+        seed=seed,
+        forgetting=forgetting,
+        mode="published",
+    )
     learned = OGPoE(**options, standardize="outputs")
     hybrid = OGPoE(**options, standardize=False, mean_function=model_fn)
     learned.partial_fit(X_init, _MM * init_meas)

@@ -52,7 +52,7 @@ def _load(quick: bool, seed: int):
 
 
 def _ogpoe(X, y, lam, M, seed):
-    model = OGPoE(num_inducing=M, cluster_size=lam, max_iter=_MAX_ITER, seed=seed)
+    model = OGPoE(num_inducing=M, cluster_size=lam, max_iter=_MAX_ITER, seed=seed, mode="published")
     t0 = time.perf_counter()
     model.fit(X, y, batch_size=_BATCH)
     return model, time.perf_counter() - t0

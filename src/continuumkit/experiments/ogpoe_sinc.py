@@ -21,7 +21,7 @@ import numpy as np
 
 from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
-from continuumkit.learning import OGPoE
+from continuumkit.learning import SGPR, OGPoE, SquaredExponential
 
 _PUBLISHED = {
     "rmse_gpoe": 0.059,
@@ -44,12 +44,11 @@ def sinc_stream(seed: int, n: int = 500):
 
 
 def _fit(seed, standardize=True, distance="euclidean", bound=1.0, mode="published"):
+    """One model on one stream. ``mode``: "published", "shared", "shared_global" (the shared
+    mode with the zero-mean global expert, the reservoir's SGPR, fused too) or "defaults" (the
+    library's: the shared mode with the linear-mean global expert)."""
     X, y = sinc_stream(seed)
-    # "shared_global": the shared mode with the global expert (the reservoir's SGPR) fused too
-    global_expert = mode == "shared_global"
-    model = OGPoE(
-        mode="shared" if global_expert else mode,
-        global_expert=global_expert,
+    kw = dict(
         num_inducing=_M,
         cluster_size=_LAMBDA,
         lengthscale_bound=bound,
@@ -57,7 +56,11 @@ def _fit(seed, standardize=True, distance="euclidean", bound=1.0, mode="publishe
         distance=distance,
         seed=seed,
     )
-    return model.fit(X, y, batch_size=_BATCH), X, y
+    if mode == "shared_global":
+        kw.update(mode="shared", global_expert=True, global_mean="zero")
+    elif mode != "defaults":
+        kw.update(mode=mode, global_expert=False)
+    return OGPoE(**kw).fit(X, y, batch_size=_BATCH), X, y
 
 
 def _scores(model, xt, yt):
@@ -105,6 +108,15 @@ def _figure(model, X, y, xt, yt):
     return fig
 
 
+def _exact_gp_rmse(seed, xt, yt):
+    """RMSE of an exact GP on the whole stream, SE hyperparameters from an SGPR fit to it."""
+    X, y = sinc_stream(seed)
+    st = SGPR(num_inducing=50, max_iter=300, seed=seed).fit(X, y).state_
+    k = SquaredExponential(st.lengthscale, st.variance)
+    alpha = np.linalg.solve(k(X) + st.noise_variance * np.eye(len(X)), y - y.mean())
+    return float(np.sqrt(np.mean((k(xt, X) @ alpha + y.mean() - yt) ** 2)))
+
+
 def _mean_sd(values):
     a = np.asarray(values, dtype=float)
     return f"{a.mean():.3f} +- {a.std():.3f}"
@@ -116,7 +128,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     conv_seeds = seeds[:1] if quick else seeds[:5]
     xt = np.linspace(-5, 5, 1001)[:, None]
     yt = np.sinc(xt[:, 0])
-    total = len(seeds) * 4 + 3 * len(conv_seeds)
+    total = len(seeds) * 6 + 3 * len(conv_seeds)
     done = 0
 
     per_seed, first = [], None
@@ -144,6 +156,20 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             ("best single expert", "rmse_best_expert"),
         )
     ]
+    # the data's own limit: an exact GP on all 500 samples of each stream
+    exact = []
+    for s in seeds:
+        progress(done, total, f"exact GP, seed {s}")
+        exact.append(_exact_gp_rmse(s, xt, yt))
+        done += 1
+    metrics["rmse_exact_gp"] = float(np.mean(exact))
+    main_rows.append(
+        {
+            "method": "exact GP on all 500 samples (offline; not in the source)",
+            "RMSE mean +- sd": _mean_sd(exact),
+            "published RMSE": "—",
+        }
+    )
     main_rows.append(
         {
             "method": "number of experts",
@@ -158,6 +184,11 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         ("l <= 2 lambda (published)", 2.0, "published"),
         ("l <= 2 lambda, mode='shared' (an addition)", 2.0, "shared"),
         ("l <= 2 lambda, mode='shared', global_expert=True (an addition)", 2.0, "shared_global"),
+        (
+            "l <= 2 lambda, the library's defaults (shared, linear-mean global expert)",
+            2.0,
+            "defaults",
+        ),
     ):
         if b == 1.0:
             res = per_seed
@@ -183,7 +214,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         )
     published_bound = by_mode["published"]
     metrics["rmse_gpoe_published_bound"] = float(np.mean([r["rmse_gpoe"] for r in published_bound]))
-    for mode in ("shared", "shared_global"):
+    for mode in ("shared", "shared_global", "defaults"):
         rmse = [r["rmse_gpoe"] for r in by_mode[mode]]
         metrics[f"rmse_gpoe_published_bound_{mode}"] = float(np.mean(rmse))
         metrics[f"rmse_gpoe_published_bound_{mode}_median"] = float(np.median(rmse))
@@ -253,7 +284,11 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             f"{metrics['rmse_gpoe_published_bound_shared_global']:.3f} (median "
             f"{metrics['rmse_gpoe_published_bound_shared_global_median']:.3f}; published "
             "0.059): on this 500-sample stream the reservoir holds every sample, so that "
-            "expert is an SGPR of the whole stream. The number of "
+            "expert is an SGPR of the whole stream. The library's defaults (the shared mode "
+            "with the global expert and its linear mean) give "
+            f"{metrics['rmse_gpoe_published_bound_defaults']:.3f} (median "
+            f"{metrics['rmse_gpoe_published_bound_defaults_median']:.3f}); an exact GP on all "
+            f"500 samples of each stream {metrics['rmse_exact_gp']:.3f}. The number of "
             "experts is compared two-sided (25% tolerance)."
         ),
         params={"seeds": seeds, "lambda": _LAMBDA, "M": _M, "batch": _BATCH},

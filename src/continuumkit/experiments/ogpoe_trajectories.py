@@ -29,8 +29,9 @@ trained range), the same with three starts per shared refit on a 1,500-sample re
 whenever the samples seen grow by 1.41 (``ogpoe_shared_refits``: ``shared_starts=3,
 reservoir_size=1500, shared_refit_growth=1.41``; the hyperparameters are what limits the shared
 mode on the hardest streams, and these refits see more of the stream and keep the best of three
-fits), an offline SGPR (M = 50) fitted on the whole training stream at once, and an
-exact GP on a random subset of it. Inputs and target are
+fits), OGPoE with the library's defaults (``ogpoe_defaults``: M = 50, lambda = 3.5,
+``mode="shared"`` with the linear-mean global expert), an offline SGPR (M = 50) fitted on the
+whole training stream at once, and an exact GP on a random subset of it. Inputs and target are
 standardised with the training stream's statistics; the score is the normalised MSE (MSE over
 the test target's variance). Also reported: the number of experts, the median and
 99th-percentile ``partial_fit`` latency and the single-query prediction rate.
@@ -45,7 +46,9 @@ experiments' settings (M = 25, lambda = 3.75 in their units: beta in mm, alpha i
 (``input_scale``: lambda 3.75 there is in standard deviations; with the units of the published
 settings the 6-D stream was cut into 11-14 local experts and the shared mode's nMSE was 11-24
 times the SGPR's) with its lengthscales bounded by 8 lambda instead of the source's 2 lambda (the
-map is smooth over the whole joint range; chosen on stream seeds 0-3, held on seeds 4-7).
+map is smooth over the whole joint range; chosen on stream seeds 0-3, held on seeds 4-7), and
+the library's defaults on the same standardised inputs (``ogpoe_defaults``: M = 50, the bound
+2 lambda, the linear-mean global expert).
 
 The reference numbers are this project's, not published ones (the method's source reports none
 for this setting); the claim checked is the goal for OGPoE's defaults: an nMSE within 1.5 times
@@ -82,6 +85,7 @@ _METHODS = (
     "ogpoe_shared_global",
     "ogpoe_shared_global_linear",
     "ogpoe_shared_refits",
+    "ogpoe_defaults",
     "offline_sgpr",
     "exact_gp_subset",
 )
@@ -186,7 +190,11 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
     models = {
         # the CTR learning experiments' settings: lambda in beta-mm and alpha-rad units
         "ogpoe": OGPoE(
-            num_inducing=CTR_M, cluster_size=CTR_LAMBDA, standardize="outputs", seed=seed
+            num_inducing=CTR_M,
+            cluster_size=CTR_LAMBDA,
+            standardize="outputs",
+            seed=seed,
+            mode="published",
         ),
         **{
             k: OGPoE(
@@ -197,9 +205,12 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
                 lengthscale_bound=_CTR_SHARED_BOUND,
                 seed=seed,
                 global_expert=g,
+                global_mean="zero",
             )
             for k, g in (("ogpoe_shared", False), ("ogpoe_shared_global", True))
         },
+        # the library's defaults given the stream's input scale (M = 50, bound 2 lambda)
+        "ogpoe_defaults": OGPoE(input_scale=(mx, sx), seed=seed),
     }
     steady = {}
     n = len(models)
@@ -210,7 +221,14 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
     idx = np.random.default_rng(seed).choice(n_train, min(n_subset, n_train), replace=False)
     exact = _exact_gp(Xs[idx], Ys[idx], [(tests[k][0] - mx) / sx for k in _TESTS])
     metrics, rows = {}, []
-    methods = ("ogpoe", "ogpoe_shared", "ogpoe_shared_global", "offline_sgpr", "exact_gp_subset")
+    methods = (
+        "ogpoe",
+        "ogpoe_shared",
+        "ogpoe_shared_global",
+        "ogpoe_defaults",
+        "offline_sgpr",
+        "exact_gp_subset",
+    )
     for i, name in enumerate(_TESTS):
         Xt, Yt = tests[name]
         scores = {k: _nmse(m.predict(Xt), Yt) for k, m in models.items()}
@@ -248,22 +266,29 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
     test_s = {k: ((Xt - mx) / sx, (yt - my) / sy) for k, (Xt, yt) in tests.items()}
 
     progress(0, 5, "OGPoE stream")
-    model = OGPoE(num_inducing=_M, cluster_size=_LAMBDA, standardize=False, seed=seed)
+    model = OGPoE(
+        num_inducing=_M, cluster_size=_LAMBDA, standardize=False, seed=seed, mode="published"
+    )
     steady = _stream(
         model, Xs, ys, lambda f: progress(f, 5, f"OGPoE stream, {model.n_experts} experts")
     )
     # the same stream with at most 2 expert updates per batch (an addition: a bounded cost)
     bounded = OGPoE(
-        num_inducing=_M, cluster_size=_LAMBDA, standardize=False, seed=seed, max_batch_updates=2
+        num_inducing=_M,
+        cluster_size=_LAMBDA,
+        standardize=False,
+        seed=seed,
+        max_batch_updates=2,
+        mode="published",
     )
     steady_k2 = _stream(bounded, Xs, ys)
     # one hyperparameter set for all experts (an addition), at lambda 3.5 and 5, and at 5 with
     # the reservoir's SGPR posterior fused as one more expert, with and without an affine prior
     # mean for it, and that with more thorough refits (additions)
     options = {
-        "ogpoe_shared": (_LAMBDA, {}),
-        "ogpoe_shared_l5": (_LAMBDA_SHARED, {}),
-        "ogpoe_shared_global": (_LAMBDA_SHARED, {"global_expert": True}),
+        "ogpoe_shared": (_LAMBDA, {"global_expert": False}),
+        "ogpoe_shared_l5": (_LAMBDA_SHARED, {"global_expert": False}),
+        "ogpoe_shared_global": (_LAMBDA_SHARED, {"global_expert": True, "global_mean": "zero"}),
         "ogpoe_shared_global_linear": (_LAMBDA_SHARED, _GLOBAL_LINEAR),
         "ogpoe_shared_refits": (_LAMBDA_SHARED, {**_GLOBAL_LINEAR, **_REFITS}),
     }
@@ -278,6 +303,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         )
         for k, (lam, kw) in options.items()
     }
+    # the library's defaults (mode="shared", lambda 3.5, the linear-mean global expert); the
+    # inputs are already standardised with the whole stream's statistics
+    shared["ogpoe_defaults"] = OGPoE(standardize=False, seed=seed)
     steady_shared = {k: _stream(m, Xs, ys) for k, m in shared.items()}
 
     progress(1, 5, "offline SGPR")
@@ -370,7 +398,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "ogpoe_shared_refits: the same with shared_starts=3, reservoir_size=1500, "
             "shared_refit_growth=1.41 (each refit keeps the best collapsed bound of three fits "
             "on up to 1,500 reservoir samples, refitted whenever the samples seen grow by 1.41 "
-            "instead of doubling). "
+            "instead of doubling); ogpoe_defaults: OGPoE with the library's defaults (M = 50, "
+            "lambda = 3.5, mode='shared' with the linear-mean global expert). "
             "The reference's own spread: "
             f"the offline SGPR fitted again from {_SGPR_RESTARTS} other random initial inducing "
             "inputs reaches "
@@ -384,7 +413,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "settings); ogpoe_shared: mode='shared' on inputs standardised with the training "
             f"stream's statistics, lengthscales bounded by {_CTR_SHARED_BOUND:g} lambda (the "
             "tip map is smooth over the joint range); ogpoe_shared_global: the same with "
-            "global_expert=True."
+            "global_expert=True; ogpoe_defaults: the library's defaults (M = 50, lambda 3.5, "
+            "lengthscales bounded by 2 lambda, the linear-mean global expert) on inputs "
+            "standardised with the training stream's statistics (input_scale)."
         ),
         params={"n_train": n_train, "n_test": n_test, "n_subset": len(idx)},
     )

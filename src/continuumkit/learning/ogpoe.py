@@ -12,9 +12,10 @@ Per batch:
    samples updates its expert with them (online bound; Z_b initialised from a mix of the old
    inducing inputs and the new samples; lengthscales bounded by ``lengthscale_bound * lambda``).
 
-``mode="shared"`` (an addition for time-ordered streams) replaces the experts' own hyperparameters
-by one set fitted to a uniform reservoir of the whole stream and initialises Z_b by variance
-(see :class:`OGPoE`).
+That is ``mode="published"``. The default, ``mode="shared"`` (an addition for time-ordered
+streams such as a robot's), replaces the experts' own hyperparameters by one set fitted to a
+uniform reservoir of the whole stream, initialises Z_b by variance, and fuses one more, global
+expert: the SGPR posterior on that reservoir with an affine prior mean (see :class:`OGPoE`).
 
 Inputs and outputs are standardised once (``standardize``), from the first batch given to
 :meth:`OGPoE.partial_fit` or from all data given to :meth:`OGPoE.fit`, and never re-estimated
@@ -71,8 +72,14 @@ _STANDARDIZE = (True, False, "inputs", "outputs")
 MODES = ("published", "shared")
 #: ``global_mean``: the global expert's prior mean
 GLOBAL_MEANS = ("zero", "linear")
+#: ``global_expert`` / ``global_mean`` value that resolves by ``mode``
+AUTO = "auto"
 #: a later batch this many first-batch standard deviations out warns that the scaling is off
 _SCALE_WARNING = 10.0
+
+
+def _is_auto(value) -> bool:
+    return isinstance(value, str) and value == AUTO
 
 
 class OGPoE(Estimator):
@@ -120,20 +127,23 @@ class OGPoE(Estimator):
             :func:`~continuumkit.learning.sparse_gp.osgpr_update`), so the model can unlearn a
             target that changed. 1 (the default) is the method as published, which never
             forgets. An addition to the source.
-        mode: ``"published"`` (the default): every expert optimises its own hyperparameters
-            and inducing inputs on the online bound at each update, Z_b initialised by
-            ``inducing_refresh``, as in the source. ``"shared"`` (an addition to the source,
-            for time-ordered streams such as a robot's trajectories): one set of hyperparameters
-            for all experts, fitted by SGPR to a uniform random sample of the whole stream
+        mode: ``"shared"`` (the default; an addition to the source, for time-ordered streams
+            such as a robot's trajectories): one set of hyperparameters for all experts,
+            fitted by SGPR to a uniform random sample of the whole stream
             (:mod:`continuumkit.learning.shared_hyperparameters`: refitted at the first batch
-            and whenever the samples seen have doubled since), and Z_b chosen by
-            variance (:func:`~continuumkit.learning.sparse_gp.swap_inducing_inputs`); each
-            expert update then optimises its inducing inputs only (``inducing_refresh`` is not
-            used). On the simulated arm's trajectory streams (``ogpoe-trajectories``) OGPoE's nMSE
-            on trajectories it was not trained on averaged 1.71x an offline SGPR's at lambda 5
-            (eight stream seeds; 2.16x published; 1.86x on a later code state), and on the
-            CTR's tip stream, with ``lengthscale_bound=8``, 1.23x; it is not better on every
-            problem (see the OGPoE methods page).
+            and whenever the samples seen have grown by ``shared_refit_growth`` since), Z_b
+            chosen by variance (:func:`~continuumkit.learning.sparse_gp.swap_inducing_inputs`),
+            each expert update optimising its inducing inputs only (``inducing_refresh`` is not
+            used), and by default the global expert below fused with the local ones.
+            ``"published"``: the method as published, every expert optimising its own
+            hyperparameters and inducing inputs on the online bound at each update, Z_b
+            initialised by ``inducing_refresh``; the reproduction experiments run it. On the
+            simulated arm's trajectory streams (``ogpoe-trajectories``, scored on trajectories
+            the model was not trained on) the shared default's nMSE averaged 1.16x an offline
+            SGPR's (6,000 samples, ten streams, three model seeds each) where the published
+            method's averaged 1.92x (ten seeds); on a SARCOS-like stream tested on its own
+            distribution the published method is better (RMSE 0.74x against 0.92x the offline
+            SGPR's on 5,000 samples, two seeds): see the OGPoE methods page.
         reservoir_size: samples kept for the shared fit (``mode="shared"``).
         shared_starts: fits of each shared refit from other random initial inducing inputs,
             the highest collapsed bound on the reservoir kept (``mode="shared"``; an addition).
@@ -151,24 +161,29 @@ class OGPoE(Estimator):
             fell from 1.16 to 0.92 (6,000 samples) and from 1.05 to 0.95 (1,500), three model
             seeds per stream, while the slowest batch, a refit, took 1.75 s against 0.33 s on
             one core (see the OGPoE methods page).
-        global_expert: with ``mode="shared"``, add one more expert to the fusion: the SGPR
-            posterior on the shared fit's reservoir, a uniform sample of the whole stream, with
-            the shared hyperparameters uncapped by ``lengthscale_bound`` (an addition to the
-            source). The local experts refine it where they have data; far from them it keeps
-            the fused prediction close to a global GP's instead of the prior. Its cost per batch
-            is one posterior on ``reservoir_size`` samples (no optimisation); the rules ``nle``
-            and ``moe``, which pick experts by cluster distance, do not use it. On the arm's
+        global_expert: add one more expert to the fusion: the SGPR posterior on the shared
+            fit's reservoir, a uniform sample of the whole stream, with the shared
+            hyperparameters uncapped by ``lengthscale_bound`` (an addition to the source; needs
+            ``mode="shared"``). ``"auto"`` (the default): True in the shared mode, unless
+            ``forgetting`` < 1 (the reservoir is a uniform sample of everything seen, which a
+            model told to forget must not fall back on), False in the published mode. The
+            local experts refine it where they have data; far from them it keeps the fused
+            prediction close to a global GP's instead of the prior. Its cost per batch is one
+            posterior on ``reservoir_size`` samples (no optimisation); the rules ``nle`` and
+            ``moe``, which pick experts by cluster distance, do not use it. On the arm's
             trajectory streams it lowered the nMSE ratio to the offline SGPR (see the OGPoE
             methods page).
-        global_mean: the global expert's prior mean, ``"zero"`` (the default) or ``"linear"``:
-            an ordinary least-squares affine map fitted to the reservoir at every batch, the
-            SGPR posterior then modelling the residual (an addition to the source). Far from
-            the data the global expert, and with it the fused prediction, then extrapolates that
-            plane instead of reverting to the output mean, as a robot's inverse dynamics does in
-            the joint accelerations (linear in them). On the arm's trajectory streams it lowered
-            the mean nMSE ratio to the offline SGPR over eight seeds (1.41 -> 1.31 on 6,000
-            samples, 1.00 -> 0.85 on 1,500; see the OGPoE methods page); a target with no
-            linear trend gains nothing from it. Needs ``global_expert=True``.
+        global_mean: the global expert's prior mean, ``"zero"``, ``"linear"`` or ``"auto"``
+            (the default: linear when the global expert is on). Linear: an ordinary
+            least-squares affine map fitted to the reservoir at every batch, the SGPR
+            posterior then modelling the residual (an addition to the source). Far from the
+            data the global expert, and with it the fused prediction, then extrapolates that
+            plane instead of reverting to the output mean, as a robot's inverse dynamics does
+            in the joint accelerations (linear in them). On the arm's trajectory streams it
+            lowered the mean nMSE ratio to the offline SGPR over eight seeds (1.41 -> 1.31 on
+            6,000 samples, 1.00 -> 0.85 on 1,500); inside the trained range the local experts
+            dominate and it changes little (sinc toy, ten seeds: GPoE RMSE 0.0643 with it,
+            0.0641 without; see the OGPoE methods page). ``"linear"`` needs the global expert.
 
     Example:
         >>> import numpy as np
@@ -197,10 +212,10 @@ class OGPoE(Estimator):
         forgetting: float = 1.0,
         input_scale=None,
         max_batch_updates: int | None = None,
-        mode: str = "published",
+        mode: str = "shared",
         reservoir_size: int = 500,
-        global_expert: bool = False,
-        global_mean: str = "zero",
+        global_expert: bool | str = "auto",
+        global_mean: str = "auto",
         shared_starts: int = 1,
         shared_refit_growth: float = 2.0,
     ):
@@ -260,19 +275,38 @@ class OGPoE(Estimator):
         growth = as_scalar(self.shared_refit_growth, "shared_refit_growth", positive=True)
         if not growth > 1:
             raise ValueError(f"shared_refit_growth must be > 1, got {growth}")
-        if not isinstance(self.global_expert, (bool, np.bool_)):
-            raise TypeError(f"global_expert must be True or False, got {self.global_expert!r}")
-        if self.global_expert and self.mode != "shared":
+        if not (isinstance(self.global_expert, (bool, np.bool_)) or _is_auto(self.global_expert)):
+            raise TypeError(
+                f"global_expert must be True, False or 'auto', got {self.global_expert!r}"
+            )
+        if self._global_on and self.mode != "shared":
             raise ValueError("global_expert=True needs mode='shared' (it uses its reservoir)")
-        if self.global_mean not in GLOBAL_MEANS:
-            raise ValueError(f"global_mean must be one of {GLOBAL_MEANS}, got {self.global_mean!r}")
-        if self.global_mean == "linear" and not self.global_expert:
+        if not (self.global_mean in GLOBAL_MEANS or _is_auto(self.global_mean)):
+            raise ValueError(
+                f"global_mean must be one of {(*GLOBAL_MEANS, AUTO)}, got {self.global_mean!r}"
+            )
+        if self.global_mean == "linear" and not self._global_on:
             raise ValueError("global_mean='linear' needs global_expert=True (it is its mean)")
         self._given_input_scale(None)
 
     def _given_input_scale(self, n_features):
         """``input_scale`` as (mean, std) float arrays (None when not given), checked."""
         return given_scale(self.input_scale, self.standardize, n_features)
+
+    @property
+    def _global_on(self) -> bool:
+        """Whether the global expert is fused (``global_expert``, "auto" resolved by mode)."""
+        if _is_auto(self.global_expert):
+            # the reservoir never forgets: a model told to forget (forgetting < 1) goes without
+            return self.mode == "shared" and float(self.forgetting) == 1.0
+        return bool(self.global_expert)
+
+    @property
+    def _global_mean(self) -> str:
+        """The global expert's prior mean (``global_mean``, "auto" resolved)."""
+        if _is_auto(self.global_mean):
+            return "linear" if self._global_on else "zero"
+        return self.global_mean
 
     @property
     def _lengthscale_max(self):
@@ -442,9 +476,10 @@ class OGPoE(Estimator):
         batches, so a few batches of the stream do not reliably reach them all. Each size is
         compiled by one update of the first expert on placeholder samples (its inducing inputs
         repeated, zero targets); the result is discarded and the model, its random state
-        included, is left as it was. With a persistent compilation cache a later process loads
-        the programs instead of compiling them. For an :class:`OnlineLearner` give its
-        ``max_merge``.
+        included, is left as it was. In the shared mode it also compiles the shared fit and the
+        global expert's posterior for every padded reservoir size up to ``reservoir_size``. With
+        a persistent compilation cache a later process loads the programs instead of compiling
+        them. For an :class:`OnlineLearner` give its ``max_merge``.
 
         Raises:
             RuntimeError: the model is not fitted (its shapes are not known yet).
@@ -467,7 +502,27 @@ class OGPoE(Estimator):
                 size *= 2
         finally:
             self._rng = rng
+        if self._shared is not None:
+            self._warm_up_shared()
         return self
+
+    def _warm_up_shared(self):
+        """The shared mode's reservoir programs: one shared fit and one global posterior per
+        padded reservoir size up to ``reservoir_size`` (the reservoir grows through them as
+        the stream starts), on a copy filled with the reservoir's rows repeated."""
+        sh = self._shared.copy()
+        sh.starts = 1  # every start runs the same program
+        X0, R0 = self._shared.X, self._shared.R
+        top = bucket_size(int(self.reservoir_size), minimum=MIN_PADDED_BATCH)
+        size = bucket_size(1, minimum=MIN_PADDED_BATCH)
+        while size <= top:
+            n = min(size, int(self.reservoir_size))
+            rows = np.resize(np.arange(X0.shape[0]), n)
+            sh.X, sh.R = X0[rows], R0[rows]
+            sh.fit(self.min_noise_variance, self.min_signal_variance)
+            if self._global_on:
+                sh.posterior(self.min_noise_variance, self.min_signal_variance)
+            size *= 2
 
     def _scale(self, X, R):
         Xs, Rs = (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_
@@ -490,14 +545,14 @@ class OGPoE(Estimator):
         """Offer the batch to the shared fit's reservoir; refit when due."""
         if self._shared.add(Xs, Rs):
             self._shared.fit(self.min_noise_variance, self.min_signal_variance)
-        if self.global_expert:
+        if self._global_on:
             self._shared.follow(Xs)
             self._global = self._global_posterior()
 
     def _global_posterior(self) -> tuple[GPState, np.ndarray | None]:
         """The global expert's posterior and its linear mean's weights (None for zero)."""
         return self._shared.posterior(
-            self.min_noise_variance, self.min_signal_variance, linear=self.global_mean == "linear"
+            self.min_noise_variance, self.min_signal_variance, linear=self._global_mean == "linear"
         )
 
     def _initial_expert(self, Xs, Rs) -> GPState:
@@ -697,7 +752,7 @@ class OGPoE(Estimator):
             "max_batch_updates": self.max_batch_updates,
             "mode": self.mode,
             "reservoir_size": self.reservoir_size,
-            "global_expert": bool(self.global_expert),
+            "global_expert": AUTO if _is_auto(self.global_expert) else bool(self.global_expert),
             "global_mean": self.global_mean,
             "shared_starts": self.shared_starts,
             "shared_refit_growth": self.shared_refit_growth,

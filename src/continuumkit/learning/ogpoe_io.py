@@ -20,9 +20,12 @@ from continuumkit.savefile import check_version, read_npz, write_npz
 __all__ = ["FORMAT_VERSION", "load_model", "save_model"]
 
 # 2: the samples waiting for their expert's update (max_batch_updates); 3: mode="shared"'s
-# reservoir and hyperparameters; 4: the global expert's inducing inputs (global_expert)
-FORMAT_VERSION = 4
-_READABLE = (1, 2, 3, 4)
+# reservoir and hyperparameters; 4: the global expert's inducing inputs (global_expert); 5: the
+# defaults became mode="shared" with global_expert="auto" (params may hold "auto")
+FORMAT_VERSION = 5
+_READABLE = (1, 2, 3, 4, 5)
+#: what a parameter absent from an older file meant when it was written (then the defaults)
+_OLD_DEFAULTS = {"mode": "published", "global_expert": False, "global_mean": "zero"}
 _FORMAT = "ogpoe"
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
@@ -95,8 +98,12 @@ def load_model(cls, path, mean_function=None):
             raise ValueError(
                 f"{f.path} was saved with a mean_function; pass the same one to load()"
             )
+        params = dict(meta["params"])
+        if version < 5:
+            for key, value in _OLD_DEFAULTS.items():
+                params.setdefault(key, value)
         try:
-            model = cls(**meta["params"], mean_function=mean_function)
+            model = cls(**params, mean_function=mean_function)
             model._check_params()
         except (TypeError, ValueError) as exc:
             raise f.fail(f"meta['params'] is invalid: {exc}") from None
@@ -160,7 +167,7 @@ def load_model(cls, path, mean_function=None):
                 f_shared["Z"] = f.array("shared_Z", (None, D))
                 if not 1 <= f_shared["Z"].shape[0] <= model.num_inducing:
                     raise f.fail(f"entry 'shared_Z' must hold 1..{model.num_inducing} inputs")
-            elif model.global_expert:
+            elif model._global_on:
                 raise f.fail("a global_expert model needs entry 'shared_Z' (format 4)")
     for key in ("q_cov", "kzz"):
         a = arrays[key]
@@ -223,7 +230,7 @@ def load_model(cls, path, mean_function=None):
         except (TypeError, ValueError, KeyError) as exc:
             raise ValueError(f"{f.path}: meta['shared']['rng'] is not valid ({exc})") from None
     # the global expert is a function of the saved reservoir, hyperparameters and Z
-    model._global = model._global_posterior() if model.global_expert else None
+    model._global = model._global_posterior() if model._global_on else None
     return model
 
 
