@@ -117,10 +117,10 @@ def _ogpoe() -> None:
     for mode in ("shared", "published"):  # the default, and the source's method
         model = OGPoE(num_inducing=50, cluster_size=1e3, seed=0, mode=mode)
         # one update per padded batch size (32 is the smallest); the shared mode's reservoir
-        # then fills (500 samples) and is refitted at each padded size it passes
-        sizes = (128, 128, 64, 32) + ((128,) * 5 if mode == "shared" else ())
+        # fit and posterior are padded to the reservoir's size: one program each, compiled by
+        # the first batch
         pos = 0
-        for n in sizes:
+        for n in (128, 128, 64, 32):
             model.partial_fit(X[pos : pos + n], y[pos : pos + n])
             pos += n
         for n in (1, 2, 3, 5, 9, 17, 33, 65, 129):  # one prediction per padded query count

@@ -15,6 +15,7 @@ from continuumkit.learning import (
     prior_state,
     sparse_gp,
 )
+from continuumkit.runtime import CompileCounter
 
 
 def _data(n=40, seed=0):
@@ -376,3 +377,21 @@ def test_fixed_hyperparameters_stay_fixed():
     assert new.variance == pytest.approx(0.8, rel=1e-12)
     assert new.noise_variance == pytest.approx(0.05, rel=1e-12)
     assert not np.allclose(new.inducing_inputs, X[30:38])  # Z_b was optimised
+
+
+def test_fit_sgpr_pad_to_is_the_same_posterior_from_one_program():
+    """``pad_to`` adds zero-weight rows only: the same posterior and bound as without it, and
+    one compiled program for every sample count up to it (a reservoir that fills)."""
+    X, y, rng = _data(256)
+    Z = X[rng.choice(256, 8, replace=False)]
+    kernel = SquaredExponential(np.array([1.2, 0.8]), 1.0)
+    for n in (40, 100):
+        plain = fit_sgpr(X[:n], y[:n], Z, kernel, 0.05, optimize=False)
+        padded = fit_sgpr(X[:n], y[:n], Z, kernel, 0.05, optimize=False, pad_to=256)
+        np.testing.assert_allclose(padded.q_mu, plain.q_mu, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(padded.q_cov, plain.q_cov, rtol=1e-9, atol=1e-12)
+        assert padded.lower_bound == pytest.approx(plain.lower_bound, rel=1e-10)
+    with CompileCounter() as counter:
+        for n in (3, 57, 129, 256):  # up to pad_to: the program compiled above
+            fit_sgpr(X[:n], y[:n], Z, kernel, 0.05, optimize=False, pad_to=256)
+    assert counter.programs == 0

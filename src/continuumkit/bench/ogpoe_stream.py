@@ -11,7 +11,8 @@ expert update per cluster the batch's samples fall into); then the same stream w
 (the ``ogpoe_shared_global_linear`` row of ``ogpoe-trajectories``), whose slowest batches are
 the shared set's refits: with the defaults (one start on a 500-sample reservoir, refit when the
 samples seen double) and with three starts on a 1,500-sample reservoir refitted whenever they
-grow by 1.41.
+grow by 1.41; and OGPoE's defaults (the shared mode with the linear-mean global expert at
+lambda 3.5).
 """
 
 from __future__ import annotations
@@ -90,6 +91,8 @@ def bench(quick: bool) -> list[BenchResult]:
     )
     results.append(_p99("the same, at most 2 expert updates per batch", later2, note2))
     for label, options in (
+        # OGPoE's own defaults (M = 50 and lambda 3.5 as above; the global expert "auto")
+        ("the library's defaults (shared mode, lambda 3.5)", {"mode": "shared"}),
         ("shared mode, lambda 5, linear-mean global expert", _SHARED),
         ("the same, 3 starts, reservoir 1,500, refit growth 1.41", _SHARED_STARTS),
     ):

@@ -139,11 +139,12 @@ class OGPoE(Estimator):
             hyperparameters and inducing inputs on the online bound at each update, Z_b
             initialised by ``inducing_refresh``; the reproduction experiments run it. On the
             simulated arm's trajectory streams (``ogpoe-trajectories``, scored on trajectories
-            the model was not trained on) the shared default's nMSE averaged 1.16x an offline
-            SGPR's (6,000 samples, ten streams, three model seeds each) where the published
-            method's averaged 1.92x (ten seeds); on a SARCOS-like stream tested on its own
-            distribution the published method is better (RMSE 0.74x against 0.92x the offline
-            SGPR's on 5,000 samples, two seeds): see the OGPoE methods page.
+            the model was not trained on) the defaults' nMSE averaged 1.40x an offline SGPR's
+            (6,000 samples, ten stream seeds; 1.16x at lambda 5) where the published method's
+            averaged 1.92x, and 1.06x against 15x on the CTR's tip stream; on a SARCOS-like
+            stream tested on its own distribution the published method is better (RMSE 0.74x
+            against 0.92x the offline SGPR's on 5,000 samples, two seeds): see the OGPoE
+            methods page.
         reservoir_size: samples kept for the shared fit (``mode="shared"``).
         shared_starts: fits of each shared refit from other random initial inducing inputs,
             the highest collapsed bound on the reservoir kept (``mode="shared"``; an addition).
@@ -182,8 +183,8 @@ class OGPoE(Estimator):
             in the joint accelerations (linear in them). On the arm's trajectory streams it
             lowered the mean nMSE ratio to the offline SGPR over eight seeds (1.41 -> 1.31 on
             6,000 samples, 1.00 -> 0.85 on 1,500); inside the trained range the local experts
-            dominate and it changes little (sinc toy, ten seeds: GPoE RMSE 0.0643 with it,
-            0.0641 without; see the OGPoE methods page). ``"linear"`` needs the global expert.
+            dominate and it changes little (sinc toy, ten seeds: GPoE RMSE 0.0578 with it and
+            without; see the OGPoE methods page). ``"linear"`` needs the global expert.
 
     Example:
         >>> import numpy as np
@@ -477,7 +478,7 @@ class OGPoE(Estimator):
         compiled by one update of the first expert on placeholder samples (its inducing inputs
         repeated, zero targets); the result is discarded and the model, its random state
         included, is left as it was. In the shared mode it also compiles the shared fit and the
-        global expert's posterior for every padded reservoir size up to ``reservoir_size``. With
+        global expert's posterior on the reservoir (padded to ``reservoir_size``). With
         a persistent compilation cache a later process loads the programs instead of compiling
         them. For an :class:`OnlineLearner` give its ``max_merge``.
 
@@ -507,22 +508,14 @@ class OGPoE(Estimator):
         return self
 
     def _warm_up_shared(self):
-        """The shared mode's reservoir programs: one shared fit and one global posterior per
-        padded reservoir size up to ``reservoir_size`` (the reservoir grows through them as
-        the stream starts), on a copy filled with the reservoir's rows repeated."""
+        """The shared mode's reservoir programs: one shared fit and one global posterior
+        (every reservoir size up to ``reservoir_size`` is padded to it: one program each), on a
+        copy of the reservoir."""
         sh = self._shared.copy()
         sh.starts = 1  # every start runs the same program
-        X0, R0 = self._shared.X, self._shared.R
-        top = bucket_size(int(self.reservoir_size), minimum=MIN_PADDED_BATCH)
-        size = bucket_size(1, minimum=MIN_PADDED_BATCH)
-        while size <= top:
-            n = min(size, int(self.reservoir_size))
-            rows = np.resize(np.arange(X0.shape[0]), n)
-            sh.X, sh.R = X0[rows], R0[rows]
-            sh.fit(self.min_noise_variance, self.min_signal_variance)
-            if self._global_on:
-                sh.posterior(self.min_noise_variance, self.min_signal_variance)
-            size *= 2
+        sh.fit(self.min_noise_variance, self.min_signal_variance)
+        if self._global_on:
+            sh.posterior(self.min_noise_variance, self.min_signal_variance)
 
     def _scale(self, X, R):
         Xs, Rs = (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_

@@ -139,6 +139,7 @@ class SharedHyperparameters:
                 min_noise_variance=min_noise_variance,
                 min_signal_variance=min_signal_variance,
                 max_iter=self.max_iter,
+                pad_to=self.capacity,  # one program however full the reservoir is
             )
             for _ in range(self.starts)
         ]
@@ -174,6 +175,7 @@ class SharedHyperparameters:
             min_noise_variance=min_noise_variance,
             min_signal_variance=min_signal_variance,
             optimize=False,
+            pad_to=self.capacity,
         )
         return state, weights
 

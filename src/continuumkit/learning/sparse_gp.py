@@ -135,9 +135,9 @@ class GPState:
 # ---------------------------------------------------------------- NumPy-level driver
 
 
-def _pad(X, Y):
+def _pad(X, Y, pad_to=None):
     n = X.shape[0]
-    size = bucket_size(n, minimum=MIN_PADDED_BATCH)
+    size = bucket_size(n, minimum=bucket_size(pad_to or 1, minimum=MIN_PADDED_BATCH))
     Xp = np.zeros((size, X.shape[1]))
     Yp = np.zeros((size, Y.shape[1]))
     w = np.zeros(size)
@@ -315,13 +315,16 @@ def fit_sgpr(
     max_iter: int = 200,
     optimize: bool = True,
     optimizer: str = "jax",
+    pad_to: int | None = None,
 ) -> GPState:
     """Fit Titsias' SGPR from initial Z and hyperparameters; returns the optimal q(u).
 
     ``optimize=False`` keeps Z and the hyperparameters and only computes the posterior;
     ``optimizer`` picks the optimiser (:data:`OPTIMIZERS`: "jax", one jitted projected L-BFGS
     program; "jax-autodiff", the same with autodiff gradients of the online bound; or "scipy",
-    SciPy's L-BFGS-B with a host round trip per evaluation).
+    SciPy's L-BFGS-B with a host round trip per evaluation). The samples are padded (with
+    zero-weight rows) to a power of two, at least 32 and at least ``pad_to``: one compiled
+    program serves every sample count up to ``pad_to``, for data that grow (a reservoir).
     """
     X, Y = check_xy(X, Y)
     Z = as_float_array(inducing_inputs, "inducing_inputs", trailing=(X.shape[1],), ndim=2)
@@ -330,7 +333,7 @@ def fit_sgpr(
     if lengthscale_max is not None:
         ell = np.minimum(ell, _cap(lengthscale_max, D))
     noise = max(float(noise_variance), min_noise_variance * 1.0001)
-    Xp, Yp, w = _pad(X, Y)
+    Xp, Yp, w = _pad(X, Y, pad_to)
     theta = _pack(Z, ell, max(kernel.variance, min_signal_variance * 1.0001), noise)
     jitter = JITTER_START
     if optimize:
