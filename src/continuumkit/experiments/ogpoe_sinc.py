@@ -22,6 +22,7 @@ import numpy as np
 from continuumkit.experiments.registry import Progress, register
 from continuumkit.experiments.result import Result
 from continuumkit.learning import SGPR, OGPoE, SquaredExponential
+from continuumkit.threads import single_blas_thread
 
 _PUBLISHED = {
     "rmse_gpoe": 0.059,
@@ -111,10 +112,14 @@ def _figure(model, X, y, xt, yt):
 def _exact_gp_rmse(seed, xt, yt):
     """RMSE of an exact GP on the whole stream, SE hyperparameters from an SGPR fit to it."""
     X, y = sinc_stream(seed)
-    st = SGPR(num_inducing=50, max_iter=300, seed=seed).fit(X, y).state_
-    k = SquaredExponential(st.lengthscale, st.variance)
-    alpha = np.linalg.solve(k(X) + st.noise_variance * np.eye(len(X)), y - y.mean())
-    return float(np.sqrt(np.mean((k(xt, X) @ alpha + y.mean() - yt) ** 2)))
+    # one BLAS thread: the same bits whatever the process's thread settings (a Dask worker
+    # runs with one, a serial run with all cores)
+    with single_blas_thread():
+        st = SGPR(num_inducing=50, max_iter=300, seed=seed).fit(X, y).state_
+        k = SquaredExponential(st.lengthscale, st.variance)
+        alpha = np.linalg.solve(k(X) + st.noise_variance * np.eye(len(X)), y - y.mean())
+        pred = k(xt, X) @ alpha + y.mean()
+    return float(np.sqrt(np.mean((pred - yt) ** 2)))
 
 
 def _mean_sd(values):
