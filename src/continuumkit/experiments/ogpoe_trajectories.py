@@ -221,14 +221,7 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
     idx = np.random.default_rng(seed).choice(n_train, min(n_subset, n_train), replace=False)
     exact = _exact_gp(Xs[idx], Ys[idx], [(tests[k][0] - mx) / sx for k in _TESTS])
     metrics, rows = {}, []
-    methods = (
-        "ogpoe",
-        "ogpoe_shared",
-        "ogpoe_shared_global",
-        "ogpoe_defaults",
-        "offline_sgpr",
-        "exact_gp_subset",
-    )
+    methods = (*models, "offline_sgpr", "exact_gp_subset")
     for i, name in enumerate(_TESTS):
         Xt, Yt = tests[name]
         scores = {k: _nmse(m.predict(Xt), Yt) for k, m in models.items()}

@@ -477,10 +477,10 @@ class OGPoE(Estimator):
         batches, so a few batches of the stream do not reliably reach them all. Each size is
         compiled by one update of the first expert on placeholder samples (its inducing inputs
         repeated, zero targets); the result is discarded and the model, its random state
-        included, is left as it was. In the shared mode it also compiles the shared fit and the
-        global expert's posterior on the reservoir (padded to ``reservoir_size``). With
-        a persistent compilation cache a later process loads the programs instead of compiling
-        them. For an :class:`OnlineLearner` give its ``max_merge``.
+        included, is left as it was. (The shared mode's reservoir fit and global posterior are
+        padded to ``reservoir_size``: the first batch has compiled them.) With a persistent
+        compilation cache a later process loads the programs instead of compiling them. For an
+        :class:`OnlineLearner` give its ``max_merge``.
 
         Raises:
             RuntimeError: the model is not fitted (its shapes are not known yet).
@@ -503,19 +503,7 @@ class OGPoE(Estimator):
                 size *= 2
         finally:
             self._rng = rng
-        if self._shared is not None:
-            self._warm_up_shared()
         return self
-
-    def _warm_up_shared(self):
-        """The shared mode's reservoir programs: one shared fit and one global posterior
-        (every reservoir size up to ``reservoir_size`` is padded to it: one program each), on a
-        copy of the reservoir."""
-        sh = self._shared.copy()
-        sh.starts = 1  # every start runs the same program
-        sh.fit(self.min_noise_variance, self.min_signal_variance)
-        if self._global_on:
-            sh.posterior(self.min_noise_variance, self.min_signal_variance)
 
     def _scale(self, X, R):
         Xs, Rs = (X - self.x_mean_) / self.x_scale_, (R - self.y_mean_) / self.y_scale_

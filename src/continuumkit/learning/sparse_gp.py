@@ -137,7 +137,7 @@ class GPState:
 
 def _pad(X, Y, pad_to=None):
     n = X.shape[0]
-    size = bucket_size(n, minimum=bucket_size(pad_to or 1, minimum=MIN_PADDED_BATCH))
+    size = bucket_size(max(n, pad_to or 0), minimum=MIN_PADDED_BATCH)
     Xp = np.zeros((size, X.shape[1]))
     Yp = np.zeros((size, Y.shape[1]))
     w = np.zeros(size)
