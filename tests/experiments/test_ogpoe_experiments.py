@@ -24,6 +24,7 @@ def test_quick_sinc():
     # the library's defaults (that mode with the linear-mean global expert) fit it as well,
     # and an exact GP on all the samples beats the published bound's flat optimum
     assert r.metrics["rmse_gpoe_published_bound_defaults"] < 0.15
+    assert r.metrics["rmse_default_published_bound_defaults"] < 0.15  # their rBCM fusion
     assert 0 < r.metrics["rmse_exact_gp"] < r.metrics["rmse_gpoe_published_bound"]
     assert r.figures["sinc_experts"][:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -477,6 +477,7 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
         global_expert=True,
         global_mean="zero",
         standardize=False,  # the reservoir is in the model's units
+        aggregation="gpoe",  # ("auto" would fuse by rBCM with the global expert)
     )
     for lo in range(0, 1000, 100):
         model.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
@@ -522,6 +523,7 @@ def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
     X, _ = _trajectory_stream(1200)
     y = 0.8 * X[:, 0] - 0.5 * X[:, 1] + 0.3 * np.sin(2 * X[:, 0]) + 0.05 * rng.standard_normal(1200)
     kw = dict(num_inducing=10, cluster_size=1.5, max_iter=30, mode="shared", standardize=False)
+    kw["aggregation"] = "gpoe"  # ("auto" would fuse by rBCM with the global expert)
     model = OGPoE(global_expert=True, global_mean="linear", **kw)
     zero = OGPoE(global_expert=True, global_mean="zero", **kw)
     for lo in range(0, 1000, 100):
@@ -583,8 +585,17 @@ def test_defaults_are_the_shared_mode_with_the_linear_global_expert(tmp_path):
     assert published.fit(X, y, batch_size=100)._shared is None
     forgetful = OGPoE(num_inducing=6, cluster_size=1.5, max_iter=10, forgetting=0.9)
     assert forgetful.fit(X, y, batch_size=100)._global is None
+    # the default fusion: rBCM with the global expert, GPoE without it (the published method)
+    assert model._aggregation == "rbcm" and published._aggregation == "gpoe"
+    assert forgetful._aggregation == "gpoe"
+    np.testing.assert_array_equal(model.predict(X[:20]), model.predict(X[:20], aggregation="rbcm"))
+    assert not np.array_equal(model.predict(X[:20]), model.predict(X[:20], aggregation="gpoe"))
+    np.testing.assert_array_equal(
+        published.predict(X[:20]), published.predict(X[:20], aggregation="gpoe")
+    )
     loaded = OGPoE.load(model.save(tmp_path / "auto.npz"))
     assert loaded.global_expert == "auto" and loaded.global_mean == "auto"
+    assert loaded.aggregation == "auto"
     np.testing.assert_array_equal(loaded.predict(X[:20]), model.predict(X[:20]))
     # an older file: the same model saved, then its parameters made those of format 4
     path = published.save(tmp_path / "published.npz")
@@ -593,6 +604,7 @@ def test_defaults_are_the_shared_mode_with_the_linear_global_expert(tmp_path):
     meta = json.loads(str(entries["meta"]))
     for key in ("mode", "global_expert", "global_mean"):
         del meta["params"][key]
+    meta["params"].update(aggregation="gpoe", max_experts=None, max_batch_updates=None)
     meta["format_version"] = 4
     entries["meta"] = np.array(json.dumps(meta))
     entries["format_version"] = np.array(4)
@@ -602,6 +614,48 @@ def test_defaults_are_the_shared_mode_with_the_linear_global_expert(tmp_path):
     np.testing.assert_array_equal(old.predict(X[:20]), published.predict(X[:20]))
     with pytest.raises(TypeError, match="global_expert must be True, False or 'auto'"):
         OGPoE(global_expert="yes").fit(X[:5], y[:5])
+
+
+def test_the_shared_mode_bounds_the_experts_and_the_updates_of_a_batch(tmp_path):
+    """The shared mode's capacity ("auto"): at most SHARED_MAX_BATCH_UPDATES expert updates per
+    batch, however many clusters a batch touches (a shuffled stream over many clusters), and
+    at most SHARED_MAX_EXPERTS experts; no sample is lost to the bound; the published mode has
+    neither bound; a file of format 5 (explicit None caps) loads without them."""
+    from continuumkit.learning.ogpoe import SHARED_MAX_BATCH_UPDATES, SHARED_MAX_EXPERTS
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 40.0, 400)[:, None]  # ~40 clusters of width 1, every batch over all
+    y = np.sin(x[:, 0])
+    options = dict(num_inducing=4, cluster_size=1.0, standardize=False, max_iter=3)
+    capped = OGPoE(**options).fit(x, y, batch_size=100)
+    assert capped.n_experts > SHARED_MAX_BATCH_UPDATES
+    assert max(capped.history_["experts_updated"][1:]) == SHARED_MAX_BATCH_UPDATES
+    assert capped.pending_samples > 0
+    assert sum(capped.history_["dropped_samples"]) == 0
+    published = OGPoE(**options, mode="published").fit(x, y, batch_size=100)
+    assert max(published.history_["experts_updated"][1:]) > SHARED_MAX_BATCH_UPDATES
+    assert published.pending_samples == 0
+    # more clusters than the cap: the experts stop at SHARED_MAX_EXPERTS
+    fine = OGPoE(**{**options, "cluster_size": 0.1}).fit(x, y, batch_size=100)
+    assert fine.n_experts == SHARED_MAX_EXPERTS
+    assert OGPoE(**{**options, "cluster_size": 0.1}, max_experts=None)._max_experts is None
+    # the resolved caps survive a save; a format-5 file's explicit None caps stay None
+    path = capped.save(tmp_path / "capped.npz")
+    assert OGPoE.load(path).max_batch_updates == "auto"
+    with np.load(path) as f:
+        entries = dict(f)
+    meta = json.loads(str(entries["meta"]))
+    meta["params"].update(max_experts=None, max_batch_updates=None)
+    meta["format_version"] = 5
+    entries["meta"] = np.array(json.dumps(meta))
+    entries["format_version"] = np.array(5)
+    np.savez(tmp_path / "v5.npz", **entries)
+    old = OGPoE.load(tmp_path / "v5.npz")
+    assert old._max_batch_updates is None and old._max_experts is None
+    with pytest.raises(TypeError, match="max_experts must be an integer, None or 'auto'"):
+        OGPoE(max_experts="many").fit(x[:5], y[:5])
+    with pytest.raises(ValueError, match="max_batch_updates"):
+        OGPoE(max_batch_updates=0).fit(x[:5], y[:5])
 
 
 def test_mode_and_reservoir_validation():

@@ -12,7 +12,8 @@ expert update per cluster the batch's samples fall into); then the same stream w
 the shared set's refits: with the defaults (one start on a 500-sample reservoir, refit when the
 samples seen double) and with three starts on a 1,500-sample reservoir refitted whenever they
 grow by 1.41; and OGPoE's defaults (the shared mode with the linear-mean global expert at
-lambda 3.5).
+lambda 3.5); last, the defaults on the same samples in random order, where every batch falls
+into most clusters, with their bound on the updates per batch and without it.
 """
 
 from __future__ import annotations
@@ -29,11 +30,9 @@ _SHARED = dict(cluster_size=5.0, mode="shared", global_expert=True, global_mean=
 _SHARED_STARTS = dict(_SHARED, shared_starts=3, reservoir_size=1500, shared_refit_growth=1.41)
 
 
-def _stream_times(X, y, batch, max_batch_updates=None, **options):
+def _stream_times(X, y, batch, **options):
     options = {"cluster_size": 3.5, "mode": "published", **options}
-    model = OGPoE(
-        num_inducing=50, standardize=False, max_batch_updates=max_batch_updates, **options
-    )
+    model = OGPoE(num_inducing=50, standardize=False, **options)
     times = []
     for lo in range(0, len(X), batch):
         t0 = time.perf_counter()
@@ -82,8 +81,8 @@ def bench(quick: bool) -> list[BenchResult]:
         ),
         _p99(f"OGPoE partial_fit over a {n}-sample trajectory stream", later, note),
     ]
-    _stream_times(X, y, batch, 2)
-    times2, model2 = _stream_times(X, y, batch, 2)
+    _stream_times(X, y, batch, max_batch_updates=2)
+    times2, model2 = _stream_times(X, y, batch, max_batch_updates=2)
     later2 = times2[1:]
     note2 = (
         f"max_batch_updates=2: {model2.n_experts} experts; samples dropped "
@@ -101,4 +100,25 @@ def bench(quick: bool) -> list[BenchResult]:
         later3 = times3[1:]
         note3 = f"{model3.n_experts} experts; worst batch (a refit) {1e3 * later3.max():.0f} ms"
         results.append(_p99(label, later3, note3))
+    # the same samples in random order: every batch falls into most clusters, so k is large
+    # and the defaults' bound (at most SHARED_MAX_BATCH_UPDATES updates a batch) is reached
+    order = np.random.default_rng(0).permutation(n)
+    Xr, yr = X[order], y[order]
+    for label, options in (
+        ("the defaults on the same samples shuffled", {"mode": "shared"}),
+        (
+            "the same without the bound (max_batch_updates=None)",
+            {"mode": "shared", "max_batch_updates": None},
+        ),
+    ):
+        _stream_times(Xr, yr, batch, **options)
+        times4, model4 = _stream_times(Xr, yr, batch, **options)
+        later4 = times4[1:]
+        k4 = np.array(model4.history_["experts_updated"][1:])
+        note4 = (
+            f"{model4.n_experts} experts; experts updated per batch: median {np.median(k4):.0f}, "
+            f"max {k4.max()}; samples waiting at the end {model4.pending_samples}; worst batch "
+            f"{1e3 * later4.max():.0f} ms"
+        )
+        results.append(_p99(label, later4, note4))
     return results

@@ -69,6 +69,7 @@ def _scores(model, xt, yt):
         return float(np.sqrt(np.mean((p - yt) ** 2)))
 
     out = {f"rmse_{a}": rmse(model.predict(xt, aggregation=a)) for a in ("gpoe", "nle", "moe")}
+    out["rmse_default"] = rmse(model.predict(xt))  # the model's own fusion rule ("auto")
     means, _ = model.predict_experts(xt)
     out["rmse_best_expert"] = min(rmse(m[:, 0]) for m in means)
     out["n_experts"] = float(model.n_experts)
@@ -208,6 +209,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             {
                 "lengthscale bound": label,
                 "GPoE RMSE": _mean_sd([r["rmse_gpoe"] for r in res]),
+                "RMSE of the default fusion (GPoE; rBCM with the global expert)": _mean_sd(
+                    [r["rmse_default"] for r in res]
+                ),
                 "best expert RMSE": _mean_sd([r["rmse_best_expert"] for r in res]),
                 "experts": _mean_sd([r["n_experts"] for r in res]),
                 "seeds with GPoE RMSE > 0.15": int(sum(r["rmse_gpoe"] > 0.15 for r in res)),
@@ -223,6 +227,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         rmse = [r["rmse_gpoe"] for r in by_mode[mode]]
         metrics[f"rmse_gpoe_published_bound_{mode}"] = float(np.mean(rmse))
         metrics[f"rmse_gpoe_published_bound_{mode}_median"] = float(np.median(rmse))
+    default = [r["rmse_default"] for r in by_mode["defaults"]]  # rBCM: the defaults' own fusion
+    metrics["rmse_default_published_bound_defaults"] = float(np.mean(default))
+    metrics["rmse_default_published_bound_defaults_median"] = float(np.median(default))
     for key in ("noise_variance", "lengthscale_at_bound"):
         metrics[key] = float(np.mean([r[key] for r in per_seed]))
         metrics[f"{key}_published_bound"] = float(np.mean([r[key] for r in published_bound]))
@@ -290,9 +297,12 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             f"{metrics['rmse_gpoe_published_bound_shared_global_median']:.3f}; published "
             "0.059): on this 500-sample stream the reservoir holds every sample, so that "
             "expert is an SGPR of the whole stream. The library's defaults (the shared mode "
-            "with the global expert and its linear mean) give "
+            "with the global expert and its linear mean) give GPoE RMSE "
             f"{metrics['rmse_gpoe_published_bound_defaults']:.3f} (median "
-            f"{metrics['rmse_gpoe_published_bound_defaults_median']:.3f}); an exact GP on all "
+            f"{metrics['rmse_gpoe_published_bound_defaults_median']:.3f}) and, with their own "
+            "fusion rule (rBCM when the global expert is on), "
+            f"{metrics['rmse_default_published_bound_defaults']:.3f} (median "
+            f"{metrics['rmse_default_published_bound_defaults_median']:.3f}); an exact GP on all "
             f"500 samples of each stream {metrics['rmse_exact_gp']:.3f}. The number of "
             "experts is compared two-sided (25% tolerance)."
         ),

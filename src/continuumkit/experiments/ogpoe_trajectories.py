@@ -30,7 +30,8 @@ whenever the samples seen grow by 1.41 (``ogpoe_shared_refits``: ``shared_starts
 reservoir_size=1500, shared_refit_growth=1.41``; the hyperparameters are what limits the shared
 mode on the hardest streams, and these refits see more of the stream and keep the best of three
 fits), OGPoE with the library's defaults (``ogpoe_defaults``: M = 50, lambda = 3.5,
-``mode="shared"`` with the linear-mean global expert), an offline SGPR (M = 50) fitted on the
+``mode="shared"`` with the linear-mean global expert and rBCM fusion; the other shared rows
+fuse by GPoE), an offline SGPR (M = 50) fitted on the
 whole training stream at once, and an exact GP on a random subset of it. Inputs and target are
 standardised with the training stream's statistics; the score is the normalised MSE (MSE over
 the test target's variance). Also reported: the number of experts, the median and
@@ -206,6 +207,7 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
                 seed=seed,
                 global_expert=g,
                 global_mean="zero",
+                aggregation="gpoe",  # as measured when added (the defaults fuse by rBCM)
             )
             for k, g in (("ogpoe_shared", False), ("ogpoe_shared_global", True))
         },
@@ -292,6 +294,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             standardize=False,
             seed=seed,
             mode="shared",
+            aggregation="gpoe",  # as measured when added (the defaults fuse by rBCM)
             **kw,
         )
         for k, (lam, kw) in options.items()
@@ -392,7 +395,8 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "shared_refit_growth=1.41 (each refit keeps the best collapsed bound of three fits "
             "on up to 1,500 reservoir samples, refitted whenever the samples seen grow by 1.41 "
             "instead of doubling); ogpoe_defaults: OGPoE with the library's defaults (M = 50, "
-            "lambda = 3.5, mode='shared' with the linear-mean global expert). "
+            "lambda = 3.5, mode='shared' with the linear-mean global expert, fused by rBCM; the "
+            "other shared rows fuse by GPoE, as when they were added). "
             "The reference's own spread: "
             f"the offline SGPR fitted again from {_SGPR_RESTARTS} other random initial inducing "
             "inputs reaches "
@@ -406,8 +410,9 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             "settings); ogpoe_shared: mode='shared' on inputs standardised with the training "
             f"stream's statistics, lengthscales bounded by {_CTR_SHARED_BOUND:g} lambda (the "
             "tip map is smooth over the joint range); ogpoe_shared_global: the same with "
-            "global_expert=True; ogpoe_defaults: the library's defaults (M = 50, lambda 3.5, "
-            "lengthscales bounded by 2 lambda, the linear-mean global expert) on inputs "
+            "global_expert=True (both fused by GPoE); ogpoe_defaults: the library's defaults "
+            "(M = 50, lambda 3.5, lengthscales bounded by 2 lambda, the linear-mean global "
+            "expert, rBCM fusion) on inputs "
             "standardised with the training stream's statistics (input_scale)."
         ),
         params={"n_train": n_train, "n_test": n_test, "n_subset": len(idx)},

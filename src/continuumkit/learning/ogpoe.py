@@ -15,7 +15,8 @@ Per batch:
 That is ``mode="published"``. The default, ``mode="shared"`` (an addition for time-ordered
 streams such as a robot's), replaces the experts' own hyperparameters by one set fitted to a
 uniform reservoir of the whole stream, initialises Z_b by variance, and fuses one more, global
-expert: the SGPR posterior on that reservoir with an affine prior mean (see :class:`OGPoE`).
+expert: the SGPR posterior on that reservoir with an affine prior mean, by the robust BCM; it
+holds at most 128 experts and updates at most 16 a batch (see :class:`OGPoE`).
 
 Inputs and outputs are standardised once (``standardize``), from the first batch given to
 :meth:`OGPoE.partial_fit` or from all data given to :meth:`OGPoE.fit`, and never re-estimated
@@ -61,7 +62,13 @@ from continuumkit.learning.update_plan import PendingSamples
 from continuumkit.padding import bucket_size
 from continuumkit.params import Estimator
 
-__all__ = ["FORMAT_VERSION", "PREDICT_CHUNK", "OGPoE"]
+__all__ = [
+    "FORMAT_VERSION",
+    "PREDICT_CHUNK",
+    "SHARED_MAX_BATCH_UPDATES",
+    "SHARED_MAX_EXPERTS",
+    "OGPoE",
+]
 
 #: queries per compiled prediction call over all experts: a larger batch runs in chunks of this
 #: size and a smaller one is padded to a power of two (>= 8), as is the number of experts, so
@@ -74,6 +81,12 @@ MODES = ("published", "shared")
 GLOBAL_MEANS = ("zero", "linear")
 #: ``global_expert`` / ``global_mean`` value that resolves by ``mode``
 AUTO = "auto"
+#: the shared mode's capacity (``max_experts`` / ``max_batch_updates`` "auto"): at most this many
+#: experts, and this many expert updates per batch. Neither bound is reached on the streams the
+#: defaults were measured on (at most 68 experts and 13 updates in a batch of 100: the SARCOS-like
+#: 5,000-sample stream); they bound the model's size and a batch's cost on any stream
+SHARED_MAX_EXPERTS = 128
+SHARED_MAX_BATCH_UPDATES = 16
 #: a later batch this many first-batch standard deviations out warns that the scaling is off
 _SCALE_WARNING = 10.0
 
@@ -88,13 +101,23 @@ class OGPoE(Estimator):
     Args:
         num_inducing: M, inducing inputs per expert.
         cluster_size: DP-means lambda, in (standardised) input units.
-        aggregation: default fusion rule, one of ``gpoe, poe, bcm, rbcm, nle, moe``.
+        aggregation: default fusion rule, one of ``gpoe, poe, bcm, rbcm, nle, moe``, or
+            ``"auto"`` (the default): ``rbcm`` when the global expert is fused (the shared
+            mode's default), ``gpoe`` otherwise (the published method). Why: with the global
+            expert the robust BCM's prior correction lets a confident expert, the global one
+            off the training trajectory, outweigh the local experts' extrapolations instead
+            of being averaged with them; it lowered the mean nMSE ratio to the offline SGPR on
+            the arm's trajectory streams from 1.20 to 0.94 (1,500 samples, eight seeds) and
+            the sinc toy's RMSE on every one of ten seeds, and changed the CTR's and the
+            SARCOS-like streams' by under 1 % (see the OGPoE methods page).
         lengthscale_bound: lengthscales are bounded by ``lengthscale_bound * cluster_size``
             (the source's l_i <= 2 lambda); None for no bound.
         mean_function: optional callable X (n, D) -> (n,) or (n, p) prior mean in output units;
             the experts then learn the residual.
         standardize: True (inputs and outputs), ``"inputs"``, ``"outputs"`` or False.
-        max_experts: cap on the number of experts (further samples join the nearest cluster).
+        max_experts: cap on the number of experts (further samples join the nearest cluster),
+            None for none. ``"auto"`` (the default): :data:`SHARED_MAX_EXPERTS` (128) in the
+            shared mode, none in the published one (the source has none).
         distance: DP-means convention, ``"euclidean"`` (|x - mu| > lambda opens a cluster) or
             ``"squared"`` (|x - mu|^2 > lambda, Kulis & Jordan).
         max_iter: optimiser iterations (projected L-BFGS steps) per expert update.
@@ -121,7 +144,13 @@ class OGPoE(Estimator):
             expert, the newest; older ones are dropped and counted in
             ``history_["dropped_samples"]``), so a batch costs at most this many updates of at
             most batch + 4 M samples (:mod:`continuumkit.learning.update_plan`). An addition to
-            the source.
+            the source. ``"auto"`` (the default): :data:`SHARED_MAX_BATCH_UPDATES` (16) in the
+            shared mode, none in the published one. With both defaults a batch of the shared
+            mode costs at most 16 expert updates and the model holds at most 128 experts,
+            whatever the stream; on the streams the defaults were measured on neither bound is
+            reached (at most 13 updates in a batch and 68 experts, the SARCOS-like stream of
+            5,000 samples; 6 and 28 on the arm's trajectories), on a shuffled stream the first
+            is (see the OGPoE methods page).
         forgetting: gamma in (0, 1]: at each update of an expert its old data are down-weighted
             by gamma (their noise variance divided by it; see
             :func:`~continuumkit.learning.sparse_gp.osgpr_update`), so the model can unlearn a
@@ -139,8 +168,8 @@ class OGPoE(Estimator):
             hyperparameters and inducing inputs on the online bound at each update, Z_b
             initialised by ``inducing_refresh``; the reproduction experiments run it. On the
             simulated arm's trajectory streams (``ogpoe-trajectories``, scored on trajectories
-            the model was not trained on) the defaults' nMSE averaged 1.40x an offline SGPR's
-            (6,000 samples, ten stream seeds; 1.16x at lambda 5) where the published method's
+            the model was not trained on) the defaults' nMSE averaged 1.08x an offline SGPR's
+            (6,000 samples, ten stream seeds; 1.40x fused by GPoE) where the published method's
             averaged 1.92x, and 1.06x against 15x on the CTR's tip stream; on a SARCOS-like
             stream tested on its own distribution the published method is better (RMSE 0.74x
             against 0.92x the offline SGPR's on 5,000 samples, two seeds): see the OGPoE
@@ -199,11 +228,11 @@ class OGPoE(Estimator):
         self,
         num_inducing: int = 50,
         cluster_size: float = 3.5,
-        aggregation: str = "gpoe",
+        aggregation: str = "auto",
         lengthscale_bound: float | None = 2.0,
         mean_function=None,
         standardize: bool | str = True,
-        max_experts: int | None = None,
+        max_experts: int | str | None = "auto",
         distance: str = "euclidean",
         max_iter: int = 100,
         min_noise_variance: float = 1e-6,
@@ -212,7 +241,7 @@ class OGPoE(Estimator):
         seed: int = 0,
         forgetting: float = 1.0,
         input_scale=None,
-        max_batch_updates: int | None = None,
+        max_batch_updates: int | str | None = "auto",
         mode: str = "shared",
         reservoir_size: int = 500,
         global_expert: bool | str = "auto",
@@ -248,16 +277,23 @@ class OGPoE(Estimator):
     def _check_params(self):
         as_int(self.num_inducing, "num_inducing", minimum=1)
         as_scalar(self.cluster_size, "cluster_size", positive=True)
-        if self.aggregation not in AGGREGATIONS:
-            raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {self.aggregation!r}")
+        if not (self.aggregation in AGGREGATIONS or _is_auto(self.aggregation)):
+            raise ValueError(
+                f"aggregation must be one of {(*AGGREGATIONS, AUTO)}, got {self.aggregation!r}"
+            )
         if self.lengthscale_bound is not None:
             as_scalar(self.lengthscale_bound, "lengthscale_bound", positive=True)
         if self.mean_function is not None and not callable(self.mean_function):
             raise TypeError("mean_function must be callable or None")
         if not any(self.standardize is s or self.standardize == s for s in _STANDARDIZE):
             raise ValueError(f"standardize must be one of {_STANDARDIZE}, got {self.standardize!r}")
-        if self.max_experts is not None:
-            as_int(self.max_experts, "max_experts", minimum=1)
+        for name in ("max_experts", "max_batch_updates"):
+            value = getattr(self, name)
+            if value is None or _is_auto(value):
+                continue
+            if isinstance(value, str):
+                raise TypeError(f"{name} must be an integer, None or 'auto', got {value!r}")
+            as_int(value, name, minimum=1)
         if self.distance not in DISTANCES:
             raise ValueError(f"distance must be one of {DISTANCES}, got {self.distance!r}")
         as_int(self.max_iter, "max_iter", minimum=0)
@@ -267,8 +303,6 @@ class OGPoE(Estimator):
         if r.ndim > 1 or r.size == 0 or np.any(r < 0) or np.any(r > 1):
             raise ValueError(f"inducing_refresh must be fraction(s) in [0, 1], got {r}")
         check_forgetting(self.forgetting)
-        if self.max_batch_updates is not None:
-            as_int(self.max_batch_updates, "max_batch_updates", minimum=1)
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         as_int(self.reservoir_size, "reservoir_size", minimum=2)
@@ -308,6 +342,30 @@ class OGPoE(Estimator):
         if _is_auto(self.global_mean):
             return "linear" if self._global_on else "zero"
         return self.global_mean
+
+    @property
+    def _aggregation(self) -> str:
+        """The default fusion rule (``aggregation``, "auto" resolved: ``rbcm`` with the global
+        expert, ``gpoe`` without)."""
+        if _is_auto(self.aggregation):
+            return "rbcm" if self._global_on else "gpoe"
+        return self.aggregation
+
+    @property
+    def _max_experts(self) -> int | None:
+        """``max_experts``, "auto" resolved: :data:`SHARED_MAX_EXPERTS` in the shared mode,
+        no cap in the published one."""
+        if _is_auto(self.max_experts):
+            return SHARED_MAX_EXPERTS if self.mode == "shared" else None
+        return self.max_experts
+
+    @property
+    def _max_batch_updates(self) -> int | None:
+        """``max_batch_updates``, "auto" resolved as ``max_experts`` (with
+        :data:`SHARED_MAX_BATCH_UPDATES`)."""
+        if _is_auto(self.max_batch_updates):
+            return SHARED_MAX_BATCH_UPDATES if self.mode == "shared" else None
+        return self.max_batch_updates
 
     @property
     def _lengthscale_max(self):
@@ -416,7 +474,7 @@ class OGPoE(Estimator):
                 self._set_scaling(X, R)
             self.n_features_in_, self.n_outputs_ = X.shape[1], Y.shape[1]
             self._rng = np.random.default_rng(self.seed)
-            self._dp = DPMeans(self.cluster_size, self.distance, self.max_experts)
+            self._dp = DPMeans(self.cluster_size, self.distance, self._max_experts)
             Xs, Rs = self._scale(X, R)
             self._shared = None
             self._global = None
@@ -453,7 +511,7 @@ class OGPoE(Estimator):
                 # a new expert inherits the posterior of the nearest existing one
                 d = np.linalg.norm(centers_before - self._dp.cluster_centers_[k], axis=1)
                 self.experts_.append(self.experts_[int(np.argmin(d))])
-            updates, dropped = self._pending.plan(labels, Xs, Rs, self.max_batch_updates)
+            updates, dropped = self._pending.plan(labels, Xs, Rs, self._max_batch_updates)
             for k, Xk, Rk in updates:
                 self.experts_[k] = self._update_expert(self.experts_[k], Xk, Rk)
             self.n_batches_ += 1
@@ -488,7 +546,7 @@ class OGPoE(Estimator):
         max_samples = as_int(max_samples, "max_samples", minimum=1)
         if not self.is_fitted:
             raise RuntimeError("OGPoE is not fitted yet: call partial_fit or fit first")
-        if self.max_batch_updates is not None:
+        if self._max_batch_updates is not None:
             max_samples += self._pending.capacity  # waiting samples join the next update
         state = self.experts_[0]
         rng = copy.deepcopy(self._rng)
@@ -668,7 +726,7 @@ class OGPoE(Estimator):
         Before any data, a model with a ``mean_function`` predicts that mean function (a
         standard deviation is not defined yet and ``return_std`` raises).
         """
-        method = self.aggregation if aggregation is None else aggregation
+        method = self._aggregation if aggregation is None else aggregation
         if method not in AGGREGATIONS:
             raise ValueError(f"aggregation must be one of {AGGREGATIONS}, got {method!r}")
         if not self.is_fitted and self.mean_function is not None and not return_std:

@@ -21,11 +21,20 @@ __all__ = ["FORMAT_VERSION", "load_model", "save_model"]
 
 # 2: the samples waiting for their expert's update (max_batch_updates); 3: mode="shared"'s
 # reservoir and hyperparameters; 4: the global expert's inducing inputs (global_expert); 5: the
-# defaults became mode="shared" with global_expert="auto" (params may hold "auto")
-FORMAT_VERSION = 5
-_READABLE = (1, 2, 3, 4, 5)
+# defaults became mode="shared" with global_expert="auto" (params may hold "auto"); 6:
+# aggregation, max_experts and max_batch_updates may hold "auto" (the shared mode's fusion and
+# capacity)
+FORMAT_VERSION = 6
+_READABLE = (1, 2, 3, 4, 5, 6)
 #: what a parameter absent from an older file meant when it was written (then the defaults)
-_OLD_DEFAULTS = {"mode": "published", "global_expert": False, "global_mean": "zero"}
+_OLD_DEFAULTS = {
+    "mode": "published",
+    "global_expert": False,
+    "global_mean": "zero",
+    "max_experts": None,
+    "max_batch_updates": None,
+    "aggregation": "gpoe",
+}
 _FORMAT = "ogpoe"
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
@@ -99,7 +108,7 @@ def load_model(cls, path, mean_function=None):
                 f"{f.path} was saved with a mean_function; pass the same one to load()"
             )
         params = dict(meta["params"])
-        if version < 5:
+        if version < 6:
             for key, value in _OLD_DEFAULTS.items():
                 params.setdefault(key, value)
         try:
@@ -175,7 +184,7 @@ def load_model(cls, path, mean_function=None):
             raise ValueError(f"{f.path}: entry 'expert_{key}' must be symmetric")
     model.x_mean_, model.x_scale_ = arrays["x_mean"], arrays["x_scale"]
     model.y_mean_, model.y_scale_ = arrays["y_mean"], arrays["y_scale"]
-    model._dp = DPMeans(model.cluster_size, model.distance, model.max_experts)
+    model._dp = DPMeans(model.cluster_size, model.distance, model._max_experts)
     model._dp.cluster_centers_, model._dp.counts_ = arrays["centers"], arrays["counts"]
     model.experts_ = [
         GPState(
