@@ -9,7 +9,12 @@ import pytest
 from continuumkit.learning import OGPoE, OnlineLearner
 from continuumkit.learning.aggregation import aggregate
 from continuumkit.learning.kernels import SquaredExponential
-from continuumkit.learning.shared_hyperparameters import SharedHyperparameters
+from continuumkit.learning.shared_hyperparameters import (
+    AFFINE_RIDGE,
+    SharedHyperparameters,
+    affine_mean,
+    fit_affine_mean,
+)
 from continuumkit.learning.sparse_gp import fit_sgpr, predict_state
 
 
@@ -515,8 +520,9 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
 
 
 def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
-    """global_mean='linear': the global expert is an affine least-squares map of the reservoir
-    (computed here by the normal equations) plus the SGPR posterior of the residual, fused by
+    """global_mean='linear': the global expert is an affine ridge least-squares map of the
+    reservoir (computed here by the normal equations, the slopes penalised by AFFINE_RIDGE n)
+    plus the SGPR posterior of the residual, fused by
     GPoE; far from the data the fused prediction follows that plane (the zero-mean global
     expert reverts to the output mean there); a save round-trips it and further training."""
     rng = np.random.default_rng(3)
@@ -531,7 +537,8 @@ def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
         zero.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
     sh = model._shared
     A = np.hstack([sh.X, np.ones((sh.X.shape[0], 1))])
-    W = np.linalg.solve(A.T @ A, A.T @ sh.R)
+    penalty = AFFINE_RIDGE * sh.X.shape[0] * np.diag([1.0, 1.0, 0.0])  # not the intercept
+    W = np.linalg.solve(A.T @ A + penalty, A.T @ sh.R)
     xt = np.column_stack([np.linspace(-3, 3, 40), np.linspace(-2, 2, 40)])
     gm, gv, g_variance = _reservoir_posterior(sh, sh.R - A @ W, xt)
     gm = gm + np.hstack([xt, np.ones((40, 1))]) @ W
@@ -553,6 +560,48 @@ def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
         for lo in range(1000, 1200, 100):
             m.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
     assert np.array_equal(model.predict(far), loaded.predict(far))
+
+
+def test_the_affine_mean_is_a_ridge_fit_and_older_files_keep_none(tmp_path):
+    """fit_affine_mean: ridge 0 is ordinary least squares; the ridge keeps the plane of a
+    nearly collinear stretch (two inputs moving together) from growing steep across it, where
+    least squares fits the noise; a file of format 5 (no ridge then) loads with ridge 0."""
+    rng = np.random.default_rng(0)
+    t = rng.uniform(-1, 1, 200)
+    X = np.column_stack([t, t + 1e-4 * rng.standard_normal(200)])  # one direction hardly varies
+    R = (t + 0.1 * rng.standard_normal(200))[:, None]
+    A = np.hstack([X, np.ones((200, 1))])
+    np.testing.assert_allclose(
+        fit_affine_mean(X, R, 0.0), np.linalg.lstsq(A, R, rcond=None)[0], rtol=1e-8, atol=1e-10
+    )
+    plain, ridge = fit_affine_mean(X, R, 0.0), fit_affine_mean(X, R)
+    across = np.array([[1.0, -1.0]])  # off the stretch, across the collinear direction
+    assert abs(affine_mean(across, plain)[0, 0]) > 10  # least squares: steep across it
+    assert abs(affine_mean(across, ridge)[0, 0]) < 0.5  # the ridge: nearly flat across it
+    np.testing.assert_allclose(affine_mean(X, ridge), affine_mean(X, plain), atol=0.05)
+    # an older file: its reservoir's affine mean was fitted without the ridge
+    Xs, ys = _trajectory_stream(300)
+    model = OGPoE(num_inducing=6, cluster_size=1.5, max_iter=10).fit(Xs, ys, batch_size=100)
+    path = model.save(tmp_path / "m.npz")
+    with np.load(path) as f:
+        entries = dict(f)
+    meta = json.loads(str(entries["meta"]))
+    assert meta["shared"]["affine_ridge"] == AFFINE_RIDGE
+    del meta["shared"]["affine_ridge"]
+    meta["format_version"] = 5
+    entries["meta"] = np.array(json.dumps(meta))
+    entries["format_version"] = np.array(5)
+    np.savez(tmp_path / "v5.npz", **entries)
+    old = OGPoE.load(tmp_path / "v5.npz")
+    assert old._shared.affine_ridge == 0.0
+    np.testing.assert_array_equal(
+        old._global[1], fit_affine_mean(model._shared.X, model._shared.R, 0.0)
+    )
+    meta["shared"]["affine_ridge"] = -1.0
+    entries["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "bad.npz", **entries)
+    with pytest.raises(ValueError, match="affine_ridge"):
+        OGPoE.load(tmp_path / "bad.npz")
 
 
 def test_global_expert_validation():

@@ -172,8 +172,10 @@ class OGPoE(Estimator):
             (6,000 samples, ten stream seeds; 1.40x fused by GPoE) where the published method's
             averaged 1.92x, and 1.06x against 15x on the CTR's tip stream; on a SARCOS-like
             stream tested on its own distribution the published method is better (RMSE 0.74x
-            against 0.92x the offline SGPR's on 5,000 samples, two seeds): see the OGPoE
-            methods page.
+            against 0.92x the offline SGPR's on 5,000 samples, two seeds), and much better on
+            data without time order (the same samples shuffled: 0.74x against 1.83x): for a
+            data set replayed in random order use ``mode="published"``; see the OGPoE methods
+            page.
         reservoir_size: samples kept for the shared fit (``mode="shared"``).
         shared_starts: fits of each shared refit from other random initial inducing inputs,
             the highest collapsed bound on the reservoir kept (``mode="shared"``; an addition).
@@ -204,10 +206,11 @@ class OGPoE(Estimator):
             trajectory streams it lowered the nMSE ratio to the offline SGPR (see the OGPoE
             methods page).
         global_mean: the global expert's prior mean, ``"zero"``, ``"linear"`` or ``"auto"``
-            (the default: linear when the global expert is on). Linear: an ordinary
-            least-squares affine map fitted to the reservoir at every batch, the SGPR
-            posterior then modelling the residual (an addition to the source). Far from the
-            data the global expert, and with it the fused prediction, then extrapolates that
+            (the default: linear when the global expert is on). Linear: a ridge
+            least-squares affine map fitted to the reservoir at every batch (the slopes
+            penalised by ``AFFINE_RIDGE`` n, ``shared_hyperparameters.fit_affine_mean``), the
+            SGPR posterior then modelling the residual (an addition to the source). Far from
+            the data the global expert, and with it the fused prediction, then extrapolates that
             plane instead of reverting to the output mean, as a robot's inverse dynamics does
             in the joint accelerations (linear in them). On the arm's trajectory streams it
             lowered the mean nMSE ratio to the offline SGPR over eight seeds (1.41 -> 1.31 on

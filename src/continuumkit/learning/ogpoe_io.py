@@ -23,7 +23,7 @@ __all__ = ["FORMAT_VERSION", "load_model", "save_model"]
 # reservoir and hyperparameters; 4: the global expert's inducing inputs (global_expert); 5: the
 # defaults became mode="shared" with global_expert="auto" (params may hold "auto"); 6:
 # aggregation, max_experts and max_batch_updates may hold "auto" (the shared mode's fusion and
-# capacity)
+# capacity), and the global expert's affine mean has a ridge (meta['shared']['affine_ridge'])
 FORMAT_VERSION = 6
 _READABLE = (1, 2, 3, 4, 5, 6)
 #: what a parameter absent from an older file meant when it was written (then the defaults)
@@ -158,10 +158,13 @@ def load_model(cls, path, mean_function=None):
             try:
                 n_seen, next_fit = int(sm["n_seen"]), int(sm["next_fit"])
                 sv, sn = float(sm["variance"]), float(sm["noise_variance"])
+                ridge = float(sm.get("affine_ridge", 0.0))
             except (KeyError, TypeError, ValueError) as exc:
                 raise f.fail(f"meta['shared'] is incomplete or not numeric ({exc})") from None
             if n_seen < 1 or next_fit <= n_seen or not (sv > 0 and sn > 0):
                 raise f.fail("meta['shared'] holds out-of-range counts or variances")
+            if not (np.isfinite(ridge) and ridge >= 0):
+                raise f.fail(f"meta['shared']['affine_ridge'] must be >= 0, got {ridge}")
             sX = f.array("shared_X", (None, D))
             if not 1 <= sX.shape[0] <= model.reservoir_size:
                 raise f.fail(f"entry 'shared_X' must hold 1..{model.reservoir_size} samples")

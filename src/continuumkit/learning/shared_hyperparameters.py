@@ -40,18 +40,37 @@ from continuumkit.learning.sparse_gp import (
 )
 from continuumkit.threads import single_blas_thread
 
-__all__ = ["SharedHyperparameters", "affine_mean", "fit_affine_mean"]
+__all__ = ["AFFINE_RIDGE", "SharedHyperparameters", "affine_mean", "fit_affine_mean"]
+
+#: ridge penalty of the global expert's affine mean, per sample, on the slopes (in the model's
+#: scaled input units): W minimises |[X, 1] W - R|^2 + AFFINE_RIDGE n |W_slopes|^2
+AFFINE_RIDGE = 1e-2
 
 
-def fit_affine_mean(X, R) -> np.ndarray:
-    """Least-squares weights W, (D + 1, p), of the affine map [X, 1] W ~ R (the minimum-norm
-    solution where inputs are collinear, e.g. a joint that never moved).
+def fit_affine_mean(X, R, ridge: float = AFFINE_RIDGE) -> np.ndarray:
+    """Ridge least-squares weights W, (D + 1, p), of the affine map [X, 1] W ~ R: the slopes
+    penalised by ``ridge * n`` (n samples; the intercept is not), the minimum-norm solution
+    where that leaves directions undetermined (``ridge=0`` and collinear inputs, e.g. a joint
+    that never moved).
+
+    Why a ridge: early in a stream the reservoir holds a few stretches of one trajectory, whose
+    21 inputs are nearly collinear; the plain least-squares plane is then steep across the
+    directions the data hardly vary in, and a batch from a new region is predicted far off
+    (on the SARCOS-like stream, each batch predicted before it is learned: mean squared error
+    up to 2.6e6 in standardised units). With the penalty 0.01 n that error fell to 21 and the
+    final scores on held-out trajectories moved by at most 0.1 of the offline SGPR's (see the
+    OGPoE methods page).
 
     On one BLAS thread: LAPACK's threads would keep spinning after this small solve and slow
     the expert updates that follow it (a 2-core machine: 50-70 ms more per batch)."""
-    A = np.hstack([X, np.ones((X.shape[0], 1))])
+    n, D = X.shape
+    A = np.hstack([X, np.ones((n, 1))])
+    B = R
+    if ridge > 0:  # the penalty as extra rows: sqrt(ridge n) I W_slopes ~ 0
+        A = np.vstack([A, np.hstack([np.sqrt(ridge * n) * np.eye(D), np.zeros((D, 1))])])
+        B = np.vstack([R, np.zeros((D, R.shape[1]))])
     with single_blas_thread():
-        return np.linalg.lstsq(A, R, rcond=None)[0]
+        return np.linalg.lstsq(A, B, rcond=None)[0]
 
 
 def affine_mean(X, weights) -> np.ndarray:
@@ -73,6 +92,8 @@ class SharedHyperparameters:
         growth: refit when the samples seen have grown by this factor since the last fit
             (2: doubling). Over a stream of n samples that is about log(n) / log(growth)
             refits, the last one on the first n / growth samples or more.
+        affine_ridge: the ridge of the global expert's affine mean (:func:`fit_affine_mean`;
+            0 in models saved before save format 6).
     """
 
     def __init__(
@@ -83,8 +104,10 @@ class SharedHyperparameters:
         seed: int,
         starts: int = 1,
         growth: float = 2.0,
+        affine_ridge: float = AFFINE_RIDGE,
     ):
         self.capacity = int(capacity)
+        self.affine_ridge = float(affine_ridge)
         self.num_inducing = int(num_inducing)
         self.max_iter = int(max_iter)
         self.starts = int(starts)
@@ -164,7 +187,7 @@ class SharedHyperparameters:
         the reservoir; q(u) is then of the residual; None otherwise). A deterministic function
         of this object's saved state."""
         kernel, noise = self.kernel()  # uncapped
-        weights = fit_affine_mean(self.X, self.R) if linear else None
+        weights = fit_affine_mean(self.X, self.R, self.affine_ridge) if linear else None
         R = self.R if weights is None else self.R - affine_mean(self.X, weights)
         state = fit_sgpr(
             self.X,
@@ -205,6 +228,7 @@ class SharedHyperparameters:
             "noise_variance": self.noise_variance,
             "rng": self.rng.bit_generator.state,
             "lower_bound": self.lower_bound,
+            "affine_ridge": self.affine_ridge,
         }
 
     def arrays(self) -> dict:
@@ -227,7 +251,9 @@ class SharedHyperparameters:
         starts=1,
         growth=2.0,
     ):
-        out = cls(capacity, num_inducing, max_iter, 0, starts, growth)
+        # files written before format 6 fitted the affine mean without a ridge
+        ridge = float(meta.get("affine_ridge", 0.0))
+        out = cls(capacity, num_inducing, max_iter, 0, starts, growth, ridge)
         out.lower_bound = float(meta.get("lower_bound", float("nan")))  # absent in older files
         out.inducing_inputs = Z
         out.rng.bit_generator.state = meta["rng"]
