@@ -79,7 +79,8 @@ _STANDARDIZE = (True, False, "inputs", "outputs")
 MODES = ("published", "shared")
 #: ``global_mean``: the global expert's prior mean
 GLOBAL_MEANS = ("zero", "linear")
-#: ``global_expert`` / ``global_mean`` value that resolves by ``mode``
+#: the parameter value that resolves by ``mode`` (``global_expert``, ``global_mean``,
+#: ``aggregation``, ``max_experts``, ``max_batch_updates``)
 AUTO = "auto"
 #: the shared mode's capacity (``max_experts`` / ``max_batch_updates`` "auto"): at most this many
 #: experts, and this many expert updates per batch. Neither bound is reached on the streams the
@@ -354,21 +355,20 @@ class OGPoE(Estimator):
             return "rbcm" if self._global_on else "gpoe"
         return self.aggregation
 
+    def _cap(self, value, shared_cap: int) -> int | None:
+        """A capacity parameter, "auto" resolved: ``shared_cap`` in the shared mode, no cap in
+        the published one."""
+        if _is_auto(value):
+            return shared_cap if self.mode == "shared" else None
+        return value
+
     @property
     def _max_experts(self) -> int | None:
-        """``max_experts``, "auto" resolved: :data:`SHARED_MAX_EXPERTS` in the shared mode,
-        no cap in the published one."""
-        if _is_auto(self.max_experts):
-            return SHARED_MAX_EXPERTS if self.mode == "shared" else None
-        return self.max_experts
+        return self._cap(self.max_experts, SHARED_MAX_EXPERTS)
 
     @property
     def _max_batch_updates(self) -> int | None:
-        """``max_batch_updates``, "auto" resolved as ``max_experts`` (with
-        :data:`SHARED_MAX_BATCH_UPDATES`)."""
-        if _is_auto(self.max_batch_updates):
-            return SHARED_MAX_BATCH_UPDATES if self.mode == "shared" else None
-        return self.max_batch_updates
+        return self._cap(self.max_batch_updates, SHARED_MAX_BATCH_UPDATES)
 
     @property
     def _lengthscale_max(self):

@@ -158,6 +158,7 @@ def load_model(cls, path, mean_function=None):
             try:
                 n_seen, next_fit = int(sm["n_seen"]), int(sm["next_fit"])
                 sv, sn = float(sm["variance"]), float(sm["noise_variance"])
+                # files written before format 6 fitted the affine mean without a ridge
                 ridge = float(sm.get("affine_ridge", 0.0))
             except (KeyError, TypeError, ValueError) as exc:
                 raise f.fail(f"meta['shared'] is incomplete or not numeric ({exc})") from None
@@ -174,6 +175,7 @@ def load_model(cls, path, mean_function=None):
                 "R": f.array("shared_R", (sX.shape[0], p)),
                 "lengthscale": f.array("shared_lengthscale", (D,), positive=True),
                 "Z": None,
+                "affine_ridge": ridge,
             }
             if "shared_Z" in f:
                 f_shared["Z"] = f.array("shared_Z", (None, D))
@@ -238,6 +240,7 @@ def load_model(cls, path, mean_function=None):
                 f_shared["Z"],
                 model.shared_starts,
                 model.shared_refit_growth,
+                f_shared["affine_ridge"],
             )
         except (TypeError, ValueError, KeyError) as exc:
             raise ValueError(f"{f.path}: meta['shared']['rng'] is not valid ({exc})") from None

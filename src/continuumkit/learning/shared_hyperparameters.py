@@ -250,10 +250,9 @@ class SharedHyperparameters:
         Z=None,
         starts=1,
         growth=2.0,
+        affine_ridge=AFFINE_RIDGE,
     ):
-        # files written before format 6 fitted the affine mean without a ridge
-        ridge = float(meta.get("affine_ridge", 0.0))
-        out = cls(capacity, num_inducing, max_iter, 0, starts, growth, ridge)
+        out = cls(capacity, num_inducing, max_iter, 0, starts, growth, affine_ridge)
         out.lower_bound = float(meta.get("lower_bound", float("nan")))  # absent in older files
         out.inducing_inputs = Z
         out.rng.bit_generator.state = meta["rng"]
