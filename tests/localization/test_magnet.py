@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,9 @@ from continuumkit.localization import (
     sensor_array,
     simulate_readings,
 )
+
+# the localizer's seeded cold solves: CI runs them again with the CPU features limited to AVX2
+pytestmark = pytest.mark.statistical
 
 SENSORS = sensor_array()
 MOMENT = ring_magnet_moment()
@@ -125,26 +130,115 @@ def test_bad_input():
     )
 
 
-def test_1000_cold_solves_find_the_right_minimum():
-    """Cold solves (no initial guess) over the whole default workspace, any axis, 30 nT noise,
-    an unknown uniform field of ~50 uT: never a wrong local minimum."""
-    loc = MagnetLocalizer(SENSORS, MOMENT)
-    lo, hi = loc.workspace
-    rng = np.random.default_rng(11)
-    errors, verdicts = [], []
-    for _ in range(1000):
+def _cold_cases(n, seed=11):
+    """n seeded cold-solve cases over the whole default workspace: any axis, 30 nT noise and
+    an unknown uniform field of ~50 uT."""
+    lo, hi = np.array(MagnetLocalizer(SENSORS, MOMENT).workspace)
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
         p = lo + rng.uniform(size=3) * (hi - lo)
         u = rng.normal(size=3)
         u /= np.linalg.norm(u)
         earth = rng.normal(scale=30e-6, size=3)
-        B = simulate_readings(p, u, MOMENT, SENSORS, noise=30e-9, background=earth, rng=rng)
+        yield p, simulate_readings(p, u, MOMENT, SENSORS, noise=30e-9, background=earth, rng=rng)
+
+
+def _wrong_but_converged(n, perturb=0.0):
+    """Cold solves of n cases: the errors, how many are > 2 mm off with converged=True, and
+    the fraction converged. ``perturb`` multiplies each reading by (1 + perturb N(0, 1))."""
+    loc = MagnetLocalizer(SENSORS, MOMENT)
+    rng = np.random.default_rng(12)
+    errors, verdicts = [], []
+    for p, B in _cold_cases(n):
+        if perturb:
+            B = B * (1 + perturb * rng.normal(size=B.shape))
         pose = loc.solve(B)
         errors.append(np.linalg.norm(pose.position - p))
         verdicts.append(pose.converged)
-    errors = np.array(errors)
+    errors, verdicts = np.array(errors), np.array(verdicts)
+    return errors, int(np.sum(verdicts & (errors > 2e-3))), float(np.mean(verdicts))
+
+
+def test_1000_cold_solves_find_the_right_minimum():
+    """Cold solves (no initial guess): never a wrong local minimum, never one vouched for."""
+    errors, wrong, converged = _wrong_but_converged(1000)
+    assert wrong == 0
     assert np.sum(errors > 5e-3) == 0  # before multi-start: 3-5 per 200
     assert errors.max() < 2e-3
-    assert np.mean(verdicts) > 0.99  # false rejections at about the significance level
+    assert converged > 0.99  # false rejections at about the significance level
+
+
+def test_case_435_whose_first_start_stopped_at_the_rim_of_the_axis_chart():
+    """Case 435 of the seeded cold solves: its best grid start used to stop 5.9 mm off with a
+    passing verdict (chi-square 20 against 0.02 at the true pose), the axis chart run off to
+    its rim; on some CPUs the last bits decided it. Now neither the first start nor readings
+    perturbed at 1e-13 relative (no sensor tells them apart) give anything but the pose."""
+    p, B = list(_cold_cases(436))[435]
+    loc = MagnetLocalizer(SENSORS, MOMENT)
+    first = loc._fit(B, *loc._grid_starts(B, 1)[0])
+    assert first.converged and np.linalg.norm(first.position - p) < 1e-3
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = loc.solve(B * (1 + 1e-13 * rng.normal(size=B.shape)))
+        assert q.converged and np.linalg.norm(q.position - p) < 1e-3
+        assert q.n_agree == 2
+
+
+@pytest.mark.parametrize("degrees", [100.0, 150.0, 179.0])
+def test_an_axis_beyond_the_start_hemisphere_is_reached(degrees, monkeypatch):
+    """From the true position with a start axis more than 90 degrees off, the chart centred
+    on the start cannot hold the answer; re-centring reaches it. Without re-centring the fit
+    stops on its tolerance at the chart's rim, short of the minimum."""
+    p, u = np.array([0.01, 0.03, 0.2]), np.array([0.0, 0.6, 0.8])
+    B = simulate_readings(p, u, MOMENT, SENSORS, noise=0.0)
+    w = np.cross(u, [1.0, 0.0, 0.0])
+    w /= np.linalg.norm(w)
+    t = np.radians(degrees)
+    u0 = np.cos(t) * u + np.sin(t) * w
+    loc = MagnetLocalizer(SENSORS, MOMENT, estimate_background=False)
+    pose = loc._fit(B, p, u0, np.zeros(3))
+    assert pose.converged and _angle(pose.direction, u) < 1e-6
+    assert np.linalg.norm(pose.position - p) < 1e-6
+    monkeypatch.setattr("continuumkit.localization.magnet.MAX_RECENTRES", 0)
+    stuck = loc._fit(B, p, u0, np.zeros(3))
+    assert not stuck.converged and _angle(stuck.direction, u) > 1e-3
+
+
+def test_the_lowest_passing_minimum_confirmed_by_a_second_start_is_returned(monkeypatch):
+    """A wrong minimum can pass the verdict (the model error is generous): a cold solve
+    keeps starting until two starts agree on the passing minimum of lowest chi-square."""
+    loc = MagnetLocalizer(SENSORS, MOMENT)
+    _, B = next(_cold_cases(1))
+    right = loc.solve(B)
+    wrong = replace(right, position=right.position + np.array([0.006, 0.0, 0.0]), chi2=20.0)
+    failed = replace(right, position=np.zeros(3), converged=False, verdict="x", chi2=1e9)
+    poses = iter([wrong, failed, right, wrong, replace(right, position=right.position + 1e-7)])
+    monkeypatch.setattr(loc, "_fit", lambda *a: next(poses))
+    pose = loc.solve(B)
+    assert pose.position is right.position and pose.n_agree == 2 and pose.n_starts == 5
+    # the starts run out: the lowest passing minimum, unconfirmed
+    poses = iter([wrong, right] + [failed] * (loc.n_starts - 2))
+    pose = loc.solve(B)
+    assert pose.position is right.position and pose.n_agree == 1
+    assert pose.n_starts == loc.n_starts
+    # none passes: the lowest residual, not converged
+    poses = iter([failed] * loc.n_starts)
+    pose = loc.solve(B)
+    assert not pose.converged and pose.n_agree == 0
+
+
+def test_one_start_has_nothing_to_confirm_it():
+    _, B = next(_cold_cases(1))
+    pose = MagnetLocalizer(SENSORS, MOMENT, n_starts=1).solve(B)
+    assert pose.n_starts == 1 and pose.n_agree == (1 if pose.converged else 0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("perturb", [0.0, 1e-13])
+def test_10000_cold_solves_never_vouch_for_a_wrong_minimum(perturb):
+    _, wrong, converged = _wrong_but_converged(10_000, perturb)
+    assert wrong == 0
+    assert converged > 0.99
 
 
 def test_readings_of_noise_alone_fail_the_verdict():

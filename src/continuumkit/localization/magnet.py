@@ -1,9 +1,12 @@
-"""Permanent-magnet tip localization from a grid of 3-axis magnetometers (dissertation ch. 2).
+r"""Permanent-magnet tip localization from a grid of 3-axis magnetometers (dissertation ch. 2).
 
 A magnet at the robot tip, magnetised along the tip tangent, is a point dipole of moment
-m = |m| u. At a sensor at r from the magnet it produces
+$m = \lvert m \rvert u$. At a sensor at $r$ from the magnet, with $\hat r = r / \lVert r \rVert$,
+it produces
 
-    B = mu0 / (4 pi) (3 (m . r^) r^ - m) / |r|^3.
+$$
+B = \frac{\mu_0}{4 \pi} \, \frac{3 (m \cdot \hat r) \hat r - m}{\lVert r \rVert^3}.
+$$
 
 The localizer fits the 5-DoF pose (position and unit axis u; roll about u is unobservable) to
 the readings of all sensors with Levenberg-Marquardt (``scipy.optimize.least_squares``, Jacobian
@@ -128,19 +131,25 @@ class MagnetPose:
     """A localizer solution.
 
     Attributes:
-        position: (3,) [m]; direction: (3,) unit magnet axis (the tip tangent);
-        background: (3,) estimated uniform field [T] (zeros when not estimated);
-        residual: RMS of the field residual [T]; covariance: (5, 5) covariance of
-        (position [m], two small rotations of the axis [rad]) from the Gauss-Newton
-        approximation with the residual variance;
+        position: (3,) [m].
+        direction: (3,) unit magnet axis (the tip tangent).
+        background: (3,) estimated uniform field [T] (zeros when not estimated).
+        residual: RMS of the field residual [T].
+        covariance: (5, 5) covariance of (position [m], two small rotations of the axis
+            [rad]) from the Gauss-Newton approximation with the residual variance.
         converged: the fit verdict passed (see ``verdict``): the answer is consistent with
-            the readings, not merely where the optimiser stopped; n_evaluations (all starts);
+            the readings, not merely where the optimiser stopped.
+        n_evaluations: model evaluations (all starts).
         verdict: ``"ok"`` or why not: ``"solver did not converge"``, ``"residual too large for
             the noise"`` (chi-square test), ``"outside the workspace"``, ``"covariance not
-            finite"``;
-        chi2: sum of squared residuals in units of each reading's standard deviation;
+            finite"``.
+        chi2: sum of squared residuals in units of each reading's standard deviation.
         p_value: the chi-square probability of a residual at least this large if the model
-            holds; n_starts: how many starts a cold solve tried.
+            holds.
+        n_starts: how many starts a cold solve tried.
+        n_agree: how many of them
+            reached the returned minimum with a passing verdict (a cold solve stops at 2;
+            1 means no second start confirmed it, 0 that none passed).
     """
 
     position: np.ndarray
@@ -154,6 +163,7 @@ class MagnetPose:
     chi2: float = float("nan")
     p_value: float = float("nan")
     n_starts: int = 1
+    n_agree: int = 1
 
 
 def _axis(ab, frame):
@@ -181,30 +191,37 @@ class MagnetLocalizer:
 
     Args:
         sensor_positions: (n, 3) sensor positions [m], n >= 2 (>= 3 with a background field).
-        moment_magnitude: |m| of the magnet [A m^2], e.g. :func:`ring_magnet_moment`.
+        moment_magnitude: |m| of the magnet [A m^2], e.g. `ring_magnet_moment`.
         estimate_background: also fit a uniform background field (3 more unknowns). On by
             default: the Earth's ~50 uT is always there, and ignoring it costs centimetres.
         workspace: ((xmin, ymin, zmin), (xmax, ymax, zmax)) [m] searched when no initial guess
             is given, and where an answer must lie to pass the verdict; default: the box above
             the default sensor array.
+        calibration: a
+        [`MagnetometerCalibration`][continuumkit.localization.MagnetometerCalibration] of the
+            array: raw readings are corrected (gains, offsets) and the Earth field removed
+            before the fit. None: readings are taken as the field itself.
         noise: standard deviation of each reading component [T] (the sensors' noise).
         model_error: relative error of the field model per reading (the dipole assumption, gain
             errors): reading i has variance noise^2 + (model_error |B_i|)^2 in the chi-square.
             The default covers the dipole assumption for the default ring magnet down to 4 cm
             from a sensor (at most 2.0 % there, against a finite-size model).
-        n_starts: grid candidates a cold solve starts Levenberg-Marquardt from (best first; it
-            stops at the first answer whose verdict passes).
+        n_starts: at most this many grid candidates a cold solve starts Levenberg-Marquardt
+            from (best first, no two within one grid step); it stops once two starts agree on
+            the passing minimum of lowest chi-square, and returns that minimum.
         significance: the chi-square test rejects a fit whose p-value is below this.
 
     Guarantees: ``converged`` is True only if least squares converged, the chi-square test
     passes for the stated noise and model error, the position is inside the workspace, and the
-    covariance is finite and positive definite. Cold solves over the default workspace, with
-    the magnet at least 4 cm above the default array and 30 nT noise, found the right minimum
-    in 1,000 of 1,000 random poses (``tests/localization``); readings of noise alone fail. A
-    correct fit fails the chi-square test with probability ``significance`` (by design).
-        calibration: a :class:`~continuumkit.localization.MagnetometerCalibration` of the
-            array: raw readings are corrected (gains, offsets) and the Earth field removed
-            before the fit. None: readings are taken as the field itself.
+    covariance is finite and positive definite. A cold solve returns the passing minimum of
+    lowest chi-square among its starts, confirmed by a second start where one reaches it: a
+    wrong local minimum can pass the chi-square test (the model error is generous), so one
+    passing start is not enough. Cold solves over the default workspace, with the magnet at
+    least 4 cm above the default array and 30 nT noise, found the right minimum in 10,000 of
+    10,000 random poses, also with the readings perturbed by 1e-13 relative (which the
+    single-start rule got wrong on some CPUs; ``tests/localization``); readings of noise alone
+    fail. A correct fit fails the chi-square test with probability ``significance`` (by
+    design).
     """
 
     def __init__(
@@ -276,22 +293,32 @@ class MagnetLocalizer:
         d = np.linalg.norm(PP[:, None, :] - self.sensor_positions[None], axis=-1).min(axis=1)
         keep = d > 1e-3
         PP, UU = PP[keep], UU[keep]
-        return PP, UU, np.asarray(self._batch_field(PP, UU))
+        where = np.unique(PP, axis=0, return_inverse=True)[1].ravel()  # grid position index
+        pred = np.asarray(self._batch_field(PP, UU))
+        # with a background, the best uniform offset for a candidate is its mean residual per
+        # axis: the cost compares fields with their per-axis means removed
+        centred = pred.reshape(len(pred), -1, 3)
+        if self.estimate_background:
+            centred = centred - centred.mean(axis=1, keepdims=True)
+        centred = centred.reshape(len(pred), -1)
+        return PP, UU, pred, where, centred, np.sum(centred**2, axis=1)
 
     def _grid_starts(self, readings, k: int):
         """The k best grid candidates (position, axis, background), best first, no two within
         one grid step of each other (so the starts are different basins, not neighbours)."""
-        PP, UU, pred = self._candidates
+        PP, UU, pred, where, centred, norm2 = self._candidates
         y = readings.ravel()
-        diff = (y - pred).reshape(len(pred), -1, 3)
-        if self.estimate_background:
-            # the best uniform offset for each candidate is the mean residual per axis
-            diff = diff - diff.mean(axis=1, keepdims=True)
-        cost = np.sum(diff**2, axis=(1, 2))
+        yc = readings - readings.mean(axis=0) if self.estimate_background else readings
+        # |yc - c|^2 up to the constant |yc|^2
+        cost = norm2 - 2.0 * (centred @ yc.ravel())
         lo, hi = self.workspace
         step = np.linalg.norm((hi - lo) / 6.0)
+        # candidates sharing a grid position are neighbours: rank positions by their best axis
+        order = np.lexsort((cost, where))  # by position, then cost
+        first = np.r_[True, where[order][1:] != where[order][:-1]]
+        best_at = order[first]
         starts = []
-        for idx in np.argsort(cost):
+        for idx in best_at[np.argsort(cost[best_at])]:
             p = PP[idx]
             if all(np.linalg.norm(p - q[0]) > step for q in starts):
                 background = (y - pred[idx]).reshape(-1, 3).mean(axis=0)
@@ -305,11 +332,11 @@ class MagnetLocalizer:
 
         Args:
             readings: one 3-axis reading per sensor.
-            initial_guess: the last :class:`MagnetPose` (warm start: one Levenberg-Marquardt
+            initial_guess: the last `MagnetPose` (warm start: one Levenberg-Marquardt
                 run from it); None for a cold solve from up to ``n_starts`` grid candidates.
 
         Returns:
-            the :class:`MagnetPose` with the lowest residual found, with its verdict
+            the `MagnetPose` with the lowest residual found, with its verdict
             (``converged`` only when the verdict passes; see the class docstring). After a
             failed warm solve, a cold one (``initial_guess=None``) may recover the track.
         """
@@ -325,19 +352,44 @@ class MagnetLocalizer:
                 raise TypeError("initial_guess must be a MagnetPose (or None)")
             g = initial_guess
             return self._fit(B, g.position, g.direction, g.background)
+        # A start can stop in a wrong local minimum whose residual still passes the verdict
+        # (the model error allows 2.5 % per reading); which basin the first start falls into
+        # can then hang on the last bits of floating point. So a cold solve runs starts until
+        # the best passing minimum has been reached from two distinct starts.
         best, evaluations, tried = None, 0, 0
+        minima = []  # [pose, starts that reached it] for each distinct passing minimum
         for p0, u0, b0 in self._grid_starts(B, self.n_starts):
             pose = self._fit(B, p0, u0, b0)
             evaluations += pose.n_evaluations
             tried += 1
             if best is None or pose.residual < best.residual:
                 best = pose
-            if pose.converged:
+            if not pose.converged:
+                continue
+            for entry in minima:
+                if _same_minimum(entry[0], pose):
+                    entry[1] += 1
+                    break
+            else:
+                minima.append([pose, 1])
+            top = min(minima, key=lambda e: e[0].chi2)
+            if top[1] >= 2:
                 break
-        return replace(best, n_evaluations=evaluations, n_starts=tried)
+        if minima:
+            best, agree = min(minima, key=lambda e: e[0].chi2)
+        else:
+            agree = 0
+        return replace(best, n_evaluations=evaluations, n_starts=tried, n_agree=agree)
 
     def _fit(self, B, p0, u0, b0) -> MagnetPose:
-        """One Levenberg-Marquardt run from (p0, u0, b0) and the verdict on its answer."""
+        """Levenberg-Marquardt from (p0, u0, b0) and the verdict on its answer.
+
+        The axis chart u = normalise(u0 + a e1 + b e2) covers the hemisphere around u0 and
+        flattens towards its rim: an axis more than 90 degrees from the start is reached only as
+        (a, b) runs off to infinity, where the cost no longer changes and the solver stops on
+        its tolerance short of the minimum. So when the answer lies more than 45 degrees from
+        the chart's centre (|(a, b)| > 1), the chart is re-centred on it and the fit resumed.
+        """
         frame = _frame(u0)
         x0 = np.concatenate([p0, np.zeros(2)] + ([b0] if self.estimate_background else []))
         # fields of 1e-5 T: scale residuals to uT so the solver's tolerances mean something
@@ -350,7 +402,16 @@ class MagnetLocalizer:
         def jac(x):
             return np.asarray(self._jac(x, frame)) * scale
 
-        sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        nfev = 0
+        for _ in range(MAX_RECENTRES + 1):
+            sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+            nfev += sol.nfev
+            if np.linalg.norm(sol.x[3:5]) <= 1.0:
+                break
+            frame = _frame(np.asarray(_axis(sol.x[3:5], frame)))
+            x0 = sol.x.copy()
+            x0[3:5] = 0.0
+        regular_chart = np.linalg.norm(sol.x[3:5]) <= 1.0
         x = sol.x
         r = sol.fun / scale
         dof = max(r.size - x.size, 1)
@@ -368,7 +429,7 @@ class MagnetLocalizer:
         p_value = float(_chi2_sf(chi2, dof))
         position = x[:3].copy()
         lo, hi = self.workspace
-        if not sol.success:
+        if not (sol.success and regular_chart):
             verdict = "solver did not converge"
         elif p_value < self.significance:
             verdict = "residual too large for the noise"
@@ -385,11 +446,21 @@ class MagnetLocalizer:
             residual=float(np.sqrt(np.mean(r**2))),
             covariance=cov[:5, :5],
             converged=verdict == "ok",
-            n_evaluations=int(sol.nfev),
+            n_evaluations=int(nfev),
             verdict=verdict,
             chi2=chi2,
             p_value=p_value,
         )
+
+
+MAX_RECENTRES = 4  # re-centrings of the axis chart in one fit (one is almost always enough)
+SAME_MINIMUM = 1e-4  # [m]: two fits this close (and within 1e-3 rad) are one minimum
+
+
+def _same_minimum(a: MagnetPose, b: MagnetPose) -> bool:
+    """Whether two fits stopped at the same minimum (LM runs into one basin agree to ~1e-9)."""
+    close = np.linalg.norm(a.position - b.position) < SAME_MINIMUM
+    return bool(close and np.linalg.norm(a.direction - b.direction) < 1e-3)
 
 
 def _chi2_sf(x, dof):
