@@ -60,3 +60,34 @@ def test_write_is_atomic_and_guards_the_header(tmp_path):
             f.header("thing", 2)
     with pytest.raises(ValueError, match="header"):
         write_npz(tmp_path / "b.npz", "thing", 1, format_version=np.asarray(2))
+
+
+@pytest.mark.parametrize(
+    ("content", "what"),
+    [
+        (b"this is not a saved model\n" * 4, "neither the zip header"),
+        (b"", "neither the zip header"),
+        (b"PK\x03\x04 truncated", "not a readable .npz"),
+    ],
+)
+def test_a_junk_file_is_named_without_numpys_pickle_hint(tmp_path, content, what):
+    path = tmp_path / "junk.npz"
+    path.write_bytes(content)
+
+    def opened(p):
+        with read_npz(p):
+            pass
+
+    for load in (opened, CableRobotParameters.load):
+        with pytest.raises(ValueError, match=what) as err:
+            load(path)
+        message = str(err.value)
+        assert message.startswith(str(path)) and "pickle" not in message
+
+
+def test_an_npz_entry_of_pickled_objects_is_refused_without_the_hint(tmp_path):
+    path = tmp_path / "objects.npz"
+    np.savez(path, format=np.array("ogpoe"), format_version=np.asarray(1), x=np.array([{}, 1]))
+    with read_npz(path) as f, pytest.raises(ValueError, match="pickled Python objects") as err:
+        f.array("x")
+    assert "allow_pickle" not in str(err.value) and str(err.value).startswith(str(path))

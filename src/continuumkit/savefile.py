@@ -3,7 +3,7 @@
 Format: a NumPy ``.npz`` (never pickled objects) whose entry ``format`` names the kind of file
 (``"ogpoe"``, ``"cable-parameters"``, ``"gp-friction"``, ``"magnetometer-calibration"``) and
 whose entry ``format_version`` is the version of that kind's layout; the other entries are the
-kind's arrays. :func:`write_npz` writes atomically (a temporary file renamed into place, so a
+kind's arrays. `write_npz` writes atomically (a temporary file renamed into place, so a
 reader never sees half a file) and appends ``.npz`` to a path without it, as NumPy does.
 
 A saved file can be truncated, corrupt, written by another program, by a newer version, or edited
@@ -27,7 +27,7 @@ __all__ = ["NpzReader", "check_version", "read_npz", "write_npz"]
 
 
 class NpzReader:
-    """The arrays of one opened ``.npz``, each fetched with its checks (see :func:`read_npz`)."""
+    """The arrays of one opened ``.npz``, each fetched with its checks (see `read_npz`)."""
 
     def __init__(self, path: Path, data):
         self.path = path
@@ -56,7 +56,7 @@ class NpzReader:
         try:
             a = self._data[key]
         except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-            raise self.fail(f"entry {key!r} cannot be read ({exc})") from None
+            raise self.fail(f"entry {key!r} cannot be read ({_no_pickle_hint(exc)})") from None
         if dtype == "float":
             if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
                 raise self.fail(f"entry {key!r} must be numeric, got dtype {a.dtype}")
@@ -101,6 +101,14 @@ class NpzReader:
         return check_version(self.path, int(v), supported)
 
 
+def _no_pickle_hint(exc: Exception) -> str:
+    """NumPy's reason for refusing to load, without its hint to load pickles unsafely."""
+    text = str(exc)
+    if "allow_pickle" in text or "pickled" in text:
+        return "it holds pickled Python objects, which saved state never does"
+    return text
+
+
 def check_version(path, version, supported: int) -> int:
     """``version`` if it is ``supported``; a ValueError naming the file and both versions."""
     if version != supported:
@@ -126,10 +134,19 @@ def read_npz(path) -> Iterator[NpzReader]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
+    with open(path, "rb") as fh:
+        magic = fh.read(6)
+    # NumPy takes a file that is neither a zip nor an .npy for a pickle and suggests
+    # allow_pickle=True, which no saved state needs: name what the file is instead
+    if not magic.startswith((b"PK\x03\x04", b"PK\x05\x06", b"\x93NUMPY")):
+        raise ValueError(
+            f"{path}: not a readable .npz file (it starts with neither the zip header of an "
+            f".npz nor the header of an .npy: {magic!r})"
+        )
     try:
         data = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{path}: not a readable .npz file ({exc})") from None
+        raise ValueError(f"{path}: not a readable .npz file ({_no_pickle_hint(exc)})") from None
     if not isinstance(data, np.lib.npyio.NpzFile):
         raise ValueError(f"{path}: a single .npy array, not an .npz file of saved state")
     with data:
