@@ -38,6 +38,9 @@ plugins:
           paths: [src]
           options:
             docstring_style: google
+            # house style: shapes and units are written in each description, not as annotations
+            docstring_options:
+              warn_missing_types: false
             show_source: false
             show_root_heading: true
             show_submodules: false
@@ -49,3 +52,8 @@ markdown_extensions:
   - toc:
       permalink: true
   - admonition
+  # $...$ and $$...$$ in pages and docstrings: rendered to MathML at build time (tools/mkdocs_mathml.py)
+  - pymdownx.arithmatex:
+      generic: true
+hooks:
+  - tools/mkdocs_mathml.py

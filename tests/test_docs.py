@@ -10,20 +10,21 @@ import pytest
 README = Path(__file__).resolve().parents[1] / "README.md"
 DOCS = README.parent / "docs"
 
-MODULES = [
-    "continuumkit.geometry",
-    "continuumkit.kinematics.constant_curvature",
-    "continuumkit.kinematics.rod",
-    "continuumkit.kinematics.concentric_tube",
-    "continuumkit.kinematics.vine",
-    "continuumkit.control.jacobian",
-    "continuumkit.control.trajectory",
-    "continuumkit.sim.growing",
-    "continuumkit.dynamics.cable_driven",
-    "continuumkit.vision.camera",
-    "continuumkit.vision.silhouette",
-    "continuumkit.vision.metrics",
-]
+SRC = README.parent / "src"
+
+
+def _modules_with_examples():
+    """Every module of the package whose docstrings hold a ``>>>`` example (found, not listed,
+    so a new example cannot be left untested)."""
+    names = []
+    for path in sorted((SRC / "continuumkit").rglob("*.py")):
+        if ">>> " in path.read_text():
+            parts = path.relative_to(SRC).with_suffix("").parts
+            names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return names
+
+
+MODULES = _modules_with_examples()
 
 
 def test_readme_python_blocks_run():
@@ -49,6 +50,10 @@ def test_readme_states_the_two_commands():
     text = README.read_text()
     assert "pip install . && continuumkit reproduce --quick" in text
     assert "pip install '.[test]' && pytest" in text
+
+
+def test_the_examples_are_found():
+    assert len(MODULES) >= 15 and "continuumkit.geometry" in MODULES
 
 
 @pytest.mark.parametrize("name", MODULES)

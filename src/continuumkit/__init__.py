@@ -2,7 +2,7 @@
 
 Subpackages load on first use (``continuumkit.kinematics``, ``ck.learning``, ...), so
 ``import continuumkit`` and the command line's ``--help`` stay fast. The first JAX-using import
-applies the process-wide settings of :mod:`continuumkit.runtime`: float64
+applies the process-wide settings of [`continuumkit.runtime`][continuumkit.runtime]: float64
 (``jax_enable_x64``) and the persistent compilation cache.
 """
 

@@ -3,8 +3,8 @@ the command line and the numba kernels can ask without paying for them).
 
 - XLA programs: ``$XDG_CACHE_HOME/continuumkit/jax`` or ``~/.cache/continuumkit/jax`` on Linux,
   ``~/Library/Caches/continuumkit/jax`` on macOS, ``%LOCALAPPDATA%\\continuumkit\\jax`` on
-  Windows (see :mod:`continuumkit.runtime`);
-- numba kernels: the ``numba`` folder beside it (see :mod:`continuumkit.native`).
+  Windows (see [`continuumkit.runtime`][continuumkit.runtime]);
+- numba kernels: the ``numba`` folder beside it (see [`continuumkit.native`][continuumkit.native]).
 
 ``CONTINUUMKIT_CACHE_DIR`` moves both (XLA programs in the folder itself, numba kernels in its
 ``numba`` subfolder); ``off`` (or ``0``, ``false``, ``no``, ``none``, empty) disables both.

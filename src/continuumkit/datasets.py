@@ -9,7 +9,7 @@ Where the files are looked for, in order: the ``path`` argument; the folder regi
 ``~/.cache/continuumkit/sarcos``).
 
 Integrity: the files are fetched over https, and a folder is accepted only once both files parse
-and have the release's shapes (:data:`SARCOS_SHAPES`). Only then is their sha256 written to
+and have the release's shapes (`SARCOS_SHAPES`). Only then is their sha256 written to
 ``sarcos.sha256.json`` beside them (a folder of wrong files therefore never records anything),
 and every later load verifies it. The release's own hashes are not pinned in the code: this
 project could not download the files when it was written (no network); pin them yourself with
@@ -140,7 +140,7 @@ def _load(folder: Path) -> SarcosData:
 
 
 def sarcos(path=None) -> SarcosData:
-    """Load SARCOS (verifying the recorded sha256); raises :class:`DatasetNotFoundError` with
+    """Load SARCOS (verifying the recorded sha256); raises `DatasetNotFoundError` with
     instructions when the files are absent. Never downloads by itself."""
     for folder in _candidates(path):
         if all((folder / name).exists() for name, _ in SARCOS_FILES.values()):

@@ -1,8 +1,8 @@
 """Fixed-step integrators shared by the library: classical RK4 and the stiff-safe ROS2.
 
-* :func:`rk4_step`: the classical fourth-order Runge-Kutta step, for smooth, non-stiff systems
+* `rk4_step`: the classical fourth-order Runge-Kutta step, for smooth, non-stiff systems
   (the Cosserat rod equations along the arclength, the cable observer's error dynamics).
-* :func:`ros2_step` / :func:`ros2_hold`: for the cable-driven robot models. The motor side of a
+* `ros2_step` / `ros2_hold`: for the cable-driven robot models. The motor side of a
   cable-driven robot is stiff (the cable spring against the motor inertia and its viscous
   friction gives a real pole near -2.7e3 1/s with the Table 4.1 values), and a pseudo-rigid-body
   truth plant is stiffer still, so explicit Runge-Kutta at a 1 kHz step is at or past its
@@ -64,7 +64,7 @@ def ros2_w_step(f_and_jac, f, y: jax.Array, dt: float) -> jax.Array:
 def ros2_hold(f, y: jax.Array, dt: float, substeps: int, f_and_jac=None) -> jax.Array:
     """Integrate y' = f(y) over ``dt`` with ``substeps`` ROS2 steps (a zero-order-hold period).
 
-    ``f_and_jac`` optionally supplies the step's Jacobian (see :func:`ros2_w_step`); by default
+    ``f_and_jac`` optionally supplies the step's Jacobian (see `ros2_w_step`); by default
     it is the exact one, by forward-mode autodiff.
     """
     h = dt / substeps

@@ -1,7 +1,7 @@
 """One plant interface and one fixed-rate loop runner for every closed loop.
 
 A **plant** is anything that takes a command and answers with a timestamped measurement: each
-simulator in :mod:`continuumkit.sim` and, in a page of code, a real robot (see
+simulator in [`continuumkit.sim`][continuumkit.sim] and, in a page of code, a real robot (see
 ``examples/ros2_node.py``)::
 
     class MyRobot:                       # the whole protocol
@@ -24,9 +24,9 @@ hand the measurement to the policy. Whatever the policy does in ``observe`` (e.g
 for a background learner) happens before the wait, so background work gets the rest of the
 period.
 
-:func:`run_loop` runs a policy against a plant at the plant's rate on a clock: a
-:class:`SimulatedClock` (a simulator: no waiting, time advances one period per step) or a
-:class:`WallClock` (a real robot, or a simulator with background work that must keep pace), and
+`run_loop` runs a policy against a plant at the plant's rate on a clock: a
+`SimulatedClock` (a simulator: no waiting, time advances one period per step) or a
+`WallClock` (a real robot, or a simulator with background work that must keep pace), and
 reports overruns (a step whose policy and plant took longer than the period).
 """
 
@@ -100,7 +100,7 @@ class WallClock:
         self._t0 = time.perf_counter()
 
     def wait_until(self, t: float) -> float:
-        """Sleep until ``t`` seconds after :meth:`start`; returns how late it already was [s]."""
+        """Sleep until ``t`` seconds after `start`; returns how late it already was [s]."""
         now = time.perf_counter() - self._t0
         if now < t:
             time.sleep(t - now)
@@ -203,12 +203,12 @@ def run_loop(
     Args:
         plant: has ``rate`` [Hz] and ``step(command) -> Measurement``.
         policy: an object with ``command``/``observe`` or a generator (module docstring).
-        clock: :class:`SimulatedClock` (default) or :class:`WallClock`.
+        clock: `SimulatedClock` (default) or `WallClock`.
         max_steps: an upper bound on the steps.
         rate: overrides ``plant.rate``.
 
     Returns:
-        :class:`LoopStats`: per-step times, lateness of each tick, overruns.
+        `LoopStats`: per-step times, lateness of each tick, overruns.
     """
     if not callable(getattr(plant, "step", None)):
         raise TypeError("plant must have a step(command) -> Measurement method")

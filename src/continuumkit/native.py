@@ -7,20 +7,20 @@ module's *interpreted twin*, a second copy of the same source run by the Python 
 numba compiles a kernel family like the concentric-tube solver's in ~25 s on one core (its
 type inference and lowering, not LLVM's optimisation: ``NUMBA_OPT=0`` saves little), where the
 interpreter runs the same code at ~0.1 s per solve and an on-disk cache loads the compiled
-kernels in ~0.3 s. :class:`Kernels` serves the twin until the compiled kernels are ready
+kernels in ~0.3 s. `Kernels` serves the twin until the compiled kernels are ready
 (compiled by a separate process into the cache, then loaded by a background thread), so a
 fresh process's first answer never waits for the compiler.
 
-The cache: :func:`continuumkit.cachedir.native_dir` (``CONTINUUMKIT_CACHE_DIR`` moves it,
-``off`` disables it); a ``NUMBA_CACHE_DIR`` the user set is left alone (a module that calls
-another's kernels caches in a versioned subfolder of it, as below). The folder is applied to
-continuumkit's own functions only (numba fixes a function's cache location when it is
-decorated) and numba's global setting is restored at once. ``continuumkit warmup`` compiles
-the kernels ahead of time.
+The cache: [`continuumkit.cachedir.native_dir`][continuumkit.cachedir.native_dir]
+(``CONTINUUMKIT_CACHE_DIR`` moves it, ``off`` disables it); a ``NUMBA_CACHE_DIR`` the user set is
+left alone (a module that calls another's kernels caches in a versioned subfolder of it, as below).
+The folder is applied to continuumkit's own functions only (numba fixes a function's cache location
+when it is decorated) and numba's global setting is restored at once. ``continuumkit warmup``
+compiles the kernels ahead of time.
 
 A kernel module that calls another's kernels names it (``jit_for(__name__, depends)``,
 ``Kernels(..., depends=)``): numba's cache checks a function's own source file only, so such a
-module is versioned by both sources. :func:`slp_vectorizer` turns on LLVM's SLP vectorizer
+module is versioned by both sources. `slp_vectorizer` turns on LLVM's SLP vectorizer
 (off in numba by default) for the kernels a warm-up compiles in its block.
 """
 
@@ -109,7 +109,7 @@ def jit_for(module_name: str, depends: tuple[str, ...] = ()) -> Callable:
     own source file only, so such functions are cached in a subfolder named by a digest of
     those modules' sources: a change there compiles them anew instead of loading stale code.
     The subfolder lies in the user's NUMBA_CACHE_DIR when one is set (else in
-    :data:`CACHE_FOLDER`); where it cannot be made, these functions are not cached.
+    `CACHE_FOLDER`); where it cannot be made, these functions are not cached.
     """
     if module_name.endswith(INTERPRETED_SUFFIX):
         return _identity
@@ -159,21 +159,21 @@ class Kernels:
     """A kernel module served tiered: its interpreted twin until the compiled kernels are ready.
 
     Args:
-        module_name: the kernel module (its functions decorated with :func:`jit_for`).
+        module_name: the kernel module (its functions decorated with `jit_for`).
         warm_up: ``"package.module:function"``, a function called with the compiled module
             that calls every entry kernel once with arguments of the types the library passes,
             so each compiles (or loads from the cache) before it is used.
         depends: the kernel modules whose kernels this module's call (as given to
-            :func:`jit_for`): their sources are part of the cache's version.
+            `jit_for`): their sources are part of the cache's version.
 
-    :meth:`get` returns the compiled module once it is ready, else the twin. Its first call
+    `get` returns the compiled module once it is ready, else the twin. Its first call
     loads the kernels at once when the cache holds this source version's, and otherwise starts
     a background thread: with the cache on, that thread runs the compilation in a separate,
-    low-priority Python process (:func:`compile_into_cache`; it does not hold this process's
+    low-priority Python process (`compile_into_cache`; it does not hold this process's
     GIL, and it finishes and fills the cache even when this process exits first; one such
     process at a time per cache folder, by a file lock), and the first call after it has
     finished loads the kernels from the cache; with the cache off, the thread compiles them
-    in-process. :meth:`wait` blocks until the compiled kernels are ready.
+    in-process. `wait` blocks until the compiled kernels are ready.
     """
 
     def __init__(self, module_name: str, warm_up: str, depends: tuple[str, ...] = ()):
@@ -211,7 +211,7 @@ class Kernels:
 
     def _compile(self) -> None:
         """The background thread: compile into the cache in another process, then leave the
-        loading to the next call in the caller's thread (:meth:`_take_cached`); with the cache
+        loading to the next call in the caller's thread (`_take_cached`); with the cache
         off, compile here."""
         marker = _marker(self._name, self._depends)
         if marker is None:
@@ -314,7 +314,7 @@ def _marker(module_name: str, depends: tuple[str, ...] = ()) -> Path | None:
 
 
 def _compile_elsewhere(module_name: str, warm_up: str, depends: tuple[str, ...] = ()) -> None:
-    """Run :func:`compile_into_cache` in a new Python process and wait for it. Its failure is
+    """Run `compile_into_cache` in a new Python process and wait for it. Its failure is
     not an error here: the caller then compiles in-process."""
     code = (
         "from continuumkit.native import compile_into_cache\n"
@@ -335,7 +335,7 @@ def _compile_elsewhere(module_name: str, warm_up: str, depends: tuple[str, ...] 
 
 def compile_into_cache(module_name: str, warm_up: str, depends: tuple[str, ...] = ()) -> None:
     """Compile a kernel module into the cache, one process at a time per cache folder (the
-    body of the compiler process :class:`Kernels` starts; at low priority where the OS has
+    body of the compiler process `Kernels` starts; at low priority where the OS has
     one). A process that finds the kernels already there returns at once."""
     if hasattr(os, "nice"):
         try:

@@ -2,7 +2,7 @@
 
 Two implementations of the same method family, chosen by where the objective lives:
 
-* :func:`lbfgs_box` is traceable JAX: the whole optimisation is one ``lax.while_loop`` that can
+* `lbfgs_box` is traceable JAX: the whole optimisation is one ``lax.while_loop`` that can
   be jitted together with the objective, so an expert update of a sparse GP is one compiled
   program with no Python round trip per iteration. It is a projected L-BFGS (Bertsekas 1982;
   Kim, Sra & Dhillon 2010): variables on a bound whose gradient points outwards are held fixed,
@@ -10,7 +10,7 @@ Two implementations of the same method family, chosen by where the objective liv
   backtracking Armijo search runs along the projected path ``clip(x + a d, lower, upper)``, so
   every iterate satisfies the bounds. Each loop pass evaluates the objective exactly once (one
   trace of it in the program).
-* :func:`minimize_lbfgsb` calls SciPy's L-BFGS-B (Byrd, Lu, Nocedal & Zhu 1995) on a NumPy
+* `minimize_lbfgsb` calls SciPy's L-BFGS-B (Byrd, Lu, Nocedal & Zhu 1995) on a NumPy
   value-and-gradient, for objectives whose evaluation already leaves Python (ODE simulations,
   image energies with a host-side band), with one result type for every caller.
 
@@ -43,7 +43,7 @@ FTOL = 1e7 * float(np.finfo(float).eps)
 GTOL = 1e-5
 
 RUNNING, GTOL_REACHED, FTOL_REACHED, MAX_ITER, LINE_SEARCH_FAILED, NONFINITE_START = range(6)
-#: what each :attr:`LBFGSResult.status` means
+#: what each `LBFGSResult.status` means
 STATUS_MESSAGES = {
     RUNNING: "running",
     GTOL_REACHED: "projected gradient below gtol",
@@ -55,7 +55,7 @@ STATUS_MESSAGES = {
 
 
 class LBFGSResult(NamedTuple):
-    """Outcome of :func:`lbfgs_box` (arrays, so it can leave a jitted function).
+    """Outcome of `lbfgs_box` (arrays, so it can leave a jitted function).
 
     Attributes:
         x: the last accepted point (inside the bounds).
@@ -63,7 +63,7 @@ class LBFGSResult(NamedTuple):
         grad: its gradient there.
         iterations: accepted steps.
         evaluations: objective evaluations, the starting point included.
-        status: a key of :data:`STATUS_MESSAGES`; 1 and 2 are convergence, 3 means no descent
+        status: a key of `STATUS_MESSAGES`; 1 and 2 are convergence, 3 means no descent
             was found along the last direction (often: converged to round-off), 5 that the start
             was not finite (nothing was done).
     """
@@ -116,10 +116,12 @@ def lbfgs_box(
     Args:
         value_and_grad: objective, returning a scalar and a gradient shaped like x.
         x0: (n,) starting point, projected onto the box first.
-        lower, upper: (n,) bounds.
+        lower: (n,) lower bounds.
+        upper: (n,) upper bounds.
         max_iter: accepted steps at most (0: only evaluate the start).
         memory: stored (s, y) pairs of the L-BFGS Hessian model.
-        ftol, gtol: the stopping tests of SciPy's L-BFGS-B (module docstring).
+        ftol: the relative-decrease stopping test of SciPy's L-BFGS-B (module docstring).
+        gtol: the projected-gradient stopping test of SciPy's L-BFGS-B.
         max_linesearch: halvings of the step before the search gives up.
         armijo: sufficient-decrease constant c1.
     """
@@ -230,7 +232,7 @@ def lbfgs_box(
 
 @dataclass(frozen=True)
 class MinimizeResult:
-    """Outcome of :func:`minimize_lbfgsb`.
+    """Outcome of `minimize_lbfgsb`.
 
     Attributes:
         x: the solution (NumPy).
@@ -264,7 +266,8 @@ def minimize_lbfgsb(
     Args:
         bounds: a sequence of (low, high) pairs, None for an unbounded side, or None.
         max_iter: iteration limit.
-        ftol, gtol: stopping tolerances; None keeps SciPy's defaults (:data:`FTOL`, :data:`GTOL`).
+        ftol: relative-decrease tolerance; None keeps SciPy's default (`FTOL`).
+        gtol: projected-gradient tolerance; None keeps SciPy's default (`GTOL`).
         callback: called with each iterate.
     """
     from scipy.optimize import minimize

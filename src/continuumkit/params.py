@@ -1,9 +1,9 @@
 """Estimator parameters the scikit-learn way: ``get_params``, ``set_params``, ``clone``.
 
-A class deriving from :class:`Estimator` lists its parameters as explicit keyword arguments of
+A class deriving from `Estimator` lists its parameters as explicit keyword arguments of
 ``__init__`` and stores each unchanged under the same name (validation happens at ``fit``, as
 in scikit-learn). Then ``get_params`` reads them back, ``set_params`` changes them (nested
-``"step__param"`` keys reach a parameter that is itself an estimator), :func:`clone` builds an
+``"step__param"`` keys reach a parameter that is itself an estimator), `clone` builds an
 unfitted copy, and ``sklearn.base.clone`` and grid searches work without scikit-learn being a
 dependency.
 """

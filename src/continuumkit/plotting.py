@@ -1,8 +1,8 @@
 """Figures without pyplot, so the library never switches a user's matplotlib backend.
 
-The experiments draw on :class:`matplotlib.figure.Figure` objects built here and render them to
-PNG (:func:`continuumkit.experiments.result.figure_png`); nothing is registered with pyplot, so
-an interactive session keeps its backend and its open windows.
+The experiments draw on `matplotlib.figure.Figure` objects built here and render them to
+PNG ([`continuumkit.experiments.result.figure_png`][continuumkit.experiments.result.figure_png]);
+nothing is registered with pyplot, so an interactive session keeps its backend and its open windows.
 """
 
 from __future__ import annotations

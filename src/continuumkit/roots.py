@@ -3,14 +3,14 @@
 The shooting methods of the concentric-tube model solve a boundary-value problem this way: the
 unknown initial conditions x are adjusted until the tip conditions r(x) vanish.
 
-* :func:`newton`: Newton's method with a forward-mode Jacobian and a backtracking (Armijo) line
+* `newton`: Newton's method with a forward-mode Jacobian and a backtracking (Armijo) line
   search on the merit 0.5 |r|^2; a step that finds no decrease stops the iteration at the last
   finite iterate, and a start whose residual is not finite falls back to x = 0.
-* :func:`broyden`: Broyden's "good" method from a given Jacobian; each iteration costs one
+* `broyden`: Broyden's "good" method from a given Jacobian; each iteration costs one
   residual evaluation instead of a Jacobian's n + 1. A step that does not decrease |r|^2 is
   refused and stops the iteration.
 
-Both return a :class:`RootResult`; ``converged`` means max |r_i| <= ``tol`` at the returned x,
+Both return a `RootResult`; ``converged`` means max |r_i| <= ``tol`` at the returned x,
 the residual the caller defined (not a step-size or iteration test).
 """
 
@@ -119,13 +119,15 @@ def broyden(residual: Callable, x0, J0, tol: float, max_it, has_aux: bool = Fals
 
     Args:
         residual: traceable x -> r, or x -> (r, aux) with ``has_aux``.
-        x0, J0: starting point and Jacobian approximation (e.g. a previous solve's).
-        tol, max_it: as in :func:`newton`.
+        x0: starting point (e.g. a previous solve's answer).
+        J0: Jacobian approximation at x0 (e.g. a previous solve's).
+        tol: as in `newton`.
+        max_it: as in `newton`.
         has_aux: the residual returns (r, aux); the aux of the last accepted iterate is
             returned beside the result (the CTR batch keeps the tip so).
 
     Returns:
-        :class:`RootResult`, or (RootResult, aux) with ``has_aux``.
+        `RootResult`, or (RootResult, aux) with ``has_aux``.
     """
 
     def res(x):

@@ -5,7 +5,7 @@ threads keep spinning for a while after each call. A call that alternates many s
 operations of both libraries (the segmentation's L-BFGS-B in SciPy around NumPy's sums) then
 competes with up to two spinning threads per core: on the 2-core development machine, idle, a
 cold 640 x 480 ``segment_robot`` frame took a median of 105-169 ms with the default pools and
-33-50 ms with one BLAS thread. :func:`single_blas_thread` limits both libraries to one thread
+33-50 ms with one BLAS thread. `single_blas_thread` limits both libraries to one thread
 while it holds (process-wide, through ``threadpoolctl``) and restores them afterwards; nested
 and concurrent uses share one limit, lifted when the last one leaves.
 """
@@ -56,7 +56,7 @@ def single_blas_thread() -> Iterator[None]:
     too) and costs ~30 us to set and lift. A BLAS library loaded after the first use is not
     limited. As a decorator (``@single_blas_thread()``) it holds for each call.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> from continuumkit.threads import single_blas_thread
         >>> with single_blas_thread():

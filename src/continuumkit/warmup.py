@@ -1,6 +1,7 @@
 """Compile ahead of time: run the library's real-time entry points and the experiments once, so
-their XLA programs land in the persistent compilation cache (see :mod:`continuumkit.runtime`)
-and the numba kernels in theirs (see :mod:`continuumkit.native`).
+their XLA programs land in the persistent compilation cache (see
+[`continuumkit.runtime`][continuumkit.runtime]) and the numba kernels in theirs (see
+[`continuumkit.native`][continuumkit.native]).
 
 ``continuumkit warmup`` runs every task; ``--only PATTERN`` a shell-style selection of names
 (``"lib:*"``, ``"exp:ogpoe-*"``). A ``lib:`` task calls one part of the library on the shapes

@@ -1,7 +1,8 @@
 """OGPoE's cost per batch over a long time-ordered stream: does ``partial_fit`` stay bounded?
 
-The stream is the simulated arm's multi-sine trajectory (:func:`continuumkit.sim.arm.
-multisine_stream`: 21-D inputs q, qd, qdd, the joint-1 torque), 6,000 samples in batches of 100
+The stream is the simulated arm's multi-sine trajectory ([`continuumkit.sim.arm.
+multisine_stream`][continuumkit.sim.arm.
+multisine_stream]: 21-D inputs q, qd, qdd, the joint-1 torque), 6,000 samples in batches of 100
 in time order (the ``ogpoe-trajectories`` setting: M = 50, lambda = 3.5, inputs standardised with
 the stream's statistics). Each batch's ``partial_fit`` is timed after a first pass over the same
 stream has compiled every program it needs, so the figures are steady-state costs; reported: the

@@ -87,7 +87,7 @@ class OnlineJacobian:
     """Online Jacobian with rotation + magnitude corrections (Eqs. 2.1-2.15).
 
     Args:
-        J0: (3, m) initial Jacobian, e.g. from :func:`finite_difference_jacobian`.
+        J0: (3, m) initial Jacobian, e.g. from `finite_difference_jacobian`.
         orientation: the orientation source fused with the position estimate: ``"tangent"``
             (unit tip tangent, 2-DoF), ``"full"`` (3x3 tip rotation, world frame) or None
             (position only).
@@ -97,9 +97,9 @@ class OnlineJacobian:
 
     Attributes:
         direction_: D (3, m); sigma_: the magnitude; jacobian_: J = D / sigma;
-        n_updates_, n_skipped_: counters; last_info_: the :class:`UpdateInfo` of the last update.
+        n_updates_, n_skipped_: counters; last_info_: the `UpdateInfo` of the last update.
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> est = ck.control.OnlineJacobian(np.eye(3), orientation=None)
         >>> J = est.update([1e-3, 0, 0], [2e-3, 0, 0])   # the robot moves twice as far
@@ -213,7 +213,7 @@ class BroydenJacobian:
     """Baseline: Broyden's rank-one update J += gain (dx - J dq) dq^T / (dq^T dq).
 
     The model-less estimator of Yip & Camarillo style controllers, used as the comparison in the
-    growing-robot experiments. Same ``update``/``command`` interface as :class:`OnlineJacobian`.
+    growing-robot experiments. Same ``update``/``command`` interface as `OnlineJacobian`.
     """
 
     def __init__(self, J0, gain: float = 1.0, noise_floor: float = 1e-6):

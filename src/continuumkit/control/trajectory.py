@@ -18,12 +18,13 @@ def quintic(t, duration: float, start, goal) -> np.ndarray:
     Args:
         t: times [s], any shape.
         duration: > 0 [s].
-        start, goal: arrays of the same shape ``(d,)``.
+        start: ``(d,)`` the first point.
+        goal: ``(d,)`` the last point (the shape of ``start``).
 
     Returns:
         ``(*t.shape, d)`` positions.
 
-    Example:
+    Examples:
         >>> from continuumkit.control import quintic
         >>> quintic([0.0, 5.0, 10.0, 12.0], 10.0, [0.0, 0.0], [1.0, -2.0])
         array([[ 0. ,  0. ],

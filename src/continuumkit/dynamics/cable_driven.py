@@ -4,8 +4,8 @@ Configuration x = (theta_x, theta_y) [rad], the bending *angles* h (kx, ky) of a
 curvature arc of fixed length h; q [m] are the motor positions in cable-length units (pulley
 radius times encoder angle). Cable i at theta_i = 2 pi i / n and radius rho has length
 l(x) = h 1 + J x, J_i = rho [sin theta_i, -cos theta_i] (Eqs. 4.4-4.6, the law of
-:class:`~continuumkit.kinematics.ConstantCurvatureSegment` in angle coordinates). The equations of
-motion are those of an elastic-joint arm (Eq. 4.13):
+[`ConstantCurvatureSegment`][continuumkit.kinematics.constant_curvature.ConstantCurvatureSegment] in
+angle coordinates). The equations of motion are those of an elastic-joint arm (Eq. 4.13):
 
     M x'' + D x' + Kb (x - x_eq) = J^T Ks (q - l(x)) + tau_ext(x)
     Phi q'' + Ks (q - l(x))      = u - f_m(q, q', u),           u = -pull.
@@ -35,7 +35,7 @@ from continuumkit.integrators import ros2_hold
 from continuumkit.kinematics.constant_curvature import arc_tip_pose
 from continuumkit.savefile import read_npz, write_npz
 
-#: version of the ``.npz`` written by :meth:`CableRobotParameters.save`
+#: version of the ``.npz`` written by `CableRobotParameters.save`
 FORMAT_VERSION = 1
 
 __all__ = [
@@ -126,7 +126,7 @@ class CableRobotParameters:
 
     @classmethod
     def load(cls, path) -> CableRobotParameters:
-        """Read parameters written by :meth:`save` (exact round trip), each one validated.
+        """Read parameters written by `save` (exact round trip), each one validated.
 
         Raises:
             FileNotFoundError: no such file.
@@ -230,10 +230,10 @@ class CableDrivenModel:
     """The constant-curvature dynamic model of Eq. (4.13) and its kineto-static counterpart.
 
     Args:
-        params: :class:`CableRobotParameters` (Table 4.1 by default).
+        params: `CableRobotParameters` (Table 4.1 by default).
         friction: motor friction f_m(q, q', pull); default viscous b q' with the parameters' b.
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> model = ck.dynamics.CableDrivenModel()
         >>> model.kineto_static([6.0, 0.0, 0.0]).round(4)          # 6 N on cable 0
@@ -331,7 +331,7 @@ class CableDrivenModel:
             tip_force: constant tip force in the base frame [N] (payload), default none.
 
         Returns:
-            :class:`SimulationResult` with T + 1 samples, the first the initial state.
+            `SimulationResult` with T + 1 samples, the first the initial state.
         """
         dt = as_scalar(dt, "dt", positive=True)
         substeps = as_int(substeps, "substeps", minimum=1)

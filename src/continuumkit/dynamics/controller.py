@@ -37,9 +37,12 @@ class QuasiStaticController:
     """Eqs. (4.28)-(4.29) with a PID on the motor positions.
 
     Args:
-        model: :class:`~continuumkit.dynamics.CableDrivenModel` (its Kb, J, Ks, h are used).
+        model: [`CableDrivenModel`][continuumkit.dynamics.CableDrivenModel] (its Kb, J, Ks, h are
+            used).
         pretension: the smallest cable pull [N] (> 0 keeps every cable taut).
-        kp, ki, kd: PID gains on q* - q [N/m, N/(m s), N s/m]; the derivative acts on -q'.
+        kp: proportional gain on q* - q [N/m].
+        ki: integral gain [N/(m s)].
+        kd: derivative gain [N s/m]; the derivative acts on -q'.
         feedforward: add the static forces of Eq. (4.28) to the PID output.
         max_pull: pull commands are clipped to [0, max_pull] (cables only pull).
         dt: control period [s] (150 Hz).
@@ -147,7 +150,7 @@ class ReferenceIntegralController(QuasiStaticController):
         integral_gain: K_x [1/s].
         filter_cutoff: cut-off of the first-order low-pass on x^ [Hz].
         windup_limit: bound on |x** - x*| per axis [rad].
-        **kwargs: the PID settings of :class:`QuasiStaticController`.
+        **kwargs: the PID settings of `QuasiStaticController`.
     """
 
     def __init__(
@@ -183,18 +186,18 @@ class ReferenceIntegralController(QuasiStaticController):
 
 
 class ControlLoop:
-    """A cable controller (with its observer) as a :mod:`continuumkit.loop` policy.
+    """A cable controller (with its observer) as a [`continuumkit.loop`][continuumkit.loop] policy.
 
     Each tick it takes the last motor measurement (``q``, ``q_dot``), advances the observer over
     the last period with the pull that was applied, and commands the controller's pull for the
     next target; it runs one compiled program per tick.
 
     Args:
-        controller: :class:`QuasiStaticController` or :class:`ReferenceIntegralController`.
+        controller: `QuasiStaticController` or `ReferenceIntegralController`.
         x_targets: (T, 2) target configurations, one per tick (the loop ends after them).
         initial: the measurement at rest before the first command (e.g. a rig's ``initial``).
         pull0: the pull applied before the first command (the rest state's pretension).
-        observer: optional :class:`~continuumkit.dynamics.HighGainObserver`.
+        observer: optional [`HighGainObserver`][continuumkit.dynamics.HighGainObserver].
         dt: the loop period the observer integrates over [s] (default: the controller's).
 
     After the loop, ``x_hat`` (T, 2), ``x_reference`` (T, 2) and ``pulls`` (T, n) hold what it

@@ -5,8 +5,8 @@ is the model's least certain term: the observer's cable-length estimate is biase
 friction error divided by the cable stiffness (Eq. 4.27), so a better friction model is a better
 configuration estimate. Two models:
 
-- :class:`ViscousFriction`: f_m = b q' (the identified b of Table 4.1);
-- :class:`GPFriction`: a Gaussian process on (q, q', pull) trained on measured data with
+- `ViscousFriction`: f_m = b q' (the identified b of Table 4.1);
+- `GPFriction`: a Gaussian process on (q, q', pull) trained on measured data with
   f = u - Ks (q - l(x_measured)) (the motor's force balance at low acceleration), isotropic SE
   kernel (the learning package's SE kernel with one lengthscale) on standardised inputs. One GP
   is shared by the cables (identical motors); its training set is the cables' samples stacked.
@@ -64,7 +64,7 @@ class GPFriction:
     (lengthscale, signal variance) and the likelihood one (noise variance), fitted by maximising
     the marginal likelihood (SciPy's L-BFGS-B on a jitted JAX gradient).
 
-    Build with :meth:`fit`. The published model used 85,500 samples downsampled by 50 (about 1,700
+    Build with `fit`. The published model used 85,500 samples downsampled by 50 (about 1,700
     points); ``max_points`` caps the training set the same way (every k-th sample).
     """
 
@@ -87,7 +87,8 @@ class GPFriction:
         """Fit to samples (each argument ``(N, n)`` or ``(N,)``; cables are stacked).
 
         Args:
-            q, q_dot: motor positions [m] and velocities [m/s] in cable-length units.
+            q: motor positions [m] in cable-length units.
+            q_dot: motor velocities [m/s] in cable-length units.
             pull: commanded pulls [N] (>= 0 pulls; the source's u = -pull).
             friction: measured friction force f = u - Ks (q - l(x_measured)) [N].
             max_points: keep every k-th sample so that at most this many remain.
@@ -130,7 +131,7 @@ class GPFriction:
         return cls(mean, scale, Xs, alpha, ell, sf2, sn2, b)
 
     def save(self, path):
-        """Write the fitted model to one ``.npz`` (format version 1); :meth:`load` is exact."""
+        """Write the fitted model to one ``.npz`` (format version 1); `load` is exact."""
         from continuumkit.savefile import write_npz
 
         return write_npz(
@@ -146,7 +147,7 @@ class GPFriction:
 
     @classmethod
     def load(cls, path):
-        """Read a model written by :meth:`save`, every entry checked (shapes, finiteness,
+        """Read a model written by `save`, every entry checked (shapes, finiteness,
         positive scales and hyperparameters); errors name the file and the entry."""
         from continuumkit.savefile import read_npz
 

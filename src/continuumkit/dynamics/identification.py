@@ -6,9 +6,10 @@ measured one over open-loop steps (the published protocol: 9 N on each cable in 
     min_p  sum_k |x(t_k; p) - x_k|^2 / var(x) + |q'(t_k; p) - q'_k|^2 / var(q'),
 
 subject to box constraints. The simulation is the jitted ROS2 rollout of
-:class:`~continuumkit.dynamics.CableDrivenModel`, differentiated by JAX (reverse mode through the
-scan) and optimised by SciPy's L-BFGS-B (:func:`continuumkit.optim.minimize_lbfgsb`). Each fitted
-entry is a factor on its nominal value, so the bounds read "within +-10 %" or "between 0.2x and 5x".
+[`CableDrivenModel`][continuumkit.dynamics.CableDrivenModel], differentiated by JAX (reverse mode
+through the scan) and optimised by SciPy's L-BFGS-B
+([`continuumkit.optim.minimize_lbfgsb`][continuumkit.optim.minimize_lbfgsb]). Each fitted entry is a
+factor on its nominal value, so the bounds read "within +-10 %" or "between 0.2x and 5x".
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from continuumkit.optim import minimize_lbfgsb
 
 __all__ = ["FITTABLE", "IdentificationResult", "identify"]
 
-#: parameter name -> key in :meth:`CableRobotParameters.arrays`
+#: parameter name -> key in `CableRobotParameters.arrays`
 FITTABLE = {
     "motor_friction": "b",
     "inertia": "M",
@@ -73,7 +74,7 @@ def identify(
         dt: sample period [s].
         x_measured: ``(T + 1, 2)`` measured bending angles (first sample: before the first pull).
         q_dot_measured: ``(T + 1, n)`` measured motor velocities [m/s].
-        fit: names from :data:`FITTABLE`, or ``"all"``.
+        fit: names from `FITTABLE`, or ``"all"``.
         bounds: (low, high) factors on the initial values (``(0.9, 1.1)``: within 10 %); all
             parameters stay >= 0.
         substeps: ROS2 steps per sample period.

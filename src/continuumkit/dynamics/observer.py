@@ -21,7 +21,7 @@ saturated to +-N and the cable speed z3 to +-Mv (Eqs. 4.22-4.23), which keeps th
 high-gain observer out of the nonlinearity. The configuration estimate is x^ = J# (l^ - h 1).
 
 A friction-model error delta f leaves a constant bias in the cable-length estimate of about
-delta f / Ks (Eq. 4.27): stiffer cables, smaller bias. :func:`friction_bias` computes it exactly
+delta f / Ks (Eq. 4.27): stiffer cables, smaller bias. `friction_bias` computes it exactly
 for the linear model.
 """
 
@@ -54,16 +54,16 @@ class HighGainObserver:
     """Saturated high-gain observer of Eq. (4.21).
 
     Args:
-        model: the :class:`~continuumkit.dynamics.CableDrivenModel` it trusts.
+        model: the [`CableDrivenModel`][continuumkit.dynamics.CableDrivenModel] it trusts.
         gain: high gain g [1/s] (the error poles are g times ``poles``).
         poles: three poles of A - L C in units of g (default triple pole at -1).
         friction: f_m(q, q', pull) (default: the model's).
         speed_bound: Mv, saturation of the cable-speed estimate [m/s].
         stretch_bound: N, saturation of the estimated cable stretch |q - l| [m].
-        substeps: RK4 steps per :meth:`step` (the measurement is held over the step).
+        substeps: RK4 steps per `step` (the measurement is held over the step).
 
-    The functional core (:meth:`derivative`, :meth:`step_fn`, :meth:`estimate`) is traceable, for
-    use inside jitted closed loops; :meth:`reset` / :meth:`update` keep a state for a real-time
+    The functional core (`derivative`, `step_fn`, `estimate`) is traceable, for
+    use inside jitted closed loops; `reset` / `update` keep a state for a real-time
     loop in NumPy.
     """
 
@@ -169,7 +169,7 @@ class HighGainObserver:
         """Advance by dt with new measurements; returns the configuration estimate x^ (2,).
 
         Raises:
-            ValueError: ``dt`` beyond :meth:`stability_limit`.
+            ValueError: ``dt`` beyond `stability_limit`.
             FloatingPointError: the step gave a non-finite state (the state is not changed).
         """
         if self.state_ is None:
@@ -196,7 +196,7 @@ class HighGainObserver:
         return _RK4_MARGIN * self.substeps / (self.gain * float(np.max(np.abs(self.poles))))
 
     def check_step(self, dt: float) -> None:
-        """ValueError if ``dt`` is beyond :meth:`stability_limit` (the estimate would blow up)."""
+        """ValueError if ``dt`` is beyond `stability_limit` (the estimate would blow up)."""
         limit = self.stability_limit()
         if dt > limit:
             raise ValueError(

@@ -1,6 +1,6 @@
 """Every published experiment as code: ``run(name, quick, seed) -> Result``.
 
-The names and descriptions live in :mod:`continuumkit.experiments.catalog`; an experiment's
+The names and descriptions live in `continuumkit.experiments.catalog`; an experiment's
 module (and with it JAX and the models) is imported only when the experiment runs.
 """
 

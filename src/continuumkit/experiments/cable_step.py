@@ -1,11 +1,11 @@
 """cable-step: open-loop steps, dynamic vs kineto-static prediction of the tip (Figs. 4.6-4.7).
 
 6 N on each cable in turn, 4 s each, with 4 s of zero at both ends (20 s), applied to the
-pseudo-rigid-body truth plant (:mod:`continuumkit.sim.cable_robot`). The dynamic model (Eq. 4.13,
-Table 4.1 parameters, viscous friction) is simulated with the same pulls; the kineto-static model
-maps each pull to a configuration instantly. Both predicted tips are compared with the EM
-tracker's 30 Hz samples: mean tip error (mm and % of the 295 mm length) and the time lead that
-best aligns the prediction with the measurement (positive: the prediction is early).
+pseudo-rigid-body truth plant ([`continuumkit.sim.cable_robot`][continuumkit.sim.cable_robot]). The
+dynamic model (Eq. 4.13, Table 4.1 parameters, viscous friction) is simulated with the same pulls;
+the kineto-static model maps each pull to a configuration instantly. Both predicted tips are
+compared with the EM tracker's 30 Hz samples: mean tip error (mm and % of the 295 mm length) and the
+time lead that best aligns the prediction with the measurement (positive: the prediction is early).
 
 The truth differs from the model by construction, not by tuning: its cables run in straight
 chords between 10 disks (a larger moment arm in a bent joint than the arc's rho), it has Coulomb

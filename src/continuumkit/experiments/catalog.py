@@ -1,8 +1,9 @@
 """The experiments' names, modules and descriptions: the one place each is written.
 
 Reading the catalog imports nothing but this module (no JAX, no models), so ``continuumkit
-list`` and ``--help`` stay fast; :mod:`continuumkit.experiments.registry` imports an
-experiment's module only when it is run.
+list`` and ``--help`` stay fast;
+[`continuumkit.experiments.registry`][continuumkit.experiments.registry] imports an experiment's
+module only when it is run.
 """
 
 from __future__ import annotations

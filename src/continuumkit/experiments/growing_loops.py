@@ -1,6 +1,6 @@
 """The control loops of the growing-robot experiments (dissertation ch. 2), shared by
 ``growing-spiral`` and ``growing-reach-*``: actuator step limits, the path-following loop with
-true pose feedback, and the reaching loop as a :func:`~continuumkit.loop.run_loop` policy with
+true pose feedback, and the reaching loop as a [`run_loop`][continuumkit.loop.run_loop] policy with
 the permanent-magnet localizer's feedback (sensor errors it does not know, an Earth field it
 estimates)."""
 
@@ -194,7 +194,7 @@ CONTROLLER, LOCALIZATION, TOTAL, LENGTH, IN_CONTACT = range(5)
 
 
 class ReachRun(NamedTuple):
-    """One run of :func:`reach_run`."""
+    """One run of `reach_run`."""
 
     rows: np.ndarray  # (targets, 5): controller, localization, total error [m], length [m],
     # in contact (columns CONTROLLER .. IN_CONTACT)
@@ -209,7 +209,7 @@ def reach_run(
     """One run through the waypoints; errors at the end of each target's dwell (``log``: a
     list that collects every localization, for recording the run).
 
-    Returns a :class:`ReachRun`: per-target rows (controller, localization, total error [m],
+    Returns a `ReachRun`: per-target rows (controller, localization, total error [m],
     length [m], in contact), the actual and estimated tip paths and the final body points.
     """
     robot = world.robot

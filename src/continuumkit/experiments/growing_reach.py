@@ -1,12 +1,12 @@
 """``growing-reach-free`` and ``growing-reach-channel`` (dissertation ch. 2): the tip of a growing
 robot is driven along straight lines between targets (free space: five targets; the branching
 channel: three targets along each branch) with feedback from the permanent-magnet localizer
-(:mod:`continuumkit.localization`): the readings of the 4 x 2 magnetometer array carry 30 nT
-noise, an Earth field that the localizer estimates, and per-run sensor placement (0.5 mm) and
-gain (1 %) errors it does not know; the actuators add pressure (50 Pa) and length (0.2 mm)
-noise. Each target is held for a dwell and the three errors are taken at its end. The seed of a
+([`continuumkit.localization`][continuumkit.localization]): the readings of the 4 x 2 magnetometer
+array carry 30 nT noise, an Earth field that the localizer estimates, and per-run sensor placement
+(0.5 mm) and gain (1 %) errors it does not know; the actuators add pressure (50 Pa) and length (0.2
+mm) noise. Each target is held for a dwell and the three errors are taken at its end. The seed of a
 run draws its sensor errors and noise; the three estimators see the same draws. The loop is in
-:mod:`continuumkit.experiments.growing_loops`.
+[`continuumkit.experiments.growing_loops`][continuumkit.experiments.growing_loops].
 """
 
 from __future__ import annotations
@@ -239,8 +239,8 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
 def reach_free_run(seed: int, n_targets: int = 5, log=None):
     """One run of ``growing-reach-free`` (the corrected estimator, with actuator noise) through
     its first ``n_targets`` targets; ``log`` collects every localization (readings, true pose,
-    estimate) for :mod:`continuumkit.playback`. Returns the per-target rows (controller,
-    localization, total error [m], length [m], in contact)."""
+    estimate) for [`continuumkit.playback`][continuumkit.playback]. Returns the per-target rows
+    (controller, localization, total error [m], length [m], in contact)."""
     q0 = np.array([BIAS_PRESSURE] * 3 + [0.15])
     targets = list(_FREE_TARGETS[:n_targets])
     rows = reach_run(

@@ -1,7 +1,7 @@
 """``growing-spiral``: the tip of a growing robot follows a spiral while the body grows, with
 true pose feedback (tip position and 2-DoF tangent), the Jacobian initialised by one actuator
 increment at a time (dissertation ch. 2). The corrected estimator
-(:class:`~continuumkit.control.OnlineJacobian`) is compared on the same path with the
+([`OnlineJacobian`][continuumkit.control.OnlineJacobian]) is compared on the same path with the
 uncorrected initial Jacobian and with Broyden's update. Errors (Fig. 2.4): controller = target -
 estimated, localization = estimated - actual (zero with true feedback), total = target - actual.
 """

@@ -1,7 +1,8 @@
 """``ogpoe-ctr-free`` and ``ogpoe-ctr-obstacle``: online learning of concentric-tube-robot tip
 positions from joint values (chapter 3, experiment 3; Figs. 3.6-3.7).
 
-Truth (:mod:`continuumkit.sim.ctr`): the reference robot with straighter tubes (precurvatures
+Truth ([`continuumkit.sim.ctr`][continuumkit.sim.ctr]): the reference robot with straighter tubes
+    (precurvatures
 x 0.91, 0.94, 0.95: clearance between the tubes), joint offsets (alpha_2 +3.4 deg, alpha_3
 -3.4 deg, beta_3 +2 mm) and a tracker with 0.3 mm noise per axis. The mismatch was chosen once so
 that the analytic model's error is of the published size (about 5 mm); it is not tuned per seed.
@@ -16,8 +17,8 @@ deflection a ~30 sd outlier that the online bound explained as noise, with noise
 open-loop joint trajectory of 600 points is traversed twice. At each point the three models
 predict the tip *before* the sample is learned; the measured tips are then queued, six at a
 time (the published update's worth at 20 Hz), to the
-background :class:`~continuumkit.learning.OnlineLearner` of each model, which trains while the
-loop goes on at a 20 Hz tracker rate (predictions come from the last complete model, as on the
+background [`OnlineLearner`][continuumkit.learning.OnlineLearner] of each model, which trains while
+the loop goes on at a 20 Hz tracker rate (predictions come from the last complete model, as on the
 real system), so the batch sizes and the exact numbers depend on the machine's speed. Errors
 are against the tracker reading (what the published experiment could measure) and, in a second
 table, against the true tip. A third table is the deterministic twin: the same samples replayed
@@ -200,7 +201,7 @@ def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
 
 def _initial_models(seed, model_fn, X_init, init_meas, forgetting=1.0):
     """The learned and hybrid OGPoE models after the initialisation samples (tips in m; the
-    models learn mm, see :data:`_MM`)."""
+    models learn mm, see `_MM`)."""
     options = dict(
         num_inducing=NUM_INDUCING,
         cluster_size=LAMBDA,

@@ -5,12 +5,12 @@ stream is processed in time order in batches of 100, M = 50 inducing inputs per 
 lambda = 3.5 on inputs standardised with the training set's statistics. Compared with an offline
 sparse GP (Titsias) fitted on a random subset of the same training data and a full GP
 (scikit-learn, ARD squared exponential + white noise) on a smaller subset; sweeps of lambda and M
-(Fig. 3.3), run through :func:`~continuumkit.experiments.parallel.sweep_map` (serial, local
+(Fig. 3.3), run through [`sweep_map`][continuumkit.experiments.parallel.sweep_map] (serial, local
 pool or Dask).
 
 Data: SARCOS itself when the files are on this machine (``continuumkit data sarcos``); otherwise
-the SARCOS-shaped stream of :mod:`continuumkit.sim.arm` (a rigid-body 7-DoF arm). Published
-RMSEs are in SARCOS's units and compare only with a SARCOS run; on the simulated arm the
+the SARCOS-shaped stream of [`continuumkit.sim.arm`][continuumkit.sim.arm] (a rigid-body 7-DoF arm).
+Published RMSEs are in SARCOS's units and compare only with a SARCOS run; on the simulated arm the
 experiment reports its own numbers and the one published figure that is unit-free, the ratio of
 OGPoE's RMSE to the offline model's (3.507 / 3.195).
 """

@@ -4,9 +4,9 @@ trajectory.
 A robot's data are not random samples of its workspace: they arrive along trajectories, so
 consecutive batches are correlated, and the motions the model must predict later differ from
 the one it learned on. This experiment streams the inverse dynamics of the project's simulated
-7-DoF arm (:mod:`continuumkit.sim.arm`: rigid-body torques plus friction and sensor noise) along
-one smooth multi-sine joint trajectory, in batches of 100 in time order, and scores the joint-1
-torque on three other trajectories:
+7-DoF arm ([`continuumkit.sim.arm`][continuumkit.sim.arm]: rigid-body torques plus friction and
+sensor noise) along one smooth multi-sine joint trajectory, in batches of 100 in time order, and
+scores the joint-1 torque on three other trajectories:
 
 * ``phase``: the same sines with every phase shifted by 0.5 rad (the joints' motions keep
   their shapes but combine differently: nearby, not identical, inputs);

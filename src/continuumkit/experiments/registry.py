@@ -43,7 +43,7 @@ _REGISTRY: dict[str, Experiment] = {}
 def register(name: str):
     """Decorator that registers an experiment function under ``name``.
 
-    The name must be in :data:`~continuumkit.experiments.catalog.CATALOG`, which holds its
+    The name must be in [`CATALOG`][continuumkit.experiments.catalog.CATALOG], which holds its
     description and the module that registers it.
     """
     if name not in CATALOG:
@@ -94,7 +94,7 @@ def _get(name: str) -> Experiment:
 
 
 def run(name: str, quick: bool = False, seed: int = 0, progress: Progress | None = None) -> Result:
-    """Run one registered experiment and return its :class:`Result` (wall time filled in)."""
+    """Run one registered experiment and return its `Result` (wall time filled in)."""
     exp = _get(name)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")

@@ -1,6 +1,6 @@
 """The record an experiment returns: measured values beside the published ones.
 
-A :class:`Result` is plain data (floats, strings, PNG bytes) so that it pickles across processes
+A `Result` is plain data (floats, strings, PNG bytes) so that it pickles across processes
 and serialises to JSON for the report.
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 
 __all__ = ["DEFAULT_TOLERANCE", "ComparisonRow", "Result", "figure_png"]
 
-#: Relative slack used by :meth:`Result.comparison` when an experiment gives no tolerance of its
+#: Relative slack used by `Result.comparison` when an experiment gives no tolerance of its
 #: own: a lower-is-better metric passes when measured <= published * (1 + tolerance).
 DEFAULT_TOLERANCE = 0.10
 
@@ -40,7 +40,7 @@ class Result:
 
     Attributes:
         name: registered experiment name, e.g. ``"cc-fixture"``.
-        description: one line saying what is measured; :func:`~continuumkit.experiments.run`
+        description: one line saying what is measured; `run`
             fills it from the catalog.
         metrics: measured values; keys say the quantity and unit (``"tip_error_max_m"``).
         published: reference values with the same keys as the metrics they compare with.
@@ -48,9 +48,9 @@ class Result:
         higher_is_better: keys where larger is better; all others are lower-is-better unless in
             ``matched``.
         matched: keys where the measured value should *equal* the published one (fixtures).
-        tolerances: relative tolerance per key for pass/fail (default :data:`DEFAULT_TOLERANCE`).
+        tolerances: relative tolerance per key for pass/fail (default `DEFAULT_TOLERANCE`).
         figures: PNG bytes by figure name; matplotlib Figures given here are rendered with
-            :func:`figure_png` (and closed) on construction.
+            `figure_png` (and closed) on construction.
         tables: extra tables by title, each a list of rows (dicts with the same keys).
         notes: free text for the report (model mismatch chosen, caveats).
         seed, quick, params, wall_time_s: how it was run.

@@ -1,12 +1,12 @@
 """Segmentation of a concentric tube robot from its kinematic prior: Table 5.2 in simulation.
 
-Four synthetic datasets (:mod:`continuumkit.sim.scenes`; 20 frames each, 640 x 480) stand in for
-the published images. For every frame: the colour mask alone (background subtraction, the pixels
-not in B), the unoptimised projection of the prior and the optimised projection
-(:func:`~continuumkit.vision.segment_robot`, every frame from du = 0, "cold"), each scored by IoU
-against the whole-robot ground truth (raw) and with the occluded pixels left out (adjusted).
-The sequence is segmented a second time warm-started from the previous frame's du
-(:func:`~continuumkit.vision.segment_sequence`) for the timing and its IoU.
+Four synthetic datasets ([`continuumkit.sim.scenes`][continuumkit.sim.scenes]; 20 frames each, 640 x
+480) stand in for the published images. For every frame: the colour mask alone (background
+subtraction, the pixels not in B), the unoptimised projection of the prior and the optimised
+projection ([`segment_robot`][continuumkit.vision.segment_robot], every frame from du = 0, "cold"),
+each scored by IoU against the whole-robot ground truth (raw) and with the occluded pixels left out
+(adjusted). The sequence is segmented a second time warm-started from the previous frame's du
+([`segment_sequence`][continuumkit.vision.segment_sequence]) for the timing and its IoU.
 
 Dataset order as published (an assumption): 1 orthogonal, 2 endoscopic, 3 orthogonal
 with an occluding instrument, 4 endoscopic with the instrument.

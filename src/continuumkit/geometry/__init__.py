@@ -8,9 +8,9 @@ Two layers live here:
 
 * public functions (``hat``, ``so3_exp``, ``rodrigues_align``, ...) accept array-likes, validate
   them and return ``numpy.ndarray``;
-* the traceable JAX kernels behind them, :mod:`continuumkit.geometry.kernels` (same names), take
-  and return ``jax.Array`` and are what the other packages of continuumkit call inside
-  ``jax.jit``.
+* the traceable JAX kernels behind them,
+  [`continuumkit.geometry.kernels`][continuumkit.geometry.kernels] (same names), take and return
+  ``jax.Array`` and are what the other packages of continuumkit call inside ``jax.jit``.
 
 Closed forms switch to Taylor series near zero angle so that straight (``theta = 0``) and nearly
 straight configurations are exact to rounding, and their derivatives stay finite.
@@ -71,7 +71,7 @@ def hat(w) -> np.ndarray:
 
 
 def vee(W) -> np.ndarray:
-    """Vector of the skew part of W (inverse of :func:`hat`); (..., 3, 3) -> (..., 3)."""
+    """Vector of the skew part of W (inverse of `hat`); (..., 3, 3) -> (..., 3)."""
     return np.asarray(_jit["vee"](as_float_array(W, "W", trailing=(3, 3))))
 
 
@@ -83,7 +83,7 @@ def so3_exp(omega) -> np.ndarray:
 def so3_log(R) -> np.ndarray:
     """Rotation vector (angle in [0, pi] times unit axis) of rotation matrices R (..., 3, 3).
 
-    R is assumed to be a rotation; use :func:`project_to_so3` first for noisy matrices.
+    R is assumed to be a rotation; use `project_to_so3` first for noisy matrices.
     """
     return np.asarray(_jit["so3_log"](as_float_array(R, "R", trailing=(3, 3))))
 
@@ -117,7 +117,7 @@ def rodrigues_align(a, b) -> np.ndarray:
     Raises:
         ValueError: if a or b has zero length, wrong shape or non-finite entries.
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> R = ck.geometry.rodrigues_align([1, 0, 0], [0, 2, 0])
         >>> np.round(R @ [1, 0, 0], 12)
@@ -144,7 +144,7 @@ ROTATION_TOLERANCE = 1e-6
 
 def check_rotations(R, name: str) -> np.ndarray:
     """R as float64 rotation matrices (..., 3, 3), checked orthonormal with det +1 to
-    :data:`ROTATION_TOLERANCE`: a ValueError naming ``name`` otherwise."""
+    `ROTATION_TOLERANCE`: a ValueError naming ``name`` otherwise."""
     R = as_float_array(R, name, trailing=(3, 3))
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0)
     det = np.linalg.det(R) if R.size else np.ones(0)

@@ -1,10 +1,10 @@
 """Traceable JAX kernels of SO(3) and SE(3): ``jax.Array`` in, ``jax.Array`` out, no validation.
 
-These are what :mod:`continuumkit.geometry`'s NumPy functions wrap and what the other packages
-call inside ``jax.jit`` (kinematics, simulators, vision). Same names, conventions and batching as
-the NumPy layer: rotations are 3x3 matrices mapping body to world, poses 4x4, twists ``[v, w]``,
-every function batched over leading axes. Closed forms switch to Taylor series near zero angle
-so that straight (``theta = 0``) and nearly straight configurations are exact to rounding, and
+These are what [`continuumkit.geometry`][continuumkit.geometry]'s NumPy functions wrap and what the
+other packages call inside ``jax.jit`` (kinematics, simulators, vision). Same names, conventions and
+batching as the NumPy layer: rotations are 3x3 matrices mapping body to world, poses 4x4, twists
+``[v, w]``, every function batched over leading axes. Closed forms switch to Taylor series near zero
+angle so that straight (``theta = 0``) and nearly straight configurations are exact to rounding, and
 their derivatives stay finite.
 """
 
@@ -50,7 +50,7 @@ def hat(w: jax.Array) -> jax.Array:
 
 
 def vee(W: jax.Array) -> jax.Array:
-    """Inverse of :func:`hat` (uses the skew part, so it is exact for skew input)."""
+    """Inverse of `hat` (uses the skew part, so it is exact for skew input)."""
     return 0.5 * jnp.stack(
         [W[..., 2, 1] - W[..., 1, 2], W[..., 0, 2] - W[..., 2, 0], W[..., 1, 0] - W[..., 0, 1]],
         axis=-1,

@@ -2,9 +2,11 @@
 
 >>> import numpy as np, continuumkit as ck
 >>> s = ck.io.Series(t=[0.0, 0.1, 0.2], values=[[0.0], [1.0], [2.0]], kind="vector")
->>> t, (a,) = ck.io.align(s, rate=20.0)
+>>> t, (a,) = ck.io.align(s, rate=20.0)  # resampled at 20 Hz: linear between the samples
+>>> t.round(6)
+array([0.  , 0.05, 0.1 , 0.15, 0.2 ])
 >>> a.values[:, 0].round(6)
-array([0., 1., 2.])
+array([0. , 0.5, 1. , 1.5, 2. ])
 """
 
 from continuumkit.io.bags import FORMATS, ImageFrames, RecordingError, read_topics, write_topics

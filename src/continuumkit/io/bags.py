@@ -6,7 +6,7 @@ ROS bags are read and written with ``rosbags`` (pure Python, no ROS installation
 * a file ending in ``.bag``: ROS 1;
 * a folder (with ``metadata.yaml``): ROS 2, sqlite3 or MCAP storage;
 * a file ending in ``.csv``: a header row with a ``t`` column [s] and named columns
-  (see :mod:`continuumkit.io.csvfile`).
+  (see [`continuumkit.io.csvfile`][continuumkit.io.csvfile]).
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class ImageFrames:
     fit in memory).
 
     ``frames[i]`` is one (H, W, 3) uint8 RGB frame, ``frames[a:b]`` or ``frames[[i, j]]`` a
-    stacked (k, H, W, 3) array; iterating or :meth:`chunks` streams through the recording once.
+    stacked (k, H, W, 3) array; iterating or `chunks` streams through the recording once.
     """
 
     def __init__(self, path: Path, topic: str, index: np.ndarray):
@@ -157,7 +157,7 @@ class _open_reader:
 
 
 def read_topics(path, topics: Mapping[str, str], expect: Mapping[str, str] | None = None):
-    """Read topics of a recording into :class:`~continuumkit.io.Series`.
+    """Read topics of a recording into [`Series`][continuumkit.io.Series].
 
     Args:
         path: a ROS 1 ``.bag``, a ROS 2 bag folder (sqlite3 or MCAP), or a ``.csv``.
@@ -290,7 +290,7 @@ def _read_bag(path: Path, topics: Mapping[str, str]) -> dict:
 
 
 def write_topics(path, series: Mapping[str, Series], format: str = "mcap") -> Path:
-    """Write series to a recording: topic -> :class:`~continuumkit.io.Series`.
+    """Write series to a recording: topic -> [`Series`][continuumkit.io.Series].
 
     Args:
         path: the recording to create (it must not exist): a ROS 2 bag folder for ``"mcap"``
@@ -300,7 +300,7 @@ def write_topics(path, series: Mapping[str, Series], format: str = "mcap") -> Pa
             (magnetic_field -> sensor_msgs/MagneticField, pose -> geometry_msgs/PoseStamped,
             joint_state -> sensor_msgs/JointState, vector -> std_msgs/Float64MultiArray,
             image -> sensor_msgs/Image (rgb8), camera_info -> sensor_msgs/CameraInfo).
-        format: one of :data:`FORMATS`.
+        format: one of `FORMATS`.
 
     The recording is written to a temporary place and moved to ``path`` only when complete: an
     error leaves nothing behind.

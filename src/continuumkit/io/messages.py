@@ -65,7 +65,7 @@ def pose_matrix(position, orientation) -> np.ndarray:
 
 
 def values_of(kind: str, msgtype: str, msg):
-    """The sample a message becomes (see :mod:`continuumkit.io.series`)."""
+    """The sample a message becomes (see [`continuumkit.io.series`][continuumkit.io.series])."""
     if kind == "magnetic_field":
         v = msg.magnetic_field
         return np.array([v.x, v.y, v.z])
@@ -100,8 +100,9 @@ def image_to_rgb(msg) -> np.ndarray:
 
 
 def camera_from_info(msg):
-    """sensor_msgs/CameraInfo -> :class:`~continuumkit.vision.PinholeCamera` in its own optical
-    frame (R = I, t = 0: CameraInfo carries no extrinsics; set them from your calibration)."""
+    """sensor_msgs/CameraInfo -> [`PinholeCamera`][continuumkit.vision.PinholeCamera] in its own
+    optical frame (R = I, t = 0: CameraInfo carries no extrinsics; set them from your
+    calibration)."""
     from continuumkit.vision import PinholeCamera
 
     K = np.asarray(field(msg, "k"), dtype=float).reshape(3, 3)

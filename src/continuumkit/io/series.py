@@ -1,8 +1,8 @@
 """Timestamped series from a recording, and their alignment to common times.
 
-A :class:`Series` is what one topic of a recording becomes: header stamps ``t`` (N,) in seconds
+A `Series` is what one topic of a recording becomes: header stamps ``t`` (N,) in seconds
 (``stamp_ns``, the exact integer nanoseconds, beside it) and ``values`` whose first axis is time.
-Its ``kind`` says what the values are, and so how they are interpolated by :func:`align`:
+Its ``kind`` says what the values are, and so how they are interpolated by `align`:
 
 =================  =========================  ===========================================
 kind               values                     interpolation
@@ -11,7 +11,7 @@ kind               values                     interpolation
 ``magnetic_field`` (N, 3) float64 [T]         linear per component
 ``pose``           (N, 4, 4) float64          linear translation, SLERP rotation
 ``joint_state``    (N, n) positions           linear (``velocity``, ``effort`` too)
-``image``          :class:`ImageFrames`       not interpolated: :func:`nearest_indices`
+``image``          `ImageFrames`       not interpolated: `nearest_indices`
 ``camera_info``    list of PinholeCamera      not interpolated
 =================  =========================  ===========================================
 
@@ -46,10 +46,10 @@ class Series:
 
     Attributes:
         t: (N,) float64 stamps [s] (header stamps where the message has a header, the
-            recording's receive time otherwise), strictly increasing after :meth:`sorted`.
+            recording's receive time otherwise), strictly increasing after `sorted`.
         values: (N, ...) samples, see the module table; for images a lazy
-            :class:`ImageFrames`; for camera info a list of cameras.
-        kind: one of :data:`KINDS`.
+            `ImageFrames`; for camera info a list of cameras.
+        kind: one of `KINDS`.
         stamp_ns: (N,) int64 exact stamps [ns] (``t`` is ``stamp_ns / 1e9`` rounded).
         names: joint names (``joint_state``), or column names (``vector`` from CSV).
         velocity, effort: (N, n) of a ``joint_state`` (None when the messages carry none).
@@ -287,7 +287,7 @@ def align(*series: Series, rate: float | None = None, reference=None) -> tuple[n
     Args:
         series: the series to align (interpolated kinds only, see the module table).
         rate: a uniform grid at this rate [Hz] over the span every series covers; or
-        reference: a :class:`Series` (or an array of times [s]) whose times are used, those
+        reference: a `Series` (or an array of times [s]) whose times are used, those
             outside the common span dropped.
 
     Returns:

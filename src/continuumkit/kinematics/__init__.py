@@ -1,9 +1,9 @@
 """Models of shape: deterministic maps from actuation to backbone shape (no time, no noise).
 
-Names load on first use: the concentric-tube robot (:class:`ConcentricTubeRobot`) runs on
+Names load on first use: the concentric-tube robot (`ConcentricTubeRobot`) runs on
 numba kernels and does not import JAX, so a script that only solves tubes starts in a
 fraction of a second; the other models are JAX (float64 and the compile cache of
-:mod:`continuumkit.runtime` are applied when they load).
+[`continuumkit.runtime`][continuumkit.runtime] are applied when they load).
 """
 
 from __future__ import annotations

@@ -2,17 +2,17 @@
 
 The model is the Cosserat rod with torsion and a tip wrench of Rucker, Jones & Webster (IEEE T-RO
 2010) and Dupont et al. (IEEE T-RO 2010); its equations, the shooting formulation and the
-solvers are in :mod:`continuumkit.kinematics.cosserat_ctr`. Tube i (1 = innermost) has bending
-stiffness k_i = E_i I_i and torsional stiffness c_i = G_i J_i with I = pi (OD^4 - ID^4) / 64 and
-J = 2 I; it is straight for ``straight_length`` and then has the constant precurvature
-u*_i = [kappa_i, 0, 0] (about its body x axis, so a positive kappa bends toward -y) for
+solvers are in [`continuumkit.kinematics.cosserat_ctr`][continuumkit.kinematics.cosserat_ctr]. Tube
+i (1 = innermost) has bending stiffness k_i = E_i I_i and torsional stiffness c_i = G_i J_i with I =
+pi (OD^4 - ID^4) / 64 and J = 2 I; it is straight for ``straight_length`` and then has the constant
+precurvature u*_i = [kappa_i, 0, 0] (about its body x axis, so a positive kappa bends toward -y) for
 ``curved_length``. Joint values: beta_i <= 0 is where tube i's base sits on the backbone axis
 (behind the robot base at s = 0), alpha_i its base rotation; tube i occupies
 s in [beta_i, beta_i + ls_i + lc_i].
 
-:class:`ConcentricTubeRobot` validates inputs, calls the compiled programs, certifies each
+`ConcentricTubeRobot` validates inputs, calls the compiled programs, certifies each
 answer (shooting residual and the tip's integration error; the conjugate-point stability test;
-snap detection along a trajectory) and returns NumPy results (:class:`CTRShape`).
+snap detection along a trajectory) and returns NumPy results (`CTRShape`).
 """
 
 from __future__ import annotations
@@ -58,8 +58,8 @@ _LANE_BATCH = 32  # the smallest batch that asks for the SIMD-lane kernels (coss
 
 
 def warm_up_kernels(kernels) -> None:
-    """Call every entry kernel of :mod:`~continuumkit.kinematics.cosserat_native` once, so
-    each compiles or loads from the cache (a one-tube robot: the argument types are those of
+    """Call every entry kernel of [`cosserat_native`][continuumkit.kinematics.cosserat_native] once,
+    so each compiles or loads from the cache (a one-tube robot: the argument types are those of
     every robot)."""
     P = np.array([[0.01], [0.008], [10.0], [0.05], [0.1]])
     restarts = np.zeros((1, 3))
@@ -121,8 +121,9 @@ def _warm_batch(kernels) -> None:
 
 
 def warm_up_lane_kernels(kernels) -> None:
-    """Compile (or load) the SIMD-lane batch of :mod:`~continuumkit.kinematics.cosserat_lanes`,
-    with LLVM's SLP vectorizer on: its 4-tuples become AVX vectors."""
+    """Compile (or load) the SIMD-lane batch of
+    [`cosserat_lanes`][continuumkit.kinematics.cosserat_lanes], with LLVM's SLP vectorizer on: its
+    4-tuples become AVX vectors."""
     with native.slp_vectorizer():
         _warm_batch(kernels)
 
@@ -178,7 +179,7 @@ class ConcentricTubeRobot:
         tol: Newton tolerance on the infinity norm of the residual [1/m].
         max_iterations: Newton iterations before giving up (``converged=False``).
         tip_tolerance: the largest accepted integration error estimate of the tip [m] (step
-            doubling); a solve above it refines the grid (see :meth:`solve`).
+            doubling); a solve above it refines the grid (see `solve`).
         max_steps: the finest grid a refining solve may use.
         n_restarts: fallback initial guesses tried in turn when Newton from the given guess
             fails (a fixed, deterministic list on the scale of the precurvatures), each with at
@@ -187,23 +188,23 @@ class ConcentricTubeRobot:
             iterations; answers equal to rounding):
 
             - ``"auto"`` (default): numba-compiled CPU kernels
-              (:mod:`~continuumkit.kinematics.cosserat_native`, ~40 us a warm solve). A process
-              whose kernels are neither compiled nor in the on-disk cache starts compiling them
-              in a separate process (~35 s once per machine, or ``continuumkit warmup``) and
+              ([`cosserat_native`][continuumkit.kinematics.cosserat_native], ~40 us a warm solve). A
+              process whose kernels are neither compiled nor in the on-disk cache starts compiling
+              them in a separate process (~35 s once per machine, or ``continuumkit warmup``) and
               meanwhile solves with the same code in the Python interpreter (~0.1 s a solve;
-              a :meth:`tip_positions` batch of more than 8 waits for the compiled kernels).
+              a `tip_positions` batch of more than 8 waits for the compiled kernels).
             - ``"numba"``: the compiled kernels, waiting for them if need be.
             - ``"python"``: the interpreted kernels only (slow; a reference).
-            - ``"jax"``: the XLA programs of :mod:`~continuumkit.kinematics.cosserat_ctr`
+            - ``"jax"``: the XLA programs of [`cosserat_ctr`][continuumkit.kinematics.cosserat_ctr]
               (what ``jit``, ``vmap`` and differentiation go through).
 
-            :meth:`stability` always runs on JAX.
+            `stability` always runs on JAX.
 
     Joint limits (checked): beta_i <= 0; beta_1 <= beta_2 <= ... (inner tubes start further
     back); and tube ends beta_i + length_i non-increasing outward with the outermost end > 0
     (every tube reaches past the base, inner tubes extend beyond outer ones).
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> robot = ck.kinematics.ConcentricTubeRobot.reference()
         >>> shape = robot.solve(beta=[-0.12, -0.10, -0.08], alpha=[0.0, 0.0, 0.0])
@@ -421,19 +422,19 @@ class ConcentricTubeRobot:
             alpha: (N,) tube base rotations [rad].
             tip_force: (3,) force at the tip, world frame [N]; zero by default.
             tip_moment: (3,) moment at the tip, world frame [N m]; zero by default.
-            initial_guess: a previous :class:`CTRShape` (warm start with Broyden iterations from
+            initial_guess: a previous `CTRShape` (warm start with Broyden iterations from
                 its Jacobian, falling back to Newton) or a ``shooting`` vector (Newton from it).
                 By default Newton starts from the torsion of a lumped energy model (the tubes
                 relaxed from their untwisted state), which also picks the equilibrium where the
                 BVP has several (large relative rotations).
-            raise_on_failure: raise :class:`~continuumkit.errors.ConvergenceError` instead of
-                returning ``converged=False``.
+            raise_on_failure: raise [`ConvergenceError`][continuumkit.errors.ConvergenceError]
+                instead of returning ``converged=False``.
             start: where a solve without ``initial_guess`` starts: ``"lumped"`` (the default,
                 the lumped torsion model above), ``"zero"`` (zero torsion and moment: Newton from
                 the untwisted tubes, which can end in another equilibrium where there are
-                several), or a :class:`CTRShape` / shooting vector (the same as
+                several), or a `CTRShape` / shooting vector (the same as
                 ``initial_guess``).
-            check_stability: also run the conjugate-point test (:meth:`stability`, about 1 ms)
+            check_stability: also run the conjugate-point test (`stability`, about 1 ms)
                 and set ``shape.stable``.
             refine: when the shooting converged but the tip's integration error estimate is
                 above ``tip_tolerance``, solve again on doubled grids (up to ``max_steps``; each
@@ -443,7 +444,7 @@ class ConcentricTubeRobot:
                 large axial load).
 
         Returns:
-            the :class:`CTRShape`; ``converged`` certifies both the shooting residual (``tol``)
+            the `CTRShape`; ``converged`` certifies both the shooting residual (``tol``)
             and the tip's integration error (``integration_error <= tip_tolerance``).
         """
         b, a = self._joints(beta, alpha, batched=False)
@@ -538,7 +539,7 @@ class ConcentricTubeRobot:
         robots: Gilbert, Hendrick and Webster 2016; Ha, Park and Dupont 2015).
 
         Returns:
-            :class:`CTRStability` (``stable``, the smallest determinant along the arc, where a
+            `CTRStability` (``stable``, the smallest determinant along the arc, where a
             conjugate point lies).
         """
         if not isinstance(shape, CTRShape) or shape.joints is None:
@@ -568,10 +569,10 @@ class ConcentricTubeRobot:
 
     def _snapped(self, guess: CTRShape, joints, wrench, shooting, steps=_UNSET) -> bool | None:
         """Whether the step from ``guess`` to (joints, wrench, shooting) jumped between
-        equilibria: the shooting unknowns moved more than :data:`SNAP_RATIO` times as far per
+        equilibria: the shooting unknowns moved more than `SNAP_RATIO` times as far per
         unit joint step as on the step before (joint steps scaled as in the secant predictor).
         None without the history of two steps (the first step of a trajectory, another
-        wrench). ``steps``: :meth:`_joint_steps` if already computed."""
+        wrench). ``steps``: `_joint_steps` if already computed."""
         if steps is _UNSET:
             steps = self._joint_steps(guess, joints, wrench)
         if steps is None:
@@ -641,7 +642,7 @@ class ConcentricTubeRobot:
         the joint step onto the last one (betas scaled by the longest tube, so a tube length is
         worth a radian), clipped to [0, 2]; x_k when there is no usable history (no previous
         solution, a different or changing tip wrench, an unconverged guess). ``steps``:
-        :meth:`_joint_steps` if already computed."""
+        `_joint_steps` if already computed."""
         if steps is _UNSET:
             steps = self._joint_steps(guess, joints, wrench)
         if steps is None:
@@ -664,17 +665,20 @@ class ConcentricTubeRobot:
         """Tip positions for a batch of configurations, solved in parallel (vmap).
 
         Args:
-            betas, alphas: (B, N) joint values.
-            tip_forces, tip_moments: (3,) or (B, 3) world-frame tip wrench; zero by default.
+            betas: (B, N) translations.
+            alphas: (B, N) rotations.
+            tip_forces: (3,) or (B, 3) world-frame tip force; zero by default.
+            tip_moments: (3,) or (B, 3) world-frame tip moment; zero by default.
             initial_guess: (N + 2,) or (B, N + 2) shooting vectors to start from; by default
-                the lumped-model guess of :meth:`solve`, so both return the same equilibrium.
-            return_info: also return a :class:`BatchInfo` (``converged`` (B,), ``residual``
+                the lumped-model guess of `solve`, so both return the same equilibrium.
+            return_info: also return a `BatchInfo` (``converged`` (B,), ``residual``
                 (B,), ``shooting`` (B, N + 2); it unpacks as that tuple).
 
         Returns:
             (B, 3) tip positions [m] (and the info tuple). Configurations that did not converge
             keep their last finite iterate and raise a
-            :class:`~continuumkit.errors.ConvergenceWarning` unless ``return_info`` is set.
+            [`ConvergenceWarning`][continuumkit.errors.ConvergenceWarning] unless ``return_info`` is
+            set.
         """
         b, a = self._joints(betas, alphas, batched=True)
         B = b.shape[0]

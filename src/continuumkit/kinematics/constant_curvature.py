@@ -68,7 +68,7 @@ class ConstantCurvatureSegment:
 
     All methods take curvature vectors ``(..., 2)`` in 1/m and broadcast over leading axes.
 
-    Example:
+    Examples:
         >>> import continuumkit as ck
         >>> seg = ck.kinematics.ConstantCurvatureSegment(length=0.2, cable_radius=0.01)
         >>> seg.tip_pose([3.0, 4.0])[:3, 3].round(8)
@@ -120,7 +120,7 @@ class ConstantCurvatureSegment:
         """Inverse map: the curvature (..., 2) whose cable lengths best match ``cable_lengths``.
 
         Least squares over the n cables (exact when the lengths are consistent); the segment
-        length h is held fixed. Use :func:`arc_from_cable_lengths` to recover h as well.
+        length h is held fixed. Use `arc_from_cable_lengths` to recover h as well.
         """
         lengths = as_float_array(cable_lengths, "cable_lengths", trailing=(self.n_cables,))
         if np.any(lengths <= 0):

@@ -1,9 +1,9 @@
 """The Cosserat-rod equations of a concentric tube robot and their shooting solvers, traceable
 JAX for one static configuration (tube count, grid, iteration budgets); the tube parameters are
 traced arrays, so one compilation serves every robot of that configuration.
-:class:`~continuumkit.kinematics.ConcentricTubeRobot` validates inputs and calls the programs of
-:func:`compiled_programs`; the model itself (equations, integration, Newton with restarts,
-Broyden, the lumped torsion guess, stability) is :class:`CosseratModel`.
+[`ConcentricTubeRobot`][continuumkit.kinematics.concentric_tube.ConcentricTubeRobot] validates
+inputs and calls the programs of `compiled_programs`; the model itself (equations, integration,
+Newton with restarts, Broyden, the lumped torsion guess, stability) is `CosseratModel`.
 
 Along s in [0, L] the state is p, R (material frame of tube 1), the absolute tube angles psi_i,
 the torsional curvatures u_iz and the internal moment m (world frame). With theta_i = psi_i - psi_1
@@ -22,12 +22,12 @@ at s = L (F, M: tip force and moment in the world frame).
 Numerics: fixed-step classical RK4 in ``jax.lax.scan`` on a grid with a static number of steps
 whose nodes are aligned to every transition point (tube ends and starts of curved sections), so
 the right-hand side is smooth within each step and a new joint value never recompiles; Newton's
-method (:func:`continuumkit.roots.newton`) on the shooting residual with a ``jax.jacfwd``
-Jacobian and a backtracking line search, started from the torsion of a lumped energy model
-(``CosseratModel._torsion_guess``): where large relative rotations give the BVP several
+method ([`continuumkit.roots.newton`][continuumkit.roots.newton]) on the shooting residual with a
+``jax.jacfwd`` Jacobian and a backtracking line search, started from the torsion of a lumped energy
+model (``CosseratModel._torsion_guess``): where large relative rotations give the BVP several
 solutions, this selects the one reached by relaxing the tubes from their untwisted state (lower
 energy than what Newton from zero torsion finds); warm starts along a trajectory use Broyden's
-method (:func:`continuumkit.roots.broyden`) from the previous Jacobian.
+method ([`continuumkit.roots.broyden`][continuumkit.roots.broyden]) from the previous Jacobian.
 Moments are scaled by the total bending stiffness so that every unknown and residual is in 1/m.
 """
 
@@ -233,7 +233,7 @@ class CosseratModel:
         return jnp.concatenate([(phi - alpha) / lever, jnp.zeros(2, beta.dtype)])
 
     def _start(self, beta, alpha, x0, has_guess):
-        """A cold solve's starting point: the caller's guess, else :meth:`_torsion_guess` (a
+        """A cold solve's starting point: the caller's guess, else `_torsion_guess` (a
         cond, so a single solve from a given guess skips it; under vmap it is a select)."""
         return jax.lax.cond(has_guess, lambda: x0, lambda: self._torsion_guess(beta, alpha))
 
@@ -355,7 +355,7 @@ class CosseratModel:
         Broyden on the full one converged for the same 891 members as Newton on the full grid
         alone, tips equal to 2e-12 m, in a third of the time.
 
-        ``restarts``: Newton with the restarts of :meth:`_newton_with_restarts` (robust, for the
+        ``restarts``: Newton with the restarts of `_newton_with_restarts` (robust, for the
         single solve and the batch's second pass); without, the batch's first pass: one damped
         Newton iteration, then Broyden on the coarse grid, and the full grid starts from that
         Newton Jacobian. A Jacobian (tangent-linear integration of N + 2 directions) costs
@@ -365,7 +365,7 @@ class CosseratModel:
         2.4 with three Newton iterations (tips equal to 3e-12 m on 1000; 2 of 400 others
         needed the second pass, against 1). The coarse iterations stop at
         ``_COARSE_TOL_FACTOR`` x tol: 4.9 coarse residuals, the same 3.2 full-grid ones. That
-        Jacobian is taken on the coarser grid of :func:`grid_steps` (8 steps for the reference
+        Jacobian is taken on the coarser grid of `grid_steps` (8 steps for the reference
         robot, 10 us instead of 20): the same counts.
 
         Returns:

@@ -1,21 +1,25 @@
-"""A batch of concentric-tube solves in SIMD lanes: :func:`batch` returns the answers of
-:func:`continuumkit.kinematics.cosserat_native.batch` to the bit, about 1.7 times as fast.
+"""A batch of concentric-tube solves in SIMD lanes: `batch` returns the answers of
+[`continuumkit.kinematics.cosserat_native.batch`][continuumkit.kinematics.cosserat_native.batch] to
+the bit, about 1.7 times as fast.
 
 LANES configurations integrate in lockstep. Every quantity of the state equations is a 4-tuple,
 one entry per configuration, which LLVM's SLP vectorizer turns into AVX instructions (these
-kernels compile with it on: :func:`continuumkit.native.slp_vectorizer`, in the warm-up of
-:mod:`continuumkit.kinematics.concentric_tube`): an integration of four configurations costs
-about two of one. Each lane performs the scalar kernels' floating-point operations in their
-order (no reassociation, no fused multiply-add), so the lanes return the scalar kernels'
-answers to the bit (tested). A lane whose configuration has converged, or a padding lane,
-integrates along and is ignored: a group of four costs its slowest member's iterations.
+kernels compile with it on:
+[`continuumkit.native.slp_vectorizer`][continuumkit.native.slp_vectorizer], in the warm-up of
+[`continuumkit.kinematics.concentric_tube`][continuumkit.kinematics.concentric_tube]): an
+integration of four configurations costs about two of one. Each lane performs the scalar kernels'
+floating-point operations in their order (no reassociation, no fused multiply-add), so the lanes
+return the scalar kernels' answers to the bit (tested). A lane whose configuration has converged, or
+a padding lane, integrates along and is ignored: a group of four costs its slowest member's
+iterations.
 
 The batch's algorithm is that of the scalar kernels (``cosserat_native.batch_member``): one
 damped Newton step on the coarse grid with its Jacobian on the shortest grid (tangent-linear
 equations), Broyden on the coarse grid, Broyden on the full grid from Newton's Jacobian; the
 members that leave unconverged take the scalar pass with restarts, one at a time. These
-kernels compile in their own process after the solver's (:class:`continuumkit.native.Kernels`);
-until they are ready, batches run on the scalar kernel, with the same answers.
+kernels compile in their own process after the solver's
+([`continuumkit.native.Kernels`][continuumkit.native.Kernels]); until they are ready, batches run on
+the scalar kernel, with the same answers.
 """
 
 from __future__ import annotations
@@ -127,8 +131,8 @@ def _where(m, a, b):
 
 @njit
 def lane_grid(P, betas, members, n_steps, h, Kst, cm):
-    """The grids (:func:`grid`) of the lanes' configurations betas[members] side by side: step
-    lengths h and stiffnesses Kst (:func:`stiffness`) (n_steps, LANES), curved masks cm
+    """The grids (`grid`) of the lanes' configurations betas[members] side by side: step
+    lengths h and stiffnesses Kst (`stiffness`) (n_steps, LANES), curved masks cm
     (n_steps, n, LANES)."""
     n = betas.shape[1]
     start = np.empty(n_steps)
@@ -146,7 +150,7 @@ def lane_grid(P, betas, members, n_steps, h, Kst, cm):
 
 @njit
 def angles_lanes(y, cm, n, anchor, cs, first):
-    """:func:`angles` in every lane: y (ny, LANES), cm (n, LANES), anchor (3, n, LANES); cs
+    """`angles` in every lane: y (ny, LANES), cm (n, LANES), anchor (3, n, LANES); cs
     (2 n, LANES) receives cos and sin of theta_i in rows 2 i and 2 i + 1."""
     y12 = _ld(y, 12)
     for i in range(n):
@@ -176,8 +180,8 @@ def angles_lanes(y, cm, n, anchor, cs, first):
 
 @njit
 def rhs_lanes(y, F, n, K, C, cm, cs, out):
-    """:func:`rhs` in every lane: y, out (ny, LANES), F (3, LANES), K (LANES,), cm (n, LANES),
-    cs from :func:`angles_lanes`."""
+    """`rhs` in every lane: y, out (ny, LANES), F (3, LANES), K (LANES,), cm (n, LANES),
+    cs from `angles_lanes`."""
     zero = _bc(0.0)
     s0 = zero
     s1 = zero
@@ -221,9 +225,9 @@ def rhs_lanes(y, F, n, K, C, cm, cs, out):
 
 @njit
 def integrate_lanes(P, X, betas, alphas, members, F, lg, C, y):
-    """:func:`integrate` in every lane (no nodes kept): X (LANES, n + 2) the lanes' shooting
-    vectors, F (3, LANES), lg = (h, Kst, cm) from :func:`lane_grid`, C from
-    :func:`tube_constants`; y (ny, LANES) ends at the tips."""
+    """`integrate` in every lane (no nodes kept): X (LANES, n + 2) the lanes' shooting
+    vectors, F (3, LANES), lg = (h, Kst, cm) from `lane_grid`, C from
+    `tube_constants`; y (ny, LANES) ends at the tips."""
     h, Kst, cm = lg
     n = betas.shape[1]
     ny = y.shape[0]
@@ -275,7 +279,7 @@ def integrate_lanes(P, X, betas, alphas, members, F, lg, C, y):
 
 @njit
 def residual_lanes(P, X, betas, alphas, F, Ms, members, lg, C, R, TIP, y, yl):
-    """:func:`residual` in every lane: R (LANES, n + 2) and the tips TIP (LANES, 3); y and yl
+    """`residual` in every lane: R (LANES, n + 2) and the tips TIP (LANES, 3); y and yl
     are work space (ny, LANES) and (ny,)."""
     integrate_lanes(P, X, betas, alphas, members, F, lg, C, y)
     for lane in range(LANES):
@@ -288,7 +292,7 @@ def residual_lanes(P, X, betas, alphas, F, Ms, members, lg, C, R, TIP, y, yl):
 
 @njit
 def broyden_lanes(P, betas, alphas, F, Ms, members, lg, C, X, R, J, TIP, tol, max_it, live, out):
-    """:func:`broyden_from` in every live lane, in lockstep: from (X, R = r(X), J) (LANES rows
+    """`broyden_from` in every live lane, in lockstep: from (X, R = r(X), J) (LANES rows
     each) to the accepted iterates (X, R, J, TIP on return); out (2, LANES) receives the
     residual norms (row 0) and the converged flags as 0 / 1 (row 1)."""
     nx = X.shape[1]
@@ -370,8 +374,8 @@ def _st3(a, q, c, v):
 
 @njit
 def rhs_tangent_lanes(y, dY, F, n, K, C, cm, cs, out, dout):
-    """:func:`rhs_tangent` in every lane: dY, dout (ny, n + 2, LANES), the rest as in
-    :func:`rhs_lanes`."""
+    """`rhs_tangent` in every lane: dY, dout (ny, n + 2, LANES), the rest as in
+    `rhs_lanes`."""
     rhs_lanes(y, F, n, K, C, cm, cs, out)
     nx = dY.shape[1]
     mo = 12 + 2 * n
@@ -437,7 +441,7 @@ def rhs_tangent_lanes(y, dY, F, n, K, C, cm, cs, out, dout):
 
 @njit
 def integrate_tangent_lanes(P, X, betas, alphas, members, F, lg, C, y, dY):
-    """:func:`integrate_tangent` in every lane: y (ny, LANES), dY (ny, n + 2, LANES)."""
+    """`integrate_tangent` in every lane: y (ny, LANES), dY (ny, n + 2, LANES)."""
     h, Kst, cm = lg
     n = betas.shape[1]
     ny, nx = dY.shape[0], dY.shape[1]
@@ -517,7 +521,7 @@ def integrate_tangent_lanes(P, X, betas, alphas, members, F, lg, C, y, dY):
 def newton_lanes(
     P, betas, alphas, F, Ms, members, lg, lg_jac, C, X0, tol, max_it, halvings, live, X, J, R
 ):
-    """:func:`newton_into` in every live lane, in lockstep: residuals on the lanes' grids lg,
+    """`newton_into` in every live lane, in lockstep: residuals on the lanes' grids lg,
     Jacobians on lg_jac; X, J and R receive each lane's iterate, last Jacobian and residual."""
     nx = X.shape[1]
     ny = 15 + 2 * betas.shape[1]

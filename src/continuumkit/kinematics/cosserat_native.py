@@ -1,5 +1,6 @@
-"""The concentric-tube Cosserat model of :mod:`continuumkit.kinematics.cosserat_ctr`, compiled for
-the CPU with numba: the same equations, grid, root finders and certificates, without XLA.
+"""The concentric-tube Cosserat model of
+[`continuumkit.kinematics.cosserat_ctr`][continuumkit.kinematics.cosserat_ctr], compiled for the CPU
+with numba: the same equations, grid, root finders and certificates, without XLA.
 
 Why a second implementation: a solve is a few hundred RK4 steps of a 21-entry state, about
 1e5 floating-point operations. Under XLA:CPU each step of ``lax.scan`` costs several
@@ -7,20 +8,22 @@ microseconds of per-kernel overhead, whatever the arithmetic, and the first solv
 compiles for seconds; here a step is straight-line machine code (well under a microsecond) and
 the kernels load from numba's on-disk cache in a fraction of a second. The JAX model stays the
 one to ``jit``, ``vmap`` or differentiate through; this one is what
-:class:`~continuumkit.kinematics.ConcentricTubeRobot` calls by default (``backend="numba"``).
+[`ConcentricTubeRobot`][continuumkit.kinematics.concentric_tube.ConcentricTubeRobot] calls by
+default (``backend="numba"``).
 
 It follows the JAX model step for step (so both find the same equilibrium, to rounding):
 
 * the transition-aligned grid of ``CosseratModel._grid`` (zero-length padding steps skipped);
 * classical RK4 of the state equations (the module docstring of ``cosserat_ctr``), the
-  stages' cos / sin of the tube angles by angle addition from the step's first (:func:`angles`);
+  stages' cos / sin of the tube angles by angle addition from the step's first (`angles`);
 * the shooting Jacobian from the tangent-linear equations integrated beside the state, the
   same RK4 applied to (y, dy/dx): the exact derivative of the discrete residual, as
   ``jax.jacfwd`` gives it;
 * Newton with the Armijo backtracking and the zero-guess fallback of
-  :func:`continuumkit.roots.newton`, Broyden's good method of :func:`continuumkit.roots.broyden`,
-  the restart list, the coarse-grid iterations, the lumped torsion guess and the Richardson
-  estimate of the tip's integration error, each as documented on ``CosseratModel``.
+  [`continuumkit.roots.newton`][continuumkit.roots.newton], Broyden's good method of
+  [`continuumkit.roots.broyden`][continuumkit.roots.broyden], the restart list, the coarse-grid
+  iterations, the lumped torsion guess and the Richardson estimate of the tip's integration error,
+  each as documented on ``CosseratModel``.
 
 Robot parameters travel as one array P (5, N): rows k, c, kappa, straight length, length.
 Small linear systems (N + 2 unknowns) are solved by Gaussian elimination with partial
@@ -190,8 +193,8 @@ def stiffness(P, pres, n):
 @njit
 def rhs(y, F, n, K, C, curv, cs, out):
     """y' of the state equations (``CosseratModel._rhs``), written into out, on a step with
-    stiffness K (:func:`stiffness`) and curved tubes curv; C from :func:`tube_constants`; cs
-    (2, n) holds cos and sin of theta_i at y for the curved tubes (:func:`angles`)."""
+    stiffness K (`stiffness`) and curved tubes curv; C from `tube_constants`; cs
+    (2, n) holds cos and sin of theta_i at y for the curved tubes (`angles`)."""
     s0 = 0.0
     s1 = 0.0
     for i in range(n):
@@ -230,7 +233,7 @@ def rhs(y, F, n, K, C, curv, cs, out):
 @njit
 def rhs_tangent(y, dY, F, n, K, C, curv, cs, out, dout, tmp):
     """y' and its directional derivatives dY' = (df/dy) dY (dY: (ny, m) columns; cs (2, n) as
-    in :func:`rhs`; tmp (2, m) is work space), except the rows of p (0-2), which nothing reads.
+    in `rhs`; tmp (2, m) is work space), except the rows of p (0-2), which nothing reads.
     Loops run over the columns innermost, on contiguous rows."""
     rhs(y, F, n, K, C, curv, cs, out)
     nx = dY.shape[1]
@@ -379,7 +382,7 @@ def integrate(P, x, beta, alpha, F, g, y, states):
 
 @njit
 def initial_tangent(P, x, beta, alpha, n, y, dY):
-    """y(0) (:func:`initial_state`) and its derivatives dY(0) (ny, n + 2) with respect to x."""
+    """y(0) (`initial_state`) and its derivatives dY(0) (ny, n + 2) with respect to x."""
     initial_state(P, x, beta, alpha, n, y)
     ny, nx = dY.shape
     for q in range(ny):

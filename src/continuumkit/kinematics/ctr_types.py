@@ -1,5 +1,5 @@
-"""Data of a concentric tube robot: a :class:`Tube`, a solved :class:`CTRShape` and its
-:class:`CTRStability` verdict; the solvers' grid sizes (:func:`grid_steps`, shared by both
+"""Data of a concentric tube robot: a `Tube`, a solved `CTRShape` and its
+`CTRStability` verdict; the solvers' grid sizes (`grid_steps`, shared by both
 backends)."""
 
 from __future__ import annotations
@@ -28,8 +28,10 @@ class Tube:
     """One precurved superelastic tube (SI units).
 
     Args:
-        outer_diameter, inner_diameter: [m], 0 <= inner < outer.
-        youngs_modulus, shear_modulus: E and G [Pa], > 0.
+        outer_diameter: [m], > inner_diameter.
+        inner_diameter: [m], >= 0.
+        youngs_modulus: E [Pa], > 0.
+        shear_modulus: G [Pa], > 0.
         straight_length: length of the straight proximal section [m], >= 0.
         curved_length: length of the precurved distal section [m], >= 0 (total length > 0).
         curvature: precurvature kappa of the curved section [1/m], about the body x axis.
@@ -127,7 +129,7 @@ class CTRShape:
         n_steps: the RK4 steps of the grid it was solved on (more than the robot's when the
             solve refined the grid to meet ``tip_tolerance``).
         root_converged: whether the shooting residual alone met ``tol`` on that grid.
-        stable: the conjugate-point test's verdict (:meth:`ConcentricTubeRobot.stability`)
+        stable: the conjugate-point test's verdict (`ConcentricTubeRobot.stability`)
             when the solve was asked to check it, else None.
         snapped: for a solve continued from a shape along a trajectory: whether it jumped to
             another equilibrium (a snap; the robot would move suddenly there) instead of
@@ -165,7 +167,7 @@ class CTRShape:
 
 @dataclass(frozen=True)
 class CTRStability:
-    """The conjugate-point test of an equilibrium (:meth:`ConcentricTubeRobot.stability`).
+    """The conjugate-point test of an equilibrium (`ConcentricTubeRobot.stability`).
 
     Attributes:
         stable: no conjugate point in (0, L] (and the shape converged).
@@ -205,7 +207,7 @@ class RodState(NamedTuple):
 
 
 def split_state(y, n_tubes: int) -> RodState:
-    """:class:`RodState` of y (..., 15 + 2 n_tubes)."""
+    """`RodState` of y (..., 15 + 2 n_tubes)."""
     n = n_tubes
     return RodState(
         y[..., 0:3],

@@ -10,7 +10,7 @@ itself with the fourth-order Magnus (Gauss-Legendre) Lie-group integrator,
 where xi_a, xi_b are the twist at the two Gauss nodes of step k. Every step is an exact rigid
 motion (R stays orthonormal to rounding, no re-orthonormalisation needed), the method is fourth
 order for smooth u(s), and it is exact for constant curvature, where it reduces to the closed-form
-arc of :mod:`continuumkit.kinematics.constant_curvature`.
+arc of [`continuumkit.kinematics.constant_curvature`][continuumkit.kinematics.constant_curvature].
 
 The surface of a tube of outer radius r(s) around the centerline is (Eq. 5.7)
 S(s, phi) = p(s) + R(s) Rz(phi) [r(s), 0, 0]^T.
@@ -107,9 +107,9 @@ def integrate_centerline(
         base_pose: (4, 4) pose at s = 0; identity (z along the backbone) by default.
 
     Returns:
-        The :class:`RodShape` on the grid of ``n_steps + 1`` arclengths.
+        The `RodShape` on the grid of ``n_steps + 1`` arclengths.
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> rod = ck.kinematics.integrate_centerline([0.0, 5.0, 0.0], length=0.2, n_steps=10)
         >>> np.round(rod.positions[-1], 6)  # an arc of curvature 5 1/m bending toward +x

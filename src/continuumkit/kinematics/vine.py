@@ -9,10 +9,11 @@ law). The body is inextensible, so the curvature that best matches the three str
     kappa d (cos phi, sin phi) = (2/3) sum_i e_i (cos theta_i, sin theta_i),
 
 a bend of magnitude kappa toward the direction phi, linear in the pressures. In the
-constant-curvature convention of :mod:`continuumkit.kinematics.constant_curvature` a bend toward
-(cos phi, sin phi) is the curvature vector (kx, ky) = kappa (-sin phi, cos phi), and the tip pose is
-the arc exp(xi^ h). Inputs are the three pressures and the length, so the tip-position Jacobian is
-3 x 4: the matrix the online Jacobian controller approximates.
+constant-curvature convention of
+[`continuumkit.kinematics.constant_curvature`][continuumkit.kinematics.constant_curvature] a bend
+toward (cos phi, sin phi) is the curvature vector (kx, ky) = kappa (-sin phi, cos phi), and the tip
+pose is the arc exp(xi^ h). Inputs are the three pressures and the length, so the tip-position
+Jacobian is 3 x 4: the matrix the online Jacobian controller approximates.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ class VineRobot:
         strain_per_pascal: c of e = c p [1/Pa]. Assumed 1.25e-5 (25 % free contraction at
             20 kPa, typical of fabric PAMs; no value in the source).
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> vine = ck.kinematics.VineRobot()
         >>> vine.tip_pose([0.0, 0.0, 0.0], 0.3)[:3, 3]

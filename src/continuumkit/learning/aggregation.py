@@ -72,7 +72,7 @@ def aggregate(method, means, variances, prior_variances, distances=None, cluster
     """Fuse expert predictions; see the module docstring for the rules.
 
     Args:
-        method: one of :data:`AGGREGATIONS`.
+        method: one of `AGGREGATIONS`.
         means: (K, n, p) expert means.
         variances: (K, n) expert latent variances (>= 0; below 1e-300 they are floored there).
         prior_variances: (K,) each expert's prior variance, or (K, n) when each test input is
@@ -91,7 +91,7 @@ def aggregate(method, means, variances, prior_variances, distances=None, cluster
 
 
 def fuse(method, means, variances, prior_variances, distances=None, cluster_size=None):
-    """:func:`aggregate` without the input checks, for callers whose arrays are float64 of the
+    """`aggregate` without the input checks, for callers whose arrays are float64 of the
     right shapes by construction (an OGPoE's own predictions, on the query path)."""
     var = np.maximum(variances, 1e-300)
     prior = prior_variances

@@ -2,10 +2,11 @@
 bound of Bui, Nguyen & Turner (2017), the posterior q(u) each implies, and the prediction.
 
 Every function here takes arrays and returns arrays (no validation, no NumPy): the driver in
-:mod:`continuumkit.learning.sparse_gp` validates, pads and optimises around them. Masked rows of
-a padded batch carry weight w = 0. The kernel is an object passed in (``kernel``: a pytree with
-``gram``, ``diag`` and ``weighted_trace``, e.g. the SE-ARD kernel of Eq. 3.1,
-:class:`~continuumkit.learning.kernels.SquaredExponential`); nothing here assumes its form.
+[`continuumkit.learning.sparse_gp`][continuumkit.learning.sparse_gp] validates, pads and optimises
+around them. Masked rows of a padded batch carry weight w = 0. The kernel is an object passed in
+(``kernel``: a pytree with ``gram``, ``diag`` and ``weighted_trace``, e.g. the SE-ARD kernel of Eq.
+3.1, [`SquaredExponential`][continuumkit.learning.kernels.SquaredExponential]); nothing here assumes
+its form.
 """
 
 from __future__ import annotations
@@ -163,7 +164,7 @@ def osgpr_terms(Z, kernel, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
 def osgpr_grams(theta, X, w, Za, jitter, M, D):
     """The matrices the online bound depends on, as functions of the unconstrained parameters:
     K_bb with its jitter, K_bf (masked), K_ba, K_aa under the new hyperparameters, the noise
-    and the kernel's trace term (the pullback of :func:`jax.vjp` takes their cotangents)."""
+    and the kernel's trace term (the pullback of `jax.vjp` takes their cotangents)."""
     Z, kernel, noise = unpack_params(theta, M, D)
     Kbb = kernel.gram(Z, Z)
     Kbb_j = Kbb + (jitter * jnp.mean(jnp.diag(Kbb))) * jnp.eye(M, dtype=Kbb.dtype)
@@ -172,11 +173,11 @@ def osgpr_grams(theta, X, w, Za, jitter, M, D):
 
 
 def osgpr_objective_and_grad(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, D):
-    """The negative online bound of :func:`osgpr_terms` and its gradient, the gradient derived by
+    """The negative online bound of `osgpr_terms` and its gradient, the gradient derived by
     hand with respect to the matrices (autodiff runs through the kernels only).
 
     With Sigma = K_bb + K_bf K_fb / sigma^2 + K_ba P K_ab, S = Sigma^-1, c as in
-    :func:`osgpr_terms` and alpha = S c, the bound is
+    `osgpr_terms` and alpha = S c, the bound is
 
         F = 1/2 c' S c - p/2 (log|Sigma| - log|K_bb|) + p/2 tr(K_bb^-1 K_bf K_fb) / sigma^2
             + p/2 tr(P K_ab K_bb^-1 K_ba) - p/2 tr(P K_aa) + terms in sigma^2 and tr K_ff alone,
@@ -190,7 +191,7 @@ def osgpr_objective_and_grad(theta, X, Y, w, Za, Sainv_ma, P, const, jitter, M, 
     and the noise's derivative from the same terms; the jitter on D (relative to its diagonal's
     mean, which moves with K_bf, K_ba and sigma^2) is differentiated too. The value is the
     Cholesky form's; a test compares value and gradient with autodiff of
-    :func:`osgpr_objective`.
+    `osgpr_objective`.
     """
     (Kbb_j, Kbf, Kba, Kaa, noise, trace), pullback = jax.vjp(
         lambda t: osgpr_grams(t, X, w, Za, jitter, M, D), theta
@@ -284,7 +285,7 @@ def predict_gp(Z, kernel, q_mu, q_cov, kzz, Xs):
 def prediction_factors(q_mu, q_cov, kzz):
     """What a prediction needs beyond the kernel, computed once per posterior: a = K_zz^-1 m and
     V = K_zz^-1 - K_zz^-1 S K_zz^-1 (as L^-T (I - L^-1 S L^-T) L^-1, L L' = K_zz). Then a query
-    costs one matrix-vector product per expert (:func:`predict_factored`) instead of a Cholesky
+    costs one matrix-vector product per expert (`predict_factored`) instead of a Cholesky
     factorisation and two triangular solves."""
     L = jnp.linalg.cholesky(kzz)
     Li = jsl.solve_triangular(L, jnp.eye(L.shape[0], dtype=L.dtype), lower=True)
@@ -294,7 +295,7 @@ def prediction_factors(q_mu, q_cov, kzz):
 
 
 def predict_factored(Z, kernel, a, V, Xs):
-    """:func:`predict_gp` from :func:`prediction_factors`: with k = k(Z, x), the mean is k' a and
+    """`predict_gp` from `prediction_factors`: with k = k(Z, x), the mean is k' a and
     the variance k(x, x) - k' V k."""
     K = kernel.gram(Xs, Z)  # (n, M)
     var = kernel.diag(Xs) - jnp.sum((K @ V) * K, 1)

@@ -9,7 +9,7 @@ Two conventions exist. Kulis & Jordan compare the *squared* distance with lambda
 calls lambda a length ("cluster lengthscale", and bounds the GP lengthscales by 2 lambda). Both are
 available through ``distance``: ``"euclidean"`` opens a cluster when |x - mu| > lambda,
 ``"squared"`` when |x - mu|^2 > lambda. Which one reproduces the published sinc expert count is
-measured in the ``ogpoe-sinc`` experiment (see its notes); :class:`~continuumkit.learning.OGPoE`
+measured in the ``ogpoe-sinc`` experiment (see its notes); [`OGPoE`][continuumkit.learning.OGPoE]
 defaults to the one that does.
 """
 
@@ -34,7 +34,7 @@ class DPMeans(Estimator):
         distance: ``"euclidean"`` or ``"squared"`` (see the module docstring).
         max_clusters: no new cluster beyond this many; samples then join the nearest one.
 
-    Example:
+    Examples:
         >>> dp = DPMeans(cluster_size=1.0)
         >>> dp.partial_fit([[0.0], [0.5], [3.0]]).tolist()
         [0, 0, 1]

@@ -1,5 +1,6 @@
-"""The sparse GPs as scikit-learn-style estimators: :class:`SGPR` (batch) and :class:`OSGPR`
-(streaming), built on the driver in :mod:`continuumkit.learning.sparse_gp`."""
+"""The sparse GPs as scikit-learn-style estimators: `SGPR` (batch) and `OSGPR`
+(streaming), built on the driver in
+[`continuumkit.learning.sparse_gp`][continuumkit.learning.sparse_gp]."""
 
 from __future__ import annotations
 
@@ -86,7 +87,7 @@ class SGPR(_SparseGPBase):
     """Titsias' sparse GP regression (batch): Z initialised as a random subset of X, then
     optimised with the hyperparameters on the collapsed bound.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> x = np.linspace(-3, 3, 60)[:, None]
         >>> gp = SGPR(num_inducing=15).fit(x, np.sin(x[:, 0]))
@@ -105,7 +106,7 @@ class SGPR(_SparseGPBase):
 class OSGPR(_SparseGPBase):
     """Streaming sparse GP (Bui et al. 2017): the first batch is an SGPR fit, each later batch an
     online VFE update with Z_b initialised from a mix of the old Z_a and the new inputs
-    (``forgetting`` < 1 down-weights the old data at every update, see :func:`osgpr_update`)."""
+    (``forgetting`` < 1 down-weights the old data at every update, see `osgpr_update`)."""
 
     def __init__(
         self,

@@ -1,15 +1,15 @@
 """The experts' posteriors stacked for fast prediction: one device-resident array per quantity,
 a leading axis over experts.
 
-Built once per change of the experts (:class:`ExpertStack`): each expert's posterior is factored
-once (:func:`~continuumkit.learning.bounds.prediction_factors`), so a query costs two
+Built once per change of the experts (`ExpertStack`): each expert's posterior is factored
+once ([`prediction_factors`][continuumkit.learning.bounds.prediction_factors]), so a query costs two
 matrix-vector products per expert, and the stack is padded to a power of two (copies of expert
 0), so a growing number of experts reuses one compiled program per doubling. Queries run in
 chunks of ``chunk`` rows, a smaller batch padded to a power of two with copies of its first row
 (rows do not interact): no batch size compiles a new program.
 
 A few (expert, input) pairs -- a control loop's single query fused from its nearest experts --
-are predicted on the host in NumPy instead (:data:`HOST_PAIRS`): the same formulas from host
+are predicted on the host in NumPy instead (`HOST_PAIRS`): the same formulas from host
 copies of the factors, made on the first such query. For 8 pairs the device program cost
 ~100 us, nearly all of it dispatch and the gathers of XLA:CPU's small operations; NumPy takes
 a fraction of that. The two paths agree to rounding (tested).
@@ -26,7 +26,7 @@ from continuumkit.padding import bucket_size, padded_chunks
 
 __all__ = ["HOST_PAIRS", "ExpertStack"]
 
-#: the most (expert, input) pairs :meth:`ExpertStack.predict_pairs` predicts on the host
+#: the most (expert, input) pairs `ExpertStack.predict_pairs` predicts on the host
 HOST_PAIRS = 64
 
 
@@ -74,8 +74,9 @@ class ExpertStack:
         return self._host
 
     def _predict_pairs_host(self, experts, Xs):
-        """:func:`~continuumkit.learning.bounds.predict_factored` for each pair, in NumPy (the
-        kernel's expansion |a - b|^2 = |a|^2 + |b|^2 - 2 a.b, clipped at 0, as on the device)."""
+        """[`predict_factored`][continuumkit.learning.bounds.predict_factored] for each pair, in
+        NumPy (the kernel's expansion |a - b|^2 = |a|^2 + |b|^2 - 2 a.b, clipped at 0, as on the
+        device)."""
         b, bb, sf2, ell, a, V = self._host_arrays()
         e = experts
         x = Xs / ell[e]  # (P, D)
@@ -100,7 +101,7 @@ class ExpertStack:
 
     def predict_pairs(self, experts, Xs, chunk: int):
         """One prediction per (expert, input) pair: experts (P,) indices, Xs (P, D) scaled
-        inputs; mean (P, p) and variance (P,). Up to :data:`HOST_PAIRS` pairs on the host."""
+        inputs; mean (P, p) and variance (P,). Up to `HOST_PAIRS` pairs on the host."""
         if experts.size <= HOST_PAIRS:
             return self._predict_pairs_host(experts, Xs)
         means, var = [], []

@@ -5,11 +5,11 @@
 The optimisers work on unconstrained parameters: log lengthscales and log signal variance
 (bounds such as l_i <= 2 lambda become box bounds on log l_i, which L-BFGS-B enforces).
 
-:class:`SquaredExponential` is the kernel object the sparse-GP bounds take
-(:mod:`continuumkit.learning.bounds`): a JAX pytree whose leaves are its hyperparameters, so it
-passes through ``jit`` and ``vmap`` (a stack of kernels is one object with a leading axis).
-Constructed by a user it validates its arguments; rebuilt by JAX inside a trace it does not
-(:meth:`SquaredExponential.unchecked`). A kernel for the bounds needs ``gram(x1, x2)``,
+`SquaredExponential` is the kernel object the sparse-GP bounds take
+([`continuumkit.learning.bounds`][continuumkit.learning.bounds]): a JAX pytree whose leaves are its
+hyperparameters, so it passes through ``jit`` and ``vmap`` (a stack of kernels is one object with a
+leading axis). Constructed by a user it validates its arguments; rebuilt by JAX inside a trace it
+does not (`SquaredExponential.unchecked`). A kernel for the bounds needs ``gram(x1, x2)``,
 ``diag(x)``, ``weighted_trace(x, w)`` and the unconstrained parameterisation
 (``n_unconstrained``, ``from_unconstrained``).
 """
@@ -38,14 +38,14 @@ def se_ard(x1, x2, lengthscale, variance):
 
 @jax.custom_vjp
 def se_ard_gram(x1, x2, lengthscale, variance):
-    """:func:`se_ard` with its reverse-mode derivative written out: with E = G o K for the
+    """`se_ard` with its reverse-mode derivative written out: with E = G o K for the
     cotangent G, a = x1 / l, b = x2 / l, r = E 1 and c = E' 1,
 
         dx1 = -(a r - E b) / l,   dx2 = -(b c - E' a) / l,   dsf^2 = sum(E) / sf^2,
         dl_d = (sum_i r_i a_id^2 + sum_j c_j b_jd^2 - 2 sum_i a_id (E b)_id) / l_d
 
     (two products instead of autodiff's graph through the expansion; about half its cost).
-    Reverse mode only: forward-mode callers use :func:`se_ard`."""
+    Reverse mode only: forward-mode callers use `se_ard`."""
     return se_ard(x1, x2, lengthscale, variance)
 
 
@@ -81,7 +81,7 @@ class SquaredExponential:
         lengthscale: (D,) positive lengthscales l_i, in input units.
         variance: signal variance sf^2 > 0.
 
-    Example:
+    Examples:
         >>> k = SquaredExponential(lengthscale=[1.0, 2.0], variance=0.5)
         >>> float(k([[0.0, 0.0]], [[0.0, 0.0]])[0, 0])
         0.5
@@ -112,7 +112,7 @@ class SquaredExponential:
     # traceable: what the bounds and predictions call
     def gram(self, x1, x2):
         """Gram matrix k(x1_i, x2_j), traceable (no validation); reverse-mode derivatives by
-        :func:`se_ard_gram`'s closed form."""
+        `se_ard_gram`'s closed form."""
         return se_ard_gram(x1, x2, self.lengthscale, self.variance)
 
     def diag(self, x):

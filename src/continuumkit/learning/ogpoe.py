@@ -3,7 +3,8 @@
 A stream of batches is partitioned by streaming DP-means (Eq. 3.7); each cluster owns a sparse GP
 expert updated with the online variational free energy of Bui et al. (2017) on the samples the
 batch gave it; predictions of all experts are fused by the generalized product of experts (Cao &
-Fleet 2014) or another rule of :mod:`continuumkit.learning.aggregation`.
+Fleet 2014) or another rule of
+[`continuumkit.learning.aggregation`][continuumkit.learning.aggregation].
 
 Per batch:
 1. the first batch opens one cluster and fits one SGPR expert (Titsias bound) on all of it;
@@ -16,10 +17,10 @@ That is ``mode="published"``. The default, ``mode="shared"`` (an addition for ti
 streams such as a robot's), replaces the experts' own hyperparameters by one set fitted to a
 uniform reservoir of the whole stream, initialises Z_b by variance, and fuses one more, global
 expert: the SGPR posterior on that reservoir with an affine prior mean, by the robust BCM; it
-holds at most 128 experts and updates at most 16 a batch (see :class:`OGPoE`).
+holds at most 128 experts and updates at most 16 a batch (see `OGPoE`).
 
 Inputs and outputs are standardised once (``standardize``), from the first batch given to
-:meth:`OGPoE.partial_fit` or from all data given to :meth:`OGPoE.fit`, and never re-estimated
+`OGPoE.partial_fit` or from all data given to `OGPoE.fit`, and never re-estimated
 (the experts' inputs live in those units). A stream whose first batch covers a small part of
 the later data (a robot that starts slowly) would then be cut into many small clusters: give the
 scaling you know beforehand with ``input_scale`` (the workspace's centre and spread, or a fitted
@@ -117,7 +118,7 @@ class OGPoE(Estimator):
             the experts then learn the residual.
         standardize: True (inputs and outputs), ``"inputs"``, ``"outputs"`` or False.
         max_experts: cap on the number of experts (further samples join the nearest cluster),
-            None for none. ``"auto"`` (the default): :data:`SHARED_MAX_EXPERTS` (128) in the
+            None for none. ``"auto"`` (the default): `SHARED_MAX_EXPERTS` (128) in the
             shared mode, none in the published one (the source has none).
         distance: DP-means convention, ``"euclidean"`` (|x - mu| > lambda opens a cluster) or
             ``"squared"`` (|x - mu|^2 > lambda, Kulis & Jordan).
@@ -144,39 +145,39 @@ class OGPoE(Estimator):
             the others' samples wait for their next update (at most ``4 * num_inducing`` per
             expert, the newest; older ones are dropped and counted in
             ``history_["dropped_samples"]``), so a batch costs at most this many updates of at
-            most batch + 4 M samples (:mod:`continuumkit.learning.update_plan`). An addition to
-            the source. ``"auto"`` (the default): :data:`SHARED_MAX_BATCH_UPDATES` (16) in the
-            shared mode, none in the published one. With both defaults a batch of the shared
-            mode costs at most 16 expert updates and the model holds at most 128 experts,
-            whatever the stream; on the streams the defaults were measured on neither bound is
-            reached (at most 13 updates in a batch and 68 experts, the SARCOS-like stream of
-            5,000 samples; 6 and 28 on the arm's trajectories), on a shuffled stream the first
-            is (see the OGPoE methods page).
+            most batch + 4 M samples
+            ([`continuumkit.learning.update_plan`][continuumkit.learning.update_plan]). An addition
+            to the source. ``"auto"`` (the default): `SHARED_MAX_BATCH_UPDATES` (16) in the shared
+            mode, none in the published one. With both defaults a batch of the shared mode costs at
+            most 16 expert updates and the model holds at most 128 experts, whatever the stream; on
+            the streams the defaults were measured on neither bound is reached (at most 13 updates
+            in a batch and 68 experts, the SARCOS-like stream of 5,000 samples; 6 and 28 on the
+            arm's trajectories), on a shuffled stream the first is (see the OGPoE methods page).
         forgetting: gamma in (0, 1]: at each update of an expert its old data are down-weighted
             by gamma (their noise variance divided by it; see
-            :func:`~continuumkit.learning.sparse_gp.osgpr_update`), so the model can unlearn a
-            target that changed. 1 (the default) is the method as published, which never
+            [`osgpr_update`][continuumkit.learning.sparse_gp.osgpr_update]), so the model can
+            unlearn a target that changed. 1 (the default) is the method as published, which never
             forgets. An addition to the source.
         mode: ``"shared"`` (the default; an addition to the source, for time-ordered streams
             such as a robot's trajectories): one set of hyperparameters for all experts,
             fitted by SGPR to a uniform random sample of the whole stream
-            (:mod:`continuumkit.learning.shared_hyperparameters`: refitted at the first batch
-            and whenever the samples seen have grown by ``shared_refit_growth`` since), Z_b
-            chosen by variance (:func:`~continuumkit.learning.sparse_gp.swap_inducing_inputs`),
-            each expert update optimising its inducing inputs only (``inducing_refresh`` is not
-            used), and by default the global expert below fused with the local ones.
-            ``"published"``: the method as published, every expert optimising its own
-            hyperparameters and inducing inputs on the online bound at each update, Z_b
-            initialised by ``inducing_refresh``; the reproduction experiments run it. On the
-            simulated arm's trajectory streams (``ogpoe-trajectories``, scored on trajectories
-            the model was not trained on) the defaults' nMSE averaged 1.08x an offline SGPR's
-            (6,000 samples, ten stream seeds; 1.40x fused by GPoE) where the published method's
-            averaged 1.92x, and 1.06x against 15x on the CTR's tip stream; on a SARCOS-like
-            stream tested on its own distribution the published method is better (RMSE 0.74x
-            against 0.92x the offline SGPR's on 5,000 samples, two seeds), and much better on
-            data without time order (the same samples shuffled: 0.74x against 1.83x): for a
-            data set replayed in random order use ``mode="published"``; see the OGPoE methods
-            page.
+            ([`shared_hyperparameters`][continuumkit.learning.shared_hyperparameters]:
+            refitted at the first batch and whenever the samples seen have grown by
+            ``shared_refit_growth`` since), Z_b chosen by variance
+            ([`swap_inducing_inputs`][continuumkit.learning.sparse_gp.swap_inducing_inputs]), each
+            expert update optimising its inducing inputs only (``inducing_refresh`` is not used),
+            and by default the global expert below fused with the local ones. ``"published"``: the
+            method as published, every expert optimising its own hyperparameters and inducing inputs
+            on the online bound at each update, Z_b initialised by ``inducing_refresh``; the
+            reproduction experiments run it. On the simulated arm's trajectory streams
+            (``ogpoe-trajectories``, scored on trajectories the model was not trained on) the
+            defaults' nMSE averaged 1.08x an offline SGPR's (6,000 samples, ten stream seeds; 1.40x
+            fused by GPoE) where the published method's averaged 1.92x, and 1.06x against 15x on the
+            CTR's tip stream; on a SARCOS-like stream tested on its own distribution the published
+            method is better (RMSE 0.74x against 0.92x the offline SGPR's on 5,000 samples, two
+            seeds), and much better on data without time order (the same samples shuffled: 0.74x
+            against 1.83x): for a data set replayed in random order use ``mode="published"``; see
+            the OGPoE methods page.
         reservoir_size: samples kept for the shared fit (``mode="shared"``).
         shared_starts: fits of each shared refit from other random initial inducing inputs,
             the highest collapsed bound on the reservoir kept (``mode="shared"``; an addition).
@@ -219,7 +220,7 @@ class OGPoE(Estimator):
             dominate and it changes little (sinc toy, ten seeds: GPoE RMSE 0.0578 with it and
             without; see the OGPoE methods page). ``"linear"`` needs the global expert.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> x = np.linspace(-4, 4, 200)[:, None]
         >>> model = OGPoE(num_inducing=10, cluster_size=1.0, standardize=False)
@@ -541,7 +542,7 @@ class OGPoE(Estimator):
         included, is left as it was. (The shared mode's reservoir fit and global posterior are
         padded to ``reservoir_size``: the first batch has compiled them.) With a persistent
         compilation cache a later process loads the programs instead of compiling them. For an
-        :class:`OnlineLearner` give its ``max_merge``.
+        `OnlineLearner` give its ``max_merge``.
 
         Raises:
             RuntimeError: the model is not fitted (its shapes are not known yet).
@@ -656,7 +657,7 @@ class OGPoE(Estimator):
     # ------------------------------------------------------------ prediction
 
     def _stacked(self) -> ExpertStack:
-        """The experts stacked for prediction (:class:`ExpertStack`), built once per change of
+        """The experts stacked for prediction (`ExpertStack`), built once per change of
         the experts."""
         if getattr(self, "_stack", None) is None:
             self._stack = ExpertStack(self.experts_)
@@ -801,16 +802,16 @@ class OGPoE(Estimator):
         }
 
     def save(self, path) -> Path:
-        """Write the fitted model to one ``.npz`` (format version :data:`FORMAT_VERSION`).
+        """Write the fitted model to one ``.npz`` (format version `FORMAT_VERSION`).
 
         The mean function is code, not data: it is not saved and must be given again to
-        :meth:`load`.
+        `load`.
         """
         return save_model(self, path)
 
     @classmethod
     def load(cls, path, mean_function=None) -> OGPoE:
-        """Read a model written by :meth:`save`; predictions and further training continue
+        """Read a model written by `save`; predictions and further training continue
         exactly as from the saved model.
 
         Every entry is checked (shapes consistent with each other, finite, variances and scales

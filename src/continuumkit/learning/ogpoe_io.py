@@ -1,7 +1,7 @@
-"""Saving and loading an :class:`~continuumkit.learning.OGPoE` (the package's save format,
-:mod:`continuumkit.savefile`, kind ``"ogpoe"``, format version :data:`FORMAT_VERSION`): every
-expert's posterior and hyperparameters, the DP-means clusters, the scaling, the parameters, the
-history and the random generator's state, checked entry by entry on load."""
+"""Saving and loading an [`OGPoE`][continuumkit.learning.OGPoE] (the package's save format,
+[`continuumkit.savefile`][continuumkit.savefile], kind ``"ogpoe"``, format version
+`FORMAT_VERSION`): every expert's posterior and hyperparameters, the DP-means clusters, the scaling,
+the parameters, the history and the random generator's state, checked entry by entry on load."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance",
 
 
 def save_model(model, path) -> Path:
-    """The body of :meth:`OGPoE.save`."""
+    """The body of `OGPoE.save`."""
     if not model.is_fitted:
         raise RuntimeError("OGPoE is not fitted yet: nothing to save")
     arrays = {
@@ -81,7 +81,7 @@ def save_model(model, path) -> Path:
 
 
 def load_model(cls, path, mean_function=None):
-    """The body of :meth:`OGPoE.load` (``cls``: the class to build)."""
+    """The body of `OGPoE.load` (``cls``: the class to build)."""
     with read_npz(path) as f:
         if "format_version" in f:  # files written before the header entries carry only meta's
             top = int(f.array("format_version", (), dtype="int"))

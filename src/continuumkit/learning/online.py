@@ -1,8 +1,8 @@
 """Training in the background while predictions are served (chapter 3's two-process system).
 
-:class:`OnlineLearner` owns a model with ``partial_fit`` and ``snapshot`` (an
-:class:`~continuumkit.learning.OGPoE`). Samples are queued with :meth:`OnlineLearner.submit` and a
-training thread folds them in; :meth:`OnlineLearner.predict` always answers from the last
+`OnlineLearner` owns a model with ``partial_fit`` and ``snapshot`` (an
+[`OGPoE`][continuumkit.learning.OGPoE]). Samples are queued with `OnlineLearner.submit` and a
+training thread folds them in; `OnlineLearner.predict` always answers from the last
 *complete* snapshot of the model and never waits for training. Batches that queue up while an
 update runs are merged into one update, as a real-time system that cannot keep up would do.
 
@@ -10,14 +10,14 @@ When the producer outruns the learner, the ``overflow`` policy decides: ``"merge
 keeps every sample and trains the backlog in merged updates of up to ``max_merge`` samples (the
 backlog stays bounded while one merged update takes less time than ``max_merge`` samples take to
 arrive); ``"drop_oldest"`` also caps the backlog at ``max_backlog`` samples, dropping the oldest
-queued batches first (counted in :attr:`OnlineLearner.dropped_samples`), so the backlog and the
-model's staleness stay bounded whatever the rates. :attr:`OnlineLearner.lag_s` is the staleness
+queued batches first (counted in `OnlineLearner.dropped_samples`), so the backlog and the
+model's staleness stay bounded whatever the rates. `OnlineLearner.lag_s` is the staleness
 of the served model: the age of the oldest submitted sample it does not include yet.
 
 Compile before streaming: an OGPoE update compiles a program for each padded number of samples
 an expert receives, the first time it occurs (seconds, during which the backlog grows). Call
 ``model.warm_up(max_merge)`` on the fitted model before the learner starts
-(:meth:`~continuumkit.learning.OGPoE.warm_up`).
+([`warm_up`][continuumkit.learning.ogpoe.OGPoE.warm_up]).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ OVERFLOW_POLICIES = ("merge", "drop_oldest")
 
 class _Backlog:
     """FIFO of submitted batches (X, y, submit time) with a sample count, a task count for
-    :meth:`OnlineLearner.wait`, and dropping of the oldest batches on overflow."""
+    `OnlineLearner.wait`, and dropping of the oldest batches on overflow."""
 
     def __init__(self):
         self._items: deque = deque()
@@ -130,32 +130,32 @@ class OnlineLearner:
             used by ``"merge"``.
         on_error: ``on_error(exc, X, y)`` called (on the training thread) when an update fails,
             with the batch that failed; the learner then carries on. Without it the error is
-            kept and raised by every later :meth:`submit`, :meth:`wait`, :meth:`predict` and
-            :meth:`close`, from any thread, until :meth:`clear_error`.
+            kept and raised by every later `submit`, `wait`, `predict` and
+            `close`, from any thread, until `clear_error`.
         drain_on_exit: leaving a ``with`` block trains the queued batches first, also when the
             block raised (False: drop them).
 
-    Data are checked at :meth:`submit`: a batch with NaN or infinity, or with another number of
+    Data are checked at `submit`: a batch with NaN or infinity, or with another number of
     columns than the batches before it, raises ``ValueError`` to the caller that sent it and is
     never queued. When an update of merged batches fails, the model is put back as it was
     before the update (for a model with a ``snapshot``) and the batches are trained one by one,
     so one bad batch never costs the others: only the batch whose own update fails is dropped
     (and reported).
 
-    Thread safety: :meth:`submit`, :meth:`predict`, :meth:`wait`, :attr:`pending`,
-    :attr:`snapshot`, :attr:`error` and :meth:`clear_error` may be called from any number of
-    threads at once. :meth:`close` may be called from any thread, once or more; after it,
-    :meth:`submit` raises. The model itself must only be read through :attr:`snapshot` (or
-    :meth:`predict`) while the learner runs: the training thread writes to it.
+    Thread safety: `submit`, `predict`, `wait`, `pending`,
+    `snapshot`, `error` and `clear_error` may be called from any number of
+    threads at once. `close` may be called from any thread, once or more; after it,
+    `submit` raises. The model itself must only be read through `snapshot` (or
+    `predict`) while the learner runs: the training thread writes to it.
 
-    Example:
+    Examples:
         >>> import numpy as np
         >>> from continuumkit.learning import OGPoE
         >>> x = np.linspace(-3, 3, 120)[:, None]
         >>> with OnlineLearner(OGPoE(num_inducing=8, cluster_size=1.0, standardize=False)) as lr:
         ...     for i in range(0, 120, 20):
         ...         lr.submit(x[i : i + 20], np.sin(x[i : i + 20, 0]))
-        ...     lr.wait()
+        ...     trained = lr.wait()  # True: every batch trained
         ...     y = lr.predict([[0.3]])
         >>> bool(abs(y[0] - np.sin(0.3)) < 0.05)
         True

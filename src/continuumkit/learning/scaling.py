@@ -40,7 +40,7 @@ def given_scale(scale, standardize, n_features=None):
 
 
 def check_scaled(**arrays) -> None:
-    """Refuse scaled data whose magnitude reaches :data:`MAX_SCALED` (the GP squares them)."""
+    """Refuse scaled data whose magnitude reaches `MAX_SCALED` (the GP squares them)."""
     for name, a in arrays.items():
         peak = float(np.max(np.abs(a)))
         if not peak < MAX_SCALED:  # the GP squares these: keep far from overflow

@@ -18,9 +18,9 @@ nMSE ratio 1.77 against 1.71 over eight stream seeds.)
 The same reservoir also gives a *global expert* (``OGPoE(mode="shared", global_expert=True)``):
 the SGPR posterior on the current reservoir with the shared hyperparameters, uncapped, and
 inducing inputs that start from the last fit's optimised ones and follow the stream by the
-variance rule of :func:`~continuumkit.learning.sparse_gp.swap_inducing_inputs`. It is a coarse
-model of the whole stream that the local experts refine where they have data. With a linear
-mean (``OGPoE(..., global_mean="linear")``) an affine map fitted to the reservoir by least
+variance rule of [`swap_inducing_inputs`][continuumkit.learning.sparse_gp.swap_inducing_inputs]. It
+is a coarse model of the whole stream that the local experts refine where they have data. With a
+linear mean (``OGPoE(..., global_mean="linear")``) an affine map fitted to the reservoir by least
 squares is its prior mean and the posterior models the residual, so far from every expert's
 data the fused prediction follows that plane rather than the output mean.
 """
@@ -74,7 +74,7 @@ def fit_affine_mean(X, R, ridge: float = AFFINE_RIDGE) -> np.ndarray:
 
 
 def affine_mean(X, weights) -> np.ndarray:
-    """[X, 1] W: the affine map of :func:`fit_affine_mean` at X, (n, p)."""
+    """[X, 1] W: the affine map of `fit_affine_mean` at X, (n, p)."""
     return X @ weights[:-1] + weights[-1]
 
 
@@ -92,7 +92,7 @@ class SharedHyperparameters:
         growth: refit when the samples seen have grown by this factor since the last fit
             (2: doubling). Over a stream of n samples that is about log(n) / log(growth)
             refits, the last one on the first n / growth samples or more.
-        affine_ridge: the ridge of the global expert's affine mean (:func:`fit_affine_mean`;
+        affine_ridge: the ridge of the global expert's affine mean (`fit_affine_mean`;
             0 in models saved before save format 6).
     """
 

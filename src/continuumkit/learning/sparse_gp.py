@@ -3,12 +3,12 @@
 Model: y = f(x) + e, f ~ GP(0, k) with the SE-ARD kernel (Eq. 3.1), e ~ N(0, sigma^2), and a
 Gaussian q(u) over the function values u = f(Z) at M inducing inputs Z.
 
-* :class:`SGPR` maximises Titsias' (2009) collapsed bound
+* `SGPR` maximises Titsias' (2009) collapsed bound
 
       F = log N(y | 0, Q_ff + sigma^2 I) - tr(K_ff - Q_ff) / (2 sigma^2),  Q_ff = K_fu K_uu^-1 K_uf,
 
   jointly over Z, the kernel hyperparameters and the noise (the initial expert of OGPoE).
-* :class:`OSGPR` is the online variational free energy of Bui, Nguyen & Turner (NeurIPS 2017),
+* `OSGPR` is the online variational free energy of Bui, Nguyen & Turner (NeurIPS 2017),
   the expert update of chapter 3: the previous posterior q_old(a) = N(m_a, S_a) at the old
   inducing inputs a = f(Z_a), together with K_aa under the *old* hyperparameters, stands in for
   all the data seen so far. On a new batch the bound
@@ -26,11 +26,11 @@ a Gaussian likelihood does not depend on y).
 Numerics: float64; every Cholesky factor gets jitter relative to the mean of its diagonal,
 starting at 1e-8 and escalated tenfold (up to 1e-2) when a factor fails; the jitter used is
 reported on the state. A factorisation that fails at the largest jitter raises
-:class:`CholeskyError` rather than return NaN. Inducing inputs and hyperparameters are optimised
+`CholeskyError` rather than return NaN. Inducing inputs and hyperparameters are optimised
 by a projected L-BFGS compiled with the bound into one program (``continuumkit.optim.lbfgs_box``;
 SciPy's L-BFGS-B with ``optimizer="scipy"``), so box bounds (l_i <= 2 lambda) hold at every
 iterate and an update makes no Python round trip per iteration. Batches
-are padded to a power-of-two size of at least :data:`MIN_PADDED_BATCH` with a 0/1 mask, so
+are padded to a power-of-two size of at least `MIN_PADDED_BATCH` with a 0/1 mask, so
 streams of varying batch sizes compile a handful of times only.
 """
 
@@ -241,7 +241,7 @@ def _optimize_scipy(vg, theta0, args, static, bounds, max_iter, jitter):
 
 def _until_finite(fn, jitter, failure: str, hint: str = ""):
     """Call ``fn(jitter)`` (a tuple of arrays), escalating the jitter tenfold until every output
-    is finite; raise :class:`CholeskyError` with ``failure`` once JITTER_MAX did not suffice."""
+    is finite; raise `CholeskyError` with ``failure`` once JITTER_MAX did not suffice."""
     while True:
         out = tuple(np.asarray(o) for o in fn(jitter))
         if all(np.all(np.isfinite(o)) for o in out):
@@ -320,7 +320,7 @@ def fit_sgpr(
     """Fit Titsias' SGPR from initial Z and hyperparameters; returns the optimal q(u).
 
     ``optimize=False`` keeps Z and the hyperparameters and only computes the posterior;
-    ``optimizer`` picks the optimiser (:data:`OPTIMIZERS`: "jax", one jitted projected L-BFGS
+    ``optimizer`` picks the optimiser (`OPTIMIZERS`: "jax", one jitted projected L-BFGS
     program; "jax-autodiff", the same with autodiff gradients of the online bound; or "scipy",
     SciPy's L-BFGS-B with a host round trip per evaluation). The samples are padded (with
     zero-weight rows) to a power of two, at least 32 and at least ``pad_to``: one compiled
@@ -351,7 +351,7 @@ def fit_sgpr(
 
 
 def check_forgetting(value) -> float:
-    """The forgetting factor gamma of :func:`osgpr_update`, checked to lie in (0, 1]."""
+    """The forgetting factor gamma of `osgpr_update`, checked to lie in (0, 1]."""
     gamma = as_scalar(value, "forgetting", positive=True)
     if gamma > 1.0:
         raise ValueError(f"forgetting must be in (0, 1], got {gamma}")
@@ -386,9 +386,11 @@ def osgpr_update(
     Args:
         state: the posterior so far (Z_a, m_a, S_a, K'_aa and the hyperparameters, which are the
             starting point of the optimisation).
-        X, Y: the new batch, (n, D) and (n,) or (n, p).
+        X: (n, D) inputs of the new batch.
+        Y: (n,) or (n, p) its targets.
         inducing_inputs: initial Z_b (M, D); defaults to Z_a.
-        kernel, noise_variance: initial hyperparameters; default to the state's.
+        kernel: initial kernel hyperparameters; default to the state's.
+        noise_variance: initial noise variance; defaults to the state's.
         optimize: False keeps Z_b and the hyperparameters fixed (then, for Z_b = Z_a, the update
             is exact Bayesian conditioning of the sparse model).
         forgetting: gamma in (0, 1], the power to which the old data's term q_old(a) / p_old(a)
@@ -398,7 +400,7 @@ def osgpr_update(
             updates an old batch weighs gamma^k, as in exponentially weighted recursive least
             squares. An addition to the source, for targets that change (a removed obstacle).
         optimizer: "jax" (default, the bound's gradient derived by hand), "jax-autodiff" or
-            "scipy", as in :func:`fit_sgpr`.
+            "scipy", as in `fit_sgpr`.
         fix_hyperparameters: True optimises Z_b only: the lengthscales, signal and noise
             variances stay at their initial values (after the bound and the floors), as with
             hyperparameters shared by several experts.
@@ -499,7 +501,7 @@ def swap_inducing_inputs(Z_old, X_new, kernel: SquaredExponential, jitter: float
 
     Deterministic, and it replaces only the most redundant inducing inputs: on a time-ordered
     stream the set keeps covering the stretches seen before, where a random refresh
-    (:func:`mix_inducing_inputs`) moves half of the set to the latest stretch at every update.
+    (`mix_inducing_inputs`) moves half of the set to the latest stretch at every update.
     (The greedy rule of sparse online GPs, Csato & Opper 2002, applied to the inducing set.)
     """
     Z_old = np.asarray(Z_old, dtype=float)

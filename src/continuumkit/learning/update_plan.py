@@ -4,7 +4,7 @@ A batch's samples fall into k of OGPoE's clusters and each of those experts is u
 a batch costs k expert updates. With ``OGPoE(max_batch_updates=K)`` at most K are: the experts
 with the most samples (their waiting samples included) are updated, and the samples of the
 others wait for their expert's next update, in arrival order. Each expert keeps at most
-:data:`PENDING_PER_INDUCING` x M waiting samples (the newest; older ones are dropped and
+`PENDING_PER_INDUCING` x M waiting samples (the newest; older ones are dropped and
 counted), so the cost of a batch is bounded whatever the stream: at most K updates of at most
 batch + 4 M samples.
 Without a bound every touched expert is updated with its samples at once (the published method).

@@ -13,9 +13,9 @@ other instrument than the magnet itself:
    need not be known): then B_ik - c_i = G_i (Q_k^T e - e), so w_ik = G_i^-1 (B_ik - c_i)
    satisfies |w_ik + e| = |e|, i.e. 2 w_ik . e = -|w_ik|^2, linear in e; with e, o_i = c_i - G_i e.
 
-:meth:`MagnetometerCalibration.apply` turns raw readings into the magnet's field alone,
-G_i^-1 (B_i - o_i) - e, which is what :class:`~continuumkit.localization.MagnetLocalizer` fits
-(give it ``calibration=``). e is in the array frame of the working orientation: the array must
+`MagnetometerCalibration.apply` turns raw readings into the magnet's field alone,
+G_i^-1 (B_i - o_i) - e, which is what [`MagnetLocalizer`][continuumkit.localization.MagnetLocalizer]
+fits (give it ``calibration=``). e is in the array frame of the working orientation: the array must
 not be turned during use.
 """
 
@@ -75,7 +75,7 @@ class MagnetometerCalibration:
         return out - self.earth_field if subtract_earth else out
 
     def save(self, path) -> Path:
-        """Write to one ``.npz`` (format version :data:`FORMAT_VERSION`)."""
+        """Write to one ``.npz`` (format version `FORMAT_VERSION`)."""
         from continuumkit.savefile import write_npz
 
         return write_npz(
@@ -90,7 +90,7 @@ class MagnetometerCalibration:
 
     @classmethod
     def load(cls, path) -> MagnetometerCalibration:
-        """Read a calibration written by :meth:`save`, every entry checked."""
+        """Read a calibration written by `save`, every entry checked."""
         from continuumkit.savefile import read_npz
 
         with read_npz(path) as f:
@@ -120,14 +120,15 @@ def calibrate_magnetometers(
     Args:
         sensor_positions: (n, 3) [m].
         moment_magnitude: |m| of the calibration magnet [A m^2].
-        magnet_positions, magnet_directions: (J, 3) the known magnet poses (J >= 4), array in
-            its working orientation.
+        magnet_positions: (J, 3) the known magnet positions (J >= 4), array in its working
+            orientation.
+        magnet_directions: (J, 3) the known magnet axes at those positions.
         magnet_readings: (J, n, 3) raw readings [T] at those poses.
         rotation_readings: (K, n, 3) raw readings [T] without the magnet, the array in K >= 3
             different orientations (unknown; turn it about at least two axes).
 
     Returns:
-        :class:`MagnetometerCalibration`.
+        `MagnetometerCalibration`.
     """
     from continuumkit.localization.magnet import dipole_field
 

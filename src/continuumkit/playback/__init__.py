@@ -2,7 +2,7 @@
 
 ``record`` writes what a robot would publish (plus the simulator's truth on its own topics) and
 a replay configuration; ``replay`` runs an estimator over any recording, the project's or a
-real robot's, configured by a small TOML file (:mod:`continuumkit.playback.config`).
+real robot's, configured by a small TOML file (`continuumkit.playback.config`).
 """
 
 from continuumkit.playback.config import METHODS, load_config

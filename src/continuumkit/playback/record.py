@@ -54,7 +54,7 @@ MAGNET_RATE = 20.0  # Hz, the growing robot's loop
 
 @dataclass
 class Recording:
-    """What :func:`record` wrote: the recording, its replay configuration, and the errors of the
+    """What `record` wrote: the recording, its replay configuration, and the errors of the
     estimator run live in the simulation (the figures a replay must reproduce)."""
 
     path: Path
@@ -80,7 +80,7 @@ def _toml_value(v) -> str:
 
 def _config(experiment: str, method: str, settings: dict, truth: dict, notes=()) -> str:
     """The replay configuration of a recording, as TOML (the format of
-    :mod:`continuumkit.playback.config`); ``notes`` become comments above the settings."""
+    `continuumkit.playback.config`); ``notes`` become comments above the settings."""
     lines = [f"# replay configuration written by `continuumkit record {experiment}`"]
     lines += [f'method = "{method}"', "", f'["{method}"]', *(f"# {n}" for n in notes)]
     lines += [f"{k} = {_toml_value(v)}" for k, v in settings.items()]
@@ -236,12 +236,12 @@ def record(
     """Simulate ``experiment`` and write it as a recording at ``path`` (see the module).
 
     Args:
-        experiment: one of :data:`RECORDABLE`.
+        experiment: one of `RECORDABLE`.
         path: the recording to create (a ROS 2 bag folder for ``mcap``/``sqlite3``, a ``.bag``
             for ``ros1``, a ``.csv`` for ``csv``); it must not exist.
         seed: the simulation's seed.
         quick: a short run (seconds) rather than the experiment's full length.
-        format: a format of :func:`continuumkit.io.write_topics`.
+        format: a format of [`continuumkit.io.write_topics`][continuumkit.io.write_topics].
     """
     if experiment not in RECORDABLE:
         raise ValueError(f"experiment must be one of {sorted(RECORDABLE)}, got {experiment!r}")

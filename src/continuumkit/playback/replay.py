@@ -1,9 +1,9 @@
 """Run an estimator over a recording and report its errors (the usual report).
 
 ``replay(path, config)`` reads the topics the configuration names (see
-:mod:`continuumkit.playback.config`), aligns them to the estimator's input stamps (linear
+`continuumkit.playback.config`), aligns them to the estimator's input stamps (linear
 interpolation, no extrapolation), runs the estimator in recording order as a live loop would (warm
-starts included), and returns a :class:`~continuumkit.experiments.result.Result` with the error
+starts included), and returns a [`Result`][continuumkit.experiments.result.Result] with the error
 statistics against the ``[truth]`` topic when one is named, the estimator's rate, and figures.
 """
 
@@ -307,14 +307,14 @@ def replay(path, config=None, method: str | None = None, config_text: str | None
     """Run ``method`` (or the configuration's) over the recording at ``path``.
 
     Args:
-        path: the recording (see :func:`continuumkit.io.read_topics`).
+        path: the recording (see [`continuumkit.io.read_topics`][continuumkit.io.read_topics]).
         config: a TOML file (default: ``<path>.toml``, which ``continuumkit record`` writes).
         method: ``"magnet"``, ``"observer"``, ``"ogpoe-ctr"`` or ``"segmentation"``; overrides
             the configuration's.
         config_text: the configuration as a string instead of a file.
 
     Returns:
-        a :class:`~continuumkit.experiments.result.Result` named ``replay-<method>``.
+        a [`Result`][continuumkit.experiments.result.Result] named ``replay-<method>``.
     """
     from continuumkit.experiments.result import Result
 

@@ -217,7 +217,7 @@ MULTISINE_FREQS = np.array([0.11, 0.23, 0.37])
 
 def multisine_trajectory(n, rng_phase, freq_scale=1.0, posture_shift=0.0, phase_shift=0.0, t0=0.0):
     """q, qd, qdd (n, 7) of a smooth multi-sine trajectory about the middle of the joint range
-    (amplitudes keep it inside the limits), sampled at :data:`MULTISINE_RATE_HZ` from time t0;
+    (amplitudes keep it inside the limits), sampled at `MULTISINE_RATE_HZ` from time t0;
     ``rng_phase`` draws the phases, ``phase_shift`` / ``freq_scale`` / ``posture_shift`` give
     the off-trajectory variants."""
     t = t0 + np.arange(n) / MULTISINE_RATE_HZ
@@ -233,7 +233,7 @@ def multisine_trajectory(n, rng_phase, freq_scale=1.0, posture_shift=0.0, phase_
 
 
 def multisine_stream(n, seed, noise_std: float = 0.05, **kw):
-    """A time-ordered inverse-dynamics stream along :func:`multisine_trajectory`: inputs
+    """A time-ordered inverse-dynamics stream along `multisine_trajectory`: inputs
     [q, qd, qdd] (n, 21) and the joint-1 torque (n,) with sensor noise [N m] (``kw``: the
     trajectory's variants)."""
     rng = np.random.default_rng(seed)

@@ -1,6 +1,7 @@
 """Truth plant for the cable-driven experiments: a pseudo-rigid-body robot the estimators never see.
 
-The constant-curvature model of :mod:`continuumkit.dynamics.cable_driven` is what the observer and
+The constant-curvature model of
+[`continuumkit.dynamics.cable_driven`][continuumkit.dynamics.cable_driven] is what the observer and
 controller know. This plant is deliberately richer, so that their errors are real errors:
 
 * **Backbone**: a chain of N rigid links joined by 2-DoF elastic joints (rotation exp([a, b, 0]^),
@@ -53,11 +54,16 @@ class PlantRecord:
     """An open-loop run of the plant, sampled at the control rate (T + 1 samples).
 
     Attributes:
-        time (T+1,), tip_position (T+1, 3) true tip [m], x (T+1, 2) bending angles of the
-        constant-curvature arc through the true tip, q (T+1, n) true motor positions,
-        q_measured (T+1, n) encoder readings, q_dot_measured (T+1, n) backward differences,
-        pull (T+1, n) the pull held from each sample on, tension (T+1, n) true cable tensions,
-        tracker_time (K,), tracker_position (K, 3) EM tracker samples.
+        time: (T+1,) [s].
+        tip_position: (T+1, 3) true tip [m].
+        x: (T+1, 2) bending angles of the constant-curvature arc through the true tip.
+        q: (T+1, n) true motor positions.
+        q_measured: (T+1, n) encoder readings.
+        q_dot_measured: (T+1, n) backward differences of the readings.
+        pull: (T+1, n) the pull held from each sample on.
+        tension: (T+1, n) true cable tensions.
+        tracker_time: (K,) times of the EM tracker samples.
+        tracker_position: (K, 3) EM tracker samples.
     """
 
     time: np.ndarray
@@ -76,13 +82,14 @@ class CableRobotPlant:
     """Pseudo-rigid-body cable-driven robot with friction, payload and sensor effects.
 
     Args:
-        params: nominal :class:`~continuumkit.dynamics.CableRobotParameters`; the plant is built
-            from them, scaled by the mismatch factors below.
+        params: nominal [`CableRobotParameters`][continuumkit.dynamics.CableRobotParameters]; the
+            plant is built from them, scaled by the mismatch factors below.
         n_links: rigid links N (>= 10).
         coulomb: Coulomb friction c0 of each motor [N].
         capstan: growth mu of the Coulomb friction with cable tension [N/N].
         stiction_speed: v_s of the tanh smoothing [m/s].
-        stiffness_scale, damping_scale: true Kb and D relative to the nominal values.
+        stiffness_scale: true Kb relative to the nominal value.
+        damping_scale: true D relative to the nominal value.
         payload_mass: tip mass [kg] (0: none); ``gravity`` [m/s^2] in the base frame.
         tracker_noise: RMS of the EM tracker's 3-D error [m].
         substeps: ROS2 steps per 1/150 s control period.
@@ -174,7 +181,7 @@ class CableRobotPlant:
         return self.params.cable_stiffness * jnp.maximum(self._cable_lengths(phi) - q, 0.0)
 
     def _terms(self, state, pull):
-        """State derivative and the W-method Jacobian of one state (see :meth:`step`)."""
+        """State derivative and the W-method Jacobian of one state (see `step`)."""
         N, n = self.n_links, self.n_cables
         phi, phid, q, qd = self._split(state)
         flat = phi.reshape(-1)
@@ -340,12 +347,19 @@ class ClosedLoopRecord:
     """A closed-loop run sampled at 150 Hz (T samples, each after the period's control update).
 
     Attributes:
-        time (T,), tip_position (T, 3) true tip, x (T, 2) angles of the arc through the true tip,
-        x_hat (T, 2) observer estimate (zeros without an observer), x_cables (T, 2) the bending
-        angles the true cable lengths imply under the arc law, J# (l - h 1) (what a perfect
-        observer would estimate; differs from x when the body is not an arc), x_target (T, 2),
-        x_reference (T, 2) the reference given to the quasi-static map (x** when compensated),
-        pull (T, n) commands, tracker_time (K,), tracker_position (K, 3).
+        time: (T,) [s].
+        tip_position: (T, 3) true tip.
+        x: (T, 2) angles of the arc through the true tip.
+        x_hat: (T, 2) observer estimate (zeros without an observer).
+        x_cables: (T, 2) the bending angles the true cable lengths imply under the arc law,
+            J# (l - h 1) (what a perfect observer would estimate; differs from x when the
+            body is not an arc).
+        x_target: (T, 2) the target.
+        x_reference: (T, 2) the reference given to the quasi-static map (x** when
+            compensated).
+        pull: (T, n) commands.
+        tracker_time: (K,) times of the tracker samples.
+        tracker_position: (K, 3) tracker samples.
     """
 
     time: np.ndarray
@@ -361,12 +375,12 @@ class ClosedLoopRecord:
 
 
 class CableRobotRig:
-    """A :class:`CableRobotPlant` as a :class:`~continuumkit.loop.Plant` at 150 Hz: the command
+    """A `CableRobotPlant` as a [`Plant`][continuumkit.loop.Plant] at 150 Hz: the command
     is the pull (n,) [N] held over one period, the measurement what the motor drivers report,
     the quantised encoder positions ``q`` and their backward differences ``q_dot``.
 
     The truth of each measurement holds the ``tip`` (3,) and ``x_cables`` (2,), the angles the
-    true cable lengths imply under the arc law. :attr:`initial` is the measurement at rest,
+    true cable lengths imply under the arc law. `initial` is the measurement at rest,
     before the first command.
 
     Args:
@@ -409,15 +423,17 @@ def closed_loop(
 
     Each period: read the encoders (quantised), difference them for q', advance the observer over
     the last period with the pull that was applied, compute the new pull, step the plant: the
-    :class:`~continuumkit.dynamics.ControlLoop` policy on a :class:`CableRobotRig`, run by
-    :func:`continuumkit.loop.run_loop` (the same loop a real robot's adapter would run).
+    [`ControlLoop`][continuumkit.dynamics.ControlLoop] policy on a `CableRobotRig`, run by
+    [`continuumkit.loop.run_loop`][continuumkit.loop.run_loop] (the same loop a real robot's adapter
+    would run).
 
     Args:
         plant: the truth plant.
-        controller: :class:`~continuumkit.dynamics.QuasiStaticController` or
-            :class:`~continuumkit.dynamics.ReferenceIntegralController` (which needs ``observer``).
+        controller: [`QuasiStaticController`][continuumkit.dynamics.QuasiStaticController] or
+            [`ReferenceIntegralController`][continuumkit.dynamics.ReferenceIntegralController]
+            (which needs ``observer``).
         x_targets: ``(T, 2)`` target configurations, one per period.
-        observer: optional :class:`~continuumkit.dynamics.HighGainObserver`.
+        observer: optional [`HighGainObserver`][continuumkit.dynamics.HighGainObserver].
         seed: tracker noise seed.
         pretension: initial equal cable tension [N] (default: the controller's pretension).
     """

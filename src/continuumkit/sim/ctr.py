@@ -1,9 +1,10 @@
 """Ground truth for learning concentric-tube-robot kinematics: a mismatched robot, a tracker with
 noise, and a rigid obstacle met by the tip (ogpoe.md experiment 3).
 
-* The *true* robot is the nominal :class:`~continuumkit.kinematics.ConcentricTubeRobot` with
-  deliberately different parameters (:func:`mismatched_robot`: straighter tubes, as clearance
-  between the tubes causes, and joint offsets), so the analytic model is wrong by millimetres.
+* The *true* robot is the nominal
+  [`ConcentricTubeRobot`][continuumkit.kinematics.concentric_tube.ConcentricTubeRobot] with
+  deliberately different parameters (`mismatched_robot`: straighter tubes, as clearance between the
+  tubes causes, and joint offsets), so the analytic model is wrong by millimetres.
 * The tracker reports the true tip plus isotropic Gaussian noise (0.3 mm by default).
 * An obstacle is a rigid plane. When the free tip would pass it, the tip is pushed back by a
   frictionless normal force F = f n at the tip, solved with the Cosserat model's tip-force
@@ -88,11 +89,12 @@ class CTRWorld:
     """The true robot in its world, read through a noisy tracker.
 
     Args:
-        robot: the true robot (e.g. from :func:`mismatched_robot`).
-        beta_offset, alpha_offset: (N,) offsets added to the commanded joints (calibration
-            errors of the real system).
+        robot: the true robot (e.g. from `mismatched_robot`).
+        beta_offset: (N,) offsets added to the commanded translations (calibration errors
+            of the real system).
+        alpha_offset: (N,) offsets added to the commanded rotations.
         tracker_noise: standard deviation of each coordinate of the tracker [m].
-        obstacle: a :class:`PlaneObstacle` or None; ``obstacle_active`` switches it on and off.
+        obstacle: a `PlaneObstacle` or None; ``obstacle_active`` switches it on and off.
         seed: seeds the tracker noise.
     """
 
@@ -177,7 +179,7 @@ class CTRWorld:
 
 
 class CTRPlant:
-    """A :class:`CTRWorld` as a :class:`~continuumkit.loop.Plant`: the command is the joints
+    """A `CTRWorld` as a [`Plant`][continuumkit.loop.Plant]: the command is the joints
     ``(beta (N,), alpha (N,))``, the measurement the tracker's ``tip`` (3,); the truth holds the
     true ``tip`` and ``in_contact``.
 

@@ -200,7 +200,7 @@ class GrowingWorld:
 
     Args:
         robot: the vine model giving the actuated curvature.
-        walls: list of :class:`Box` and :class:`Prism` (empty: free space).
+        walls: list of `Box` and `Prism` (empty: free space).
         n_segments: body discretisation N.
         penalty: mu of the penetration penalty; 1e8 leaves ~0.2 mm of penetration against a
             firmly pressed wall, 1e10 ~2 um (at a harder optimisation).
@@ -347,7 +347,7 @@ class Actuators:
     length of ``length_noise`` [m] (regulator ripple, spool backlash). The result is clipped to
     the robot's range; ``achieved_`` keeps the last result.
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> act = ck.sim.Actuators(time_constant=0.1, sample_time=0.1)
         >>> act.reset([0.0, 0.0, 0.0, 0.2])
@@ -396,15 +396,15 @@ class Actuators:
 
 
 class GrowingRobotPlant:
-    """A growing robot in its world as a :class:`~continuumkit.loop.Plant`.
+    """A growing robot in its world as a [`Plant`][continuumkit.loop.Plant].
 
     ``step(command)`` drives the actuators (with their noise and limits), lets the world settle
     the body, and measures the tip with ``sensor`` (true tip pose (4, 4) -> (position, unit
     tangent), e.g. a magnet localizer on simulated readings).
 
     Args:
-        world: the :class:`GrowingWorld`.
-        actuators: its :class:`Actuators` (reset by the caller).
+        world: the `GrowingWorld`.
+        actuators: its `Actuators` (reset by the caller).
         sensor: the tip sensor.
         rng: the actuators' noise source.
         rate: the loop rate [Hz].

@@ -265,7 +265,7 @@ def make_dataset(
     """One dataset of Table 5.2: ``n_images`` frames along the trajectory (see the module).
 
     Args:
-        name: one of :data:`DATASETS`.
+        name: one of `DATASETS`.
         n_images: frames along the trajectory (>= 1).
         seed: the mismatch, texture and noise of the dataset.
         image_size: (width, height).

@@ -1,10 +1,10 @@
 """Vision: segment a continuum robot in an image from its kinematic prior (chapter 5).
 
-Camera (:class:`PinholeCamera`, OpenCV convention), shape prior and curvature correction
-(:class:`ShapePrior`), silhouettes (:func:`hard_mask`, :func:`soft_mask`), background
-subtraction (:class:`ColorRangeBackground`, :class:`GaussianMixtureBackground`), the segmentation
-itself (:func:`segment_robot`, :func:`segment_sequence`) and its scores (:func:`iou`,
-:func:`dice`, :func:`centerline_distance`).
+Camera (`PinholeCamera`, OpenCV convention), shape prior and curvature correction
+(`ShapePrior`), silhouettes (`hard_mask`, `soft_mask`), background
+subtraction (`ColorRangeBackground`, `GaussianMixtureBackground`), the segmentation
+itself (`segment_robot`, `segment_sequence`) and its scores (`iou`,
+`dice`, `centerline_distance`).
 """
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)

@@ -3,10 +3,10 @@
 Chapter 5 first removes what cannot be robot with a colour mask M(I, theta) and keeps
 I' = I o M (Hadamard product, M = 1 - B). Two models of B are given:
 
-- :class:`ColorRangeBackground`: a pixel is background when its HSV colour lies in a range
+- `ColorRangeBackground`: a pixel is background when its HSV colour lies in a range
   (hue in degrees, wrapping at 360: ``hue=(330, 30)`` is red; saturation and value in [0, 1]);
   the default range is saturated red-pink tissue.
-- :class:`GaussianMixtureBackground`: a Gaussian mixture in RGB fitted to background-only
+- `GaussianMixtureBackground`: a Gaussian mixture in RGB fitted to background-only
   pixels; a pixel is background when its log-likelihood is above the ``quantile`` of the training
   pixels' log-likelihoods (it looks like the training background).
 

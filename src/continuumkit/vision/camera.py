@@ -40,7 +40,7 @@ class PinholeCamera:
         dist: OpenCV distortion coefficients (k1, k2, p1, p2[, k3]); None for none.
         image_size: (width, height) in pixels.
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> cam = ck.vision.PinholeCamera(np.array([[800., 0, 320], [0, 800, 240], [0, 0, 1]]),
         ...                               np.eye(3), [0.0, 0.0, 0.5])

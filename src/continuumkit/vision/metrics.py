@@ -28,12 +28,13 @@ def iou(mask_a, mask_b, ignore=None, empty: float = 1.0) -> float:
     """Intersection over union |A cap B| / |A cup B| (Eq. 5.8).
 
     Args:
-        mask_a, mask_b: (h, w) boolean masks.
+        mask_a: (h, w) boolean mask.
+        mask_b: (h, w) boolean mask.
         ignore: (h, w) boolean mask of pixels left out of both (the *adjusted* IoU ignores the
             pixels where the robot is occluded).
         empty: the score when both masks are empty (see the module docstring).
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> a = np.zeros((4, 4), bool); a[:2] = True
         >>> b = np.zeros((4, 4), bool); b[1:3] = True
@@ -48,7 +49,7 @@ def iou(mask_a, mask_b, ignore=None, empty: float = 1.0) -> float:
 
 
 def dice(mask_a, mask_b, ignore=None, empty: float = 1.0) -> float:
-    """Dice coefficient 2 |A cap B| / (|A| + |B|), same conventions as :func:`iou`."""
+    """Dice coefficient 2 |A cap B| / (|A| + |B|), same conventions as `iou`."""
     a, b = _pair(mask_a, mask_b, ignore)
     total = np.count_nonzero(a) + np.count_nonzero(b)
     if total == 0:

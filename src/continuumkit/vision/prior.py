@@ -1,11 +1,11 @@
 """The kinematic shape prior of a continuum robot, and its curvature correction.
 
-A shape prior is a rod (Eq. 5.1, :mod:`continuumkit.kinematics.rod`) given as a body twist that is
-constant on each interval of an arclength grid, xi_k = [v_k, u_k] (v = e3 for an inextensible,
-unshearable rod, u the curvature), a base pose and an outer radius r(s). Its frames are
-g_{k+1} = g_k exp(ds_k xi_k^): exact arcs on every interval, so a constant-curvature prior is
-reproduced exactly and a solved :class:`~continuumkit.kinematics.CTRShape` is reproduced node by
-node (its twists are taken from consecutive frames).
+A shape prior is a rod (Eq. 5.1, [`continuumkit.kinematics.rod`][continuumkit.kinematics.rod]) given
+as a body twist that is constant on each interval of an arclength grid, xi_k = [v_k, u_k] (v = e3
+for an inextensible, unshearable rod, u the curvature), a base pose and an outer radius r(s). Its
+frames are g_{k+1} = g_k exp(ds_k xi_k^): exact arcs on every interval, so a constant-curvature
+prior is reproduced exactly and a solved [`CTRShape`][continuumkit.kinematics.ctr_types.CTRShape] is
+reproduced node by node (its twists are taken from consecutive frames).
 
 The segmentation corrects the curvature by du(s), piecewise linear in s on ``n_knots`` equally
 spaced knots for the two bending components (body x and y), evaluated at interval mid-points:

@@ -1,7 +1,7 @@
 """The image pyramid of the segmentation and the pixel band it evaluates (chapter 5).
 
 A level holds the image and background set as block means over 2^level pixels, the camera scaled
-to it, and the fixed sums of Eq. (5.5) over the whole image; :meth:`PyramidLevel.band` gives the
+to it, and the fixed sums of Eq. (5.5) over the whole image; `PyramidLevel.band` gives the
 arrays of the band of pixels around the current contour (where the soft silhouette changes),
 padded to one of a few sizes so a new frame reuses the compiled energy.
 """
@@ -32,7 +32,7 @@ BAND_QUANTUM = 1024
 
 
 def band_size(n: int) -> int:
-    """Padded band size: :data:`BAND_QUANTUM` x 1, 1.25, 1.5, 1.75, 2, 2.5, ... (four sizes per
+    """Padded band size: `BAND_QUANTUM` x 1, 1.25, 1.5, 1.75, 2, 2.5, ... (four sizes per
     octave: at most 25 % padding, few compilations)."""
     return fine_bucket_size(n, BAND_QUANTUM)
 
@@ -83,7 +83,7 @@ class PyramidLevel:
     """One pyramid level: image, background, camera and the fixed sums of Eq. (5.5)."""
 
     def __init__(self, image, background, camera: PinholeCamera, level: int, squares=None):
-        """``squares``: |I|^2 of every pixel of ``image`` (:func:`mask_colours`), used at level
+        """``squares``: |I|^2 of every pixel of ``image`` (`mask_colours`), used at level
         0 instead of being computed again."""
         self.image, self.background = block_means(image, background, level)
         self.area = 4.0**level  # full-resolution pixels per pixel of this level
@@ -142,8 +142,8 @@ MAX_WARM_BAND = 640 * 480
 
 
 def band_sizes(max_pixels: int = MAX_WARM_BAND) -> list[int]:
-    """The padded band sizes (:func:`~continuumkit.vision.pyramid.band_size`) up to the first one
-    >= ``max_pixels``: each is one compiled program of the energy."""
+    """The padded band sizes ([`band_size`][continuumkit.vision.pyramid.band_size]) up to the first
+    one >= ``max_pixels``: each is one compiled program of the energy."""
     max_pixels = as_int(max_pixels, "max_pixels", minimum=1)
     sizes = [band_size(1)]
     while sizes[-1] < max_pixels:

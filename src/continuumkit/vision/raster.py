@@ -1,5 +1,6 @@
-"""The vision package's numba kernels (:mod:`continuumkit.vision.raster_native`), served tiered:
-callers use them once compiled and their NumPy forms until then (no JAX import here)."""
+"""The vision package's numba kernels
+([`continuumkit.vision.raster_native`][continuumkit.vision.raster_native]), served tiered: callers
+use them once compiled and their NumPy forms until then (no JAX import here)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ __all__ = ["KERNELS", "warm_up_raster"]
 
 
 def warm_up_raster(kernels) -> None:
-    """Call every kernel of :mod:`~continuumkit.vision.raster_native` once (compiles or loads
-    it from the cache)."""
+    """Call every kernel of [`raster_native`][continuumkit.vision.raster_native] once (compiles or
+    loads it from the cache)."""
     c, r = np.array([[2.0, 2.0], [5.0, 6.0]]), np.array([1.0, 1.5])
     d = np.empty(64)
     kernels.capsule_distances(8, 8, c, r, 2.0, d, np.empty(64, dtype=np.int64))

@@ -1,16 +1,16 @@
 """numba kernels of the segmentation's per-pixel work: the capsule distance image, the pixel sets
 of the evaluation band, the background-removed image, the image pyramid's block means, the
 colour-range background mask; and the energy of Eq. (5.5) on a band with its gradient
-(:func:`band_energy`, :func:`prior_projection`).
+(`band_energy`, `prior_projection`).
 
-:func:`continuumkit.vision.silhouette.distance_image`,
-:meth:`continuumkit.vision.pyramid.PyramidLevel.band`,
-:func:`continuumkit.vision.pyramid.block_means`,
-:func:`continuumkit.vision.pyramid.mask_colours` and
-:meth:`continuumkit.vision.ColorRangeBackground.mask` call them once they are compiled
-(:data:`continuumkit.vision.raster.KERNELS`) and their vectorised NumPy forms until then;
-both evaluate the same expressions in the same order, so they return the same arrays to the bit
-(tested). The energy kernels are the exception: ``segment_robot`` waits for them and uses the
+[`continuumkit.vision.silhouette.distance_image`][continuumkit.vision.silhouette.distance_image],
+[`continuumkit.vision.pyramid.PyramidLevel.band`][continuumkit.vision.pyramid.PyramidLevel.band],
+[`continuumkit.vision.pyramid.block_means`][continuumkit.vision.pyramid.block_means],
+[`continuumkit.vision.pyramid.mask_colours`][continuumkit.vision.pyramid.mask_colours] and
+[`ColorRangeBackground.mask`][continuumkit.vision.background.ColorRangeBackground.mask] call them
+once they are compiled (`continuumkit.vision.raster.KERNELS`) and their vectorised NumPy forms until
+then; both evaluate the same expressions in the same order, so they return the same arrays to the
+bit (tested). The energy kernels are the exception: ``segment_robot`` waits for them and uses the
 JAX energy only where they fail to compile, and the two agree to rounding, not to the bit
 (tested to 1e-10).
 """
@@ -190,7 +190,7 @@ _SERIES_ANGLE = 0.1
 def _se3_exp(xi, out):
     """out[:3, :4] = the top rows of exp(xi^) for the twist xi = [v, w] (real or complex): the
     expressions of ``geometry.kernels.se3_exp`` (R = I + A W + B W^2, p = (I + B W + C W^2) v,
-    the series of A, B, C below :data:`_SERIES_ANGLE`)."""
+    the series of A, B, C below `_SERIES_ANGLE`)."""
     v0, v1, v2, w0, w1, w2 = xi[0], xi[1], xi[2], xi[3], xi[4], xi[5]
     t2 = w0 * w0 + w1 * w1 + w2 * w2
     if t2.real < _SERIES_ANGLE * _SERIES_ANGLE:

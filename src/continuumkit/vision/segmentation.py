@@ -1,6 +1,6 @@
 """Segment a continuum robot in an image from its kinematic prior (dissertation chapter 5).
 
-The recorded joint values give a shape prior (:class:`~continuumkit.vision.prior.ShapePrior`);
+The recorded joint values give a shape prior ([`ShapePrior`][continuumkit.vision.prior.ShapePrior]);
 its curvature is corrected by du(s) (piecewise linear on a few knots per bending component) so
 that the projected silhouette R explains the image best. With I' = I o M the background-removed
 image and B the background set, the energy (Eqs. 5.5-5.6) is
@@ -17,17 +17,17 @@ colour variance of the non-background pixels; the smoothness term is the dimensi
 squared extra bend (du L)^2.
 
 Numerics: R is the soft silhouette H = clip(1/2 - d / width, 0, 1) of the signed pixel distance d
-(:mod:`~continuumkit.vision.silhouette`), the area a pixel's footprint shares with the tube (what a
-camera integrates; a sigmoid's long tails biased thin tubes by a pixel or more), evaluated only
-in a band of pixels around the current contour (inside the band the soft mask
+([`silhouette`][continuumkit.vision.silhouette]), the area a pixel's footprint shares with the tube
+(what a camera integrates; a sigmoid's long tails biased thin tubes by a pixel or more), evaluated
+only in a band of pixels around the current contour (inside the band the soft mask
 changes; outside it is 0 or 1 and enters through fixed sums), as region-based trackers do, so
 the cost grows with the contour length, not the image area. The band is rebuilt when the
 contour leaves it. L-BFGS (SciPy) on the value and exact gradient: from the compiled kernels
-(:func:`~continuumkit.vision.raster_native.prior_projection`, the projected prior and its
-forward-mode tangents; :func:`~continuumkit.vision.raster_native.band_energy`, the band's sums
-and their gradient). The first segmentation of a process whose cache lacks them waits for
-their compilation (~15 s on one core, once per machine and version); the JAX program
-:data:`energy_and_grad`, the same function in double precision (they agree to rounding),
+([`prior_projection`][continuumkit.vision.raster_native.prior_projection], the projected prior and
+its forward-mode tangents; [`band_energy`][continuumkit.vision.raster_native.band_energy], the
+band's sums and their gradient). The first segmentation of a process whose cache lacks them waits
+for their compilation (~15 s on one core, once per machine and version); the JAX program
+`energy_and_grad`, the same function in double precision (they agree to rounding),
 serves where they cannot be compiled: compiling it and its projection took as long as the
 kernels on the same core, and while the kernels compiled beside it each went slower. Coarse to
 fine over an image pyramid (block means, the camera scaled with the image); for the JAX program
@@ -35,15 +35,16 @@ the band is padded to a few static sizes so a new frame does not recompile. Each
 L-BFGS-B runs in a box (trust region) in which no centerline point moves by more than half the
 band, to first order, so the band approximation stays valid; rounds repeat from a rebuilt band
 while the optimum lies on the box.
-Warm start a sequence from the previous frame's du (:func:`segment_sequence`); a warm-started
+Warm start a sequence from the previous frame's du (`segment_sequence`); a warm-started
 frame runs at full resolution only by default (the coarse level is for large initial offsets).
 
-Defaults, and what they are for (chosen on the synthetic scenes of :mod:`continuumkit.sim.scenes`):
-g1 = 0.5 because a shaded tube (Lambert term, highlight) has a large colour spread of its own,
-which with g1 = 1 pushes R off the tube; levels (1, 0) because at quarter resolution a tube of
-3 px radius is under one pixel wide and the block means bias the optimum. Known limit: a shaded
-tube is not piecewise constant, so even with no model error the optimum sits about a pixel off
-the truth (IoU ~0.85-0.9 on the test scene; > 0.99 for a uniformly coloured tube).
+Defaults, and what they are for (chosen on the synthetic scenes of
+[`continuumkit.sim.scenes`][continuumkit.sim.scenes]): g1 = 0.5 because a shaded tube (Lambert term,
+highlight) has a large colour spread of its own, which with g1 = 1 pushes R off the tube; levels (1,
+0) because at quarter resolution a tube of 3 px radius is under one pixel wide and the block means
+bias the optimum. Known limit: a shaded tube is not piecewise constant, so even with no model error
+the optimum sits about a pixel off the truth (IoU ~0.85-0.9 on the test scene; > 0.99 for a
+uniformly coloured tube).
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ class SegmentationWeights:
 
 @dataclass
 class SegmentationResult:
-    """What :func:`segment_robot` found.
+    """What `segment_robot` found.
 
     Attributes:
         mask: (h, w) boolean silhouette of the whole robot (occluded parts included).
@@ -111,8 +112,8 @@ class SegmentationResult:
         converged: the verdict on the answer (``verdict == "segmented"``): the image gives
             evidence of an object at the result's contour. With a background model, just
             inside the contour must hold clearly more non-background pixels than just outside
-            (``separation`` >= :data:`MIN_SEPARATION`); without one, the colours must differ
-            across it (``contrast`` >= :data:`MIN_CONTRAST`, a weaker test). It does not say
+            (``separation`` >= `MIN_SEPARATION`); without one, the colours must differ
+            across it (``contrast`` >= `MIN_CONTRAST`, a weaker test). It does not say
             the contour is exactly the robot's (see the IoU in the experiments), only that the
             optimiser had something to fit; blank, uniform, noise and robot-less images fail.
         time_s: wall time of the call [s].
@@ -242,8 +243,8 @@ def project_prior(prior_arrays, basis, C, radius, cam):
 
 class _JaxModel:
     """The corrected prior's projection and the energy of Eq. (5.5) with its gradient, in JAX
-    (:func:`project_prior`, :data:`energy_and_grad`): what a segmentation uses where the
-    compiled kernels failed to compile (:class:`_NativeModel` computes the same function)."""
+    (`project_prior`, `energy_and_grad`): what a segmentation uses where the
+    compiled kernels failed to compile (`_NativeModel` computes the same function)."""
 
     def __init__(self, shape_prior: ShapePrior, knots: int, weights: SegmentationWeights):
         self.knots = knots
@@ -297,10 +298,11 @@ class _JaxModel:
 
 
 class _NativeModel:
-    """:class:`_JaxModel`'s functions through the compiled kernels
-    (:func:`~continuumkit.vision.raster_native.prior_projection`, forward-mode tangents of the
-    centres and radii; :func:`~continuumkit.vision.raster_native.band_energy`, the band's terms
-    and their gradient with respect to the centres and radii), chained here with the smoothness
+    """`_JaxModel`'s functions through the compiled kernels
+    ([`prior_projection`][continuumkit.vision.raster_native.prior_projection], forward-mode tangents
+    of the centres and radii; [`band_energy`][continuumkit.vision.raster_native.band_energy], the
+    band's terms and their gradient with respect to the centres and radii), chained here with the
+    smoothness
     term: dE/dc = (dE/d centres) (d centres/dc) + (dE/d radii) (d radii/dc) + 2 g3 G_L C.
     0.25-0.4 ms an evaluation on a 12,000-pixel band where the JAX program takes 1.1-1.9 ms in
     the same benchmark runs, nearly all of it XLA's fixed cost per kernel."""
@@ -442,8 +444,9 @@ def segment_robot(
         shape_prior: the kinematic prior (from the recorded joint values), world frame.
         camera: the calibrated camera; its ``image_size`` must be the image's (w, h).
         background: the background set B: an (h, w) boolean mask, an object with
-            ``mask(image)`` (:class:`~continuumkit.vision.ColorRangeBackground`, ...), or None.
-        weights: g1..g4 (:class:`SegmentationWeights`), default all 1 on normalised terms.
+            ``mask(image)`` ([`ColorRangeBackground`][continuumkit.vision.ColorRangeBackground],
+            ...), or None.
+        weights: g1..g4 (`SegmentationWeights`), default all 1 on normalised terms.
         knots: knots of du per bending component (>= 2; 2 is a linear correction).
         levels: pyramid levels, coarse to fine (0 = full resolution, 1 = half, ...). Default:
             (1, 0) from du = 0, and (0,) with ``initial_correction`` (see below).
@@ -462,11 +465,12 @@ def segment_robot(
         initial_correction: (knots, 2) du to start from (warm start), zero by default.
 
     Returns:
-        :class:`SegmentationResult` (mask of the whole robot at full resolution).
+        `SegmentationResult` (mask of the whole robot at full resolution).
 
-    The call runs with one BLAS thread (:func:`continuumkit.threads.single_blas_thread`): its
-    many small NumPy and SciPy operations otherwise compete with the two libraries' spinning
-    thread pools (2-4x slower on an idle 2-core machine).
+    The call runs with one BLAS thread
+    ([`continuumkit.threads.single_blas_thread`][continuumkit.threads.single_blas_thread]): its many
+    small NumPy and SciPy operations otherwise compete with the two libraries' spinning thread pools
+    (2-4x slower on an idle 2-core machine).
     """
     t0 = time.perf_counter()
     rgb = as_image(image)
@@ -625,7 +629,7 @@ def segment_sequence(
     """Segment a sequence, each frame warm-started from the previous frame's correction.
 
     A frame whose result has no evidence of the robot at its contour (``converged`` False, see
-    :class:`SegmentationResult`) does not seed the next one, which starts from du = 0: a wrong
+    `SegmentationResult`) does not seed the next one, which starts from du = 0: a wrong
     basin would otherwise persist along the sequence. On the synthetic endoscopic sequence of
     seed 0 (20 frames) with 16 iterations on the first frame, that frame failed (IoU 0.30, no
     evidence) and held the next 12 warm frames at 0.29-0.30: a mean IoU of 0.37, against 0.54
@@ -634,13 +638,13 @@ def segment_sequence(
 
     Args:
         images: sequence of (h, w, 3) images.
-        shape_priors: one :class:`ShapePrior` per image (from that frame's joint values).
+        shape_priors: one `ShapePrior` per image (from that frame's joint values).
         camera: the camera (fixed over the sequence).
         warm_start: start each frame from the previous du (else from zero).
-        **kwargs: passed to :func:`segment_robot` (``initial_correction`` is set here).
+        **kwargs: passed to `segment_robot` (``initial_correction`` is set here).
 
     Returns:
-        list of :class:`SegmentationResult`.
+        list of `SegmentationResult`.
     """
     images, shape_priors = list(images), list(shape_priors)
     if len(images) != len(shape_priors):

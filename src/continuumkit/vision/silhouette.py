@@ -84,7 +84,7 @@ def local_capsule_distance(pixels_t, segment, centres, radii):
     The band form: every pixel carries a nearby segment (the nearest when the band was built),
     and the window covers the change of nearest segment as the contour moves. ``pixels_t`` is
     (2, P) (structure of arrays: the pixel loop vectorises), ``segment`` (P,) integer. Written
-    for reverse-mode autodiff; :func:`capsule_distance_band` is the same function with a
+    for reverse-mode autodiff; `capsule_distance_band` is the same function with a
     hand-written gradient, checked against this one in the tests.
     """
     A = jnp.concatenate([centres, radii[:, None]], axis=1)
@@ -135,10 +135,10 @@ def _segment_partials(pu, pv, au, av, bu, bv, ra, rb):
 
 @jax.custom_vjp
 def capsule_distance_band(pixels_t, segment, centres, radii):
-    """Traceable: :func:`local_capsule_distance` (reach 1) with a hand-written gradient.
+    """Traceable: `local_capsule_distance` (reach 1) with a hand-written gradient.
 
     Same values; the gradient with respect to ``centres`` and ``radii`` comes from the analytic
-    partials of the nearest window segment (:func:`_segment_partials`) scattered onto its two
+    partials of the nearest window segment (`_segment_partials`) scattered onto its two
     end points, instead of reverse-mode through every window segment (which on the CPU is ~20x
     the forward pass). ``pixels_t`` and ``segment`` get no gradient.
     """
@@ -219,8 +219,9 @@ def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, s
 
     Every box pixel is compared with its box's segment only (a few times the tube's area),
     and each pixel keeps its minimum: in the numba kernel
-    :func:`~continuumkit.vision.raster_native.capsule_distances` once it is compiled (about
-    0.3 ms at 640 x 480), vectorised NumPy over all (pixel, segment) pairs until then (the same
+    [`capsule_distances`][continuumkit.vision.raster_native.capsule_distances] once it is compiled
+    (about 0.3 ms at 640 x 480), vectorised NumPy over all (pixel, segment) pairs until then (the
+    same
     expressions: the same image to the bit).
     """
     w, h = camera.image_size
@@ -236,7 +237,7 @@ def distance_image(camera: PinholeCamera, centres, radii, margin: float = 8.0, s
 
 
 def distances_numpy(size, centres, radii, margin: float):
-    """:func:`distance_image`'s NumPy form: flat (h w,) distances and nearest segments."""
+    """`distance_image`'s NumPy form: flat (h w,) distances and nearest segments."""
     w, h = size
     u, v, count = _box_entries((w, h), centres, radii, margin)
     # per-segment constants, expanded to the entries (a repeat is cheaper than a gather)
@@ -265,7 +266,7 @@ def signed_distance(camera: PinholeCamera, positions, radius, pixels) -> np.ndar
     """Signed distance [px] of pixels (P, 2) = (u, v) to the tube's silhouette (negative inside).
 
     Args:
-        camera: the :class:`PinholeCamera`.
+        camera: the `PinholeCamera`.
         positions: (n, 3) centerline points in the world frame [m].
         radius: outer radius [m], scalar or (n,).
         pixels: (P, 2) pixel coordinates (u, v).
@@ -279,7 +280,7 @@ def signed_distance(camera: PinholeCamera, positions, radius, pixels) -> np.ndar
 def hard_mask(camera: PinholeCamera, positions, radius) -> np.ndarray:
     """(h, w) boolean silhouette: pixel centres inside the union of capsules.
 
-    Example:
+    Examples:
         >>> import numpy as np, continuumkit as ck
         >>> cam = ck.vision.PinholeCamera.look_at([0.2, 0.0, 0.05], [0.0, 0.0, 0.05])
         >>> line = np.stack([np.zeros(11), np.zeros(11), np.linspace(0, 0.1, 11)], axis=1)
