@@ -9,6 +9,10 @@ from continuumkit import geometry
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
 from continuumkit.kinematics import ConcentricTubeRobot, Tube
 
+# CTR equilibria against the reference, seeded cold solves: CI runs them again with the CPU
+# features limited to AVX2
+pytestmark = pytest.mark.statistical
+
 HOME_BETA = np.array([-0.12, -0.10, -0.08])
 HOME_TIP = np.array([0.0, -0.0557090412, 0.1030038017])
 

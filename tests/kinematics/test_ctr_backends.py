@@ -17,6 +17,10 @@ from continuumkit.kinematics import cosserat_native as cn
 from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
 from continuumkit.kinematics.cosserat_ctr import CosseratModel
 
+# the CTR backends agree (to the bit where claimed): CI runs them again with the CPU features
+# limited to AVX2
+pytestmark = pytest.mark.statistical
+
 
 @pytest.fixture(scope="module")
 def robots():

@@ -17,6 +17,9 @@ from continuumkit.learning.shared_hyperparameters import (
 )
 from continuumkit.learning.sparse_gp import fit_sgpr, predict_state
 
+# OGPoE's accuracy on seeded streams: CI runs them again with the CPU features limited to AVX2
+pytestmark = pytest.mark.statistical
+
 
 def _sinc_stream(n=200, seed=0):
     rng = np.random.default_rng(seed)

@@ -17,6 +17,9 @@ from continuumkit.learning import (
 )
 from continuumkit.runtime import CompileCounter
 
+# the sparse GP's bounds and optima: CI runs them again with the CPU features limited to AVX2
+pytestmark = pytest.mark.statistical
+
 
 def _data(n=40, seed=0):
     rng = np.random.default_rng(seed)

@@ -15,6 +15,9 @@ from continuumkit.vision import (
     segment_sequence,
 )
 
+# segmentation IoU on the synthetic scenes: CI runs them again with the CPU features limited to AVX2
+pytestmark = pytest.mark.statistical
+
 CAM = PinholeCamera.look_at([0.17, -0.03, 0.075], [0.0, -0.03, 0.075], up=[0, -1, 0])
 ROBOT = ck.kinematics.ConcentricTubeRobot.reference()
 BETA = np.array([-0.12, -0.10, -0.08])
