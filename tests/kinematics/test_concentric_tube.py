@@ -40,8 +40,13 @@ def _check_against_reference(robot, beta, alpha, F=None, M=None):
     shape = robot.solve(beta, alpha, tip_force=F, tip_moment=M)
     assert shape.converged
     ref_tip, sol, ref_energy = _reference(robot, beta, alpha, F, M)
-    if not sol.success:  # the reference's basin of attraction, not ours: start it at our answer
-        pytest.skip("reference root finder did not converge from zero")
+    if not sol.success:
+        # the reference's basin of attraction, not ours: start it next to our answer (a skip
+        # here would let the comparison pass unchecked wherever the CPU's rounding moved it)
+        ref_tip, sol, ref_energy = _reference(
+            robot, beta, alpha, F, M, x0=_reference_unknowns(robot, shape) + 1e-3
+        )
+        assert sol.success
     if np.linalg.norm(shape.tip_position - ref_tip) >= 1e-6:
         # The BVP has several solutions here and the reference's zero guess found another one.
         # Ours must be a solution of the reference's equations too (SciPy from a slightly
