@@ -198,8 +198,8 @@ class MagnetLocalizer:
             is given, and where an answer must lie to pass the verdict; default: the box above
             the default sensor array.
         calibration: a
-        [`MagnetometerCalibration`][continuumkit.localization.MagnetometerCalibration] of the
-            array: raw readings are corrected (gains, offsets) and the Earth field removed
+            [`MagnetometerCalibration`][continuumkit.localization.MagnetometerCalibration] of
+            the array: raw readings are corrected (gains, offsets) and the Earth field removed
             before the fit. None: readings are taken as the field itself.
         noise: standard deviation of each reading component [T] (the sensors' noise).
         model_error: relative error of the field model per reading (the dipole assumption, gain
