@@ -17,8 +17,9 @@ from continuumkit.learning.shared_hyperparameters import (
 )
 from continuumkit.learning.sparse_gp import fit_sgpr, predict_state
 
-# OGPoE's accuracy on seeded streams: CI runs them again with the CPU features limited to AVX2
-pytestmark = pytest.mark.statistical
+# the accuracy tests on seeded streams carry this: CI runs them again with the CPU features
+# limited to AVX2 (the save, validation and bookkeeping tests do not depend on rounding)
+statistical = pytest.mark.statistical
 
 
 def _sinc_stream(n=200, seed=0):
@@ -36,6 +37,7 @@ def fitted():
     return model.fit(X, y, batch_size=25), X, y
 
 
+@statistical
 def test_streams_into_several_accurate_experts(fitted):
     model = fitted[0]
     assert model.n_experts >= 2
@@ -50,6 +52,7 @@ def test_streams_into_several_accurate_experts(fitted):
     assert means.shape == (model.n_experts, 200, 1) and stds.shape == (model.n_experts, 200)
 
 
+@statistical
 def test_far_from_data_the_fused_prediction_is_the_prior(fitted):
     model, _, _ = fitted
     mean, std = model.predict([[60.0]], return_std=True)
@@ -58,6 +61,7 @@ def test_far_from_data_the_fused_prediction_is_the_prior(fitted):
     assert std[0] == pytest.approx(prior_sd, rel=1e-6)
 
 
+@statistical
 def test_lengthscales_obey_the_bound(fitted):
     model, _, _ = fitted
     for e in model.experts_:
@@ -166,6 +170,7 @@ def test_online_learner_surfaces_training_errors():
     assert not any(t.name == "OnlineLearner" and t.is_alive() for t in threading.enumerate())
 
 
+@statistical
 @pytest.mark.parametrize(("mode", "stays"), [("published", 0.25), ("shared", 0.15)])
 def test_forgetting_lets_the_model_follow_a_target_that_changed(tmp_path, mode, stays):
     # the same inputs, first labelled sin(x) then sin(x) + 0.3 (an obstacle removed, a tube
@@ -200,6 +205,7 @@ def test_inducing_refresh_candidates_and_validation():
         OGPoE(inducing_refresh=1.5).partial_fit(X[:5], y[:5])
 
 
+@statistical
 def test_fusing_only_the_nearest_experts(fitted):
     model = fitted[0]
     K = model.n_experts
@@ -432,6 +438,7 @@ def test_shared_refit_growth_sets_the_refit_schedule(tmp_path, monkeypatch):
     assert np.array_equal(model.predict(xt), loaded.predict(xt))
 
 
+@statistical
 def test_shared_mode_learns_a_time_ordered_stream():
     """On a time-ordered stream, scored on the whole region swept, both modes learn the map
     (on this 2-D toy with 10 inducing inputs per expert they are about equal, RMSE 0.020
@@ -522,6 +529,7 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
     np.testing.assert_array_equal(model._shared.inducing_inputs, loaded._shared.inducing_inputs)
 
 
+@statistical
 def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
     """global_mean='linear': the global expert is an affine ridge least-squares map of the
     reservoir (computed here by the normal equations, the slopes penalised by AFFINE_RIDGE n)

@@ -17,9 +17,6 @@ from continuumkit.learning import (
 )
 from continuumkit.runtime import CompileCounter
 
-# the sparse GP's bounds and optima: CI runs them again with the CPU features limited to AVX2
-pytestmark = pytest.mark.statistical
-
 
 def _data(n=40, seed=0):
     rng = np.random.default_rng(seed)
@@ -157,6 +154,7 @@ def test_osgpr_first_batch_is_sgpr():
     assert np.array_equal(a.predict(X), b.predict(X))
 
 
+@pytest.mark.statistical  # CI runs it again with the CPU features limited to AVX2
 def test_streaming_three_shifted_batches_ends_near_batch_fit():
     rng = np.random.default_rng(0)
     x = np.sort(rng.uniform(0, 6, 300))

@@ -1,3 +1,7 @@
+import itertools
+import json
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -143,18 +147,53 @@ def _cold_cases(n, seed=11):
         yield p, simulate_readings(p, u, MOMENT, SENSORS, noise=30e-9, background=earth, rng=rng)
 
 
-def _wrong_but_converged(n, perturb=0.0):
-    """Cold solves of n cases: the errors, how many are > 2 mm off with converged=True, and
-    the fraction converged. ``perturb`` multiplies each reading by (1 + perturb N(0, 1))."""
+def _cold_solves(n, perturb=0.0, part=slice(None)):
+    """Cold solves of the cases ``part`` of n: their errors [m] and verdicts. ``perturb``
+    multiplies each reading by (1 + perturb N(0, 1)), drawn for all n cases in order."""
     loc = MagnetLocalizer(SENSORS, MOMENT)
     rng = np.random.default_rng(12)
+    cases = [(p, B * (1 + perturb * rng.normal(size=B.shape))) for p, B in _cold_cases(n)]
     errors, verdicts = [], []
-    for p, B in _cold_cases(n):
-        if perturb:
-            B = B * (1 + perturb * rng.normal(size=B.shape))
+    for p, B in cases[part]:
         pose = loc.solve(B)
-        errors.append(np.linalg.norm(pose.position - p))
-        verdicts.append(pose.converged)
+        errors.append(float(np.linalg.norm(pose.position - p)))
+        verdicts.append(bool(pose.converged))
+    return errors, verdicts
+
+
+def _wrong_but_converged(n, perturb=0.0, processes=1):
+    """Cold solves of n cases: the errors, how many are > 2 mm off with converged=True, and
+    the fraction converged; in ``processes`` fresh interpreters running this module's
+    ``_cold_solves`` on equal parts of the cases (the same cases and answers as one)."""
+    if processes == 1:
+        errors, verdicts = _cold_solves(n, perturb)
+    else:
+        edges = np.linspace(0, n, processes + 1).astype(int)
+        code = (
+            "import importlib.util, json, sys\n"
+            "spec = importlib.util.spec_from_file_location('magnet_tests', sys.argv[1])\n"
+            "m = importlib.util.module_from_spec(spec)\n"
+            "spec.loader.exec_module(m)\n"
+            "part = slice(int(sys.argv[4]), int(sys.argv[5]))\n"
+            "print(json.dumps(m._cold_solves(int(sys.argv[2]), float(sys.argv[3]), part)))\n"
+        )
+        args = [__file__, str(n), repr(perturb)]
+        workers = [
+            subprocess.Popen(
+                [sys.executable, "-c", code, *args, str(a), str(b)],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            for a, b in itertools.pairwise(edges)
+        ]
+        errors, verdicts = [], []
+        for w in workers:
+            out, _ = w.communicate()
+            assert w.returncode == 0, f"a worker failed ({w.returncode})"
+            e, v = json.loads(out.strip().splitlines()[-1])
+            errors += e
+            verdicts += v
+        assert len(errors) == n
     errors, verdicts = np.array(errors), np.array(verdicts)
     return errors, int(np.sum(verdicts & (errors > 2e-3))), float(np.mean(verdicts))
 
@@ -236,7 +275,7 @@ def test_one_start_has_nothing_to_confirm_it():
 @pytest.mark.slow
 @pytest.mark.parametrize("perturb", [0.0, 1e-13])
 def test_10000_cold_solves_never_vouch_for_a_wrong_minimum(perturb):
-    _, wrong, converged = _wrong_but_converged(10_000, perturb)
+    _, wrong, converged = _wrong_but_converged(10_000, perturb, processes=2)
     assert wrong == 0
     assert converged > 0.99
 
