@@ -1,22 +1,27 @@
-"""Constant-curvature dynamic model of a single cable-driven section (dissertation chapter 4).
+r"""Constant-curvature dynamic model of a single cable-driven section (dissertation chapter 4).
 
-Configuration x = (theta_x, theta_y) [rad], the bending *angles* h (kx, ky) of a constant-
-curvature arc of fixed length h; q [m] are the motor positions in cable-length units (pulley
-radius times encoder angle). Cable i at theta_i = 2 pi i / n and radius rho has length
-l(x) = h 1 + J x, J_i = rho [sin theta_i, -cos theta_i] (Eqs. 4.4-4.6, the law of
+Configuration $x = (\theta_x, \theta_y)$ [rad], the bending *angles* $h (k_x, k_y)$ of a
+constant-curvature arc of fixed length $h$; $q$ [m] are the motor positions in cable-length
+units (pulley radius times encoder angle). Cable $i$ at $\theta_i = 2 \pi i / n$ and radius
+$\rho$ has length $l(x) = h \mathbf{1} + J x$, $J_i = \rho [\sin\theta_i, -\cos\theta_i]$
+(Eqs. 4.4-4.6, the law of
 [`ConstantCurvatureSegment`][continuumkit.kinematics.constant_curvature.ConstantCurvatureSegment] in
 angle coordinates). The equations of motion are those of an elastic-joint arm (Eq. 4.13):
 
-    M x'' + D x' + Kb (x - x_eq) = J^T Ks (q - l(x)) + tau_ext(x)
-    Phi q'' + Ks (q - l(x))      = u - f_m(q, q', u),           u = -pull.
+$$
+\begin{aligned}
+M \ddot x + D \dot x + K_b (x - x_{eq}) &= J^T K_s (q - l(x)) + \tau_{ext}(x) \\
+\Phi \ddot q + K_s (q - l(x)) &= u - f_m(q, \dot q, u), \qquad u = -\mathrm{pull}.
+\end{aligned}
+$$
 
-The source writes u for the motor force with a pulling cable at u < 0; this API takes
-``pull`` [N] (>= 0 pulls) and uses u = -pull inside. The cable tension is Ks (l - q). tau_ext =
-J_tip(x)^T F is the generalised force of a tip force F (a payload): a plant has it, the model an
-estimator uses does not.
+The source writes $u$ for the motor force with a pulling cable at $u < 0$; this API takes
+``pull`` [N] (>= 0 pulls) and uses u = -pull inside. The cable tension is $K_s (l - q)$.
+$\tau_{ext} = J_{tip}(x)^T F$ is the generalised force of a tip force $F$ (a payload): a plant
+has it, the model an estimator uses does not.
 
-At rest (x' = q' = 0 and f_m(q, 0, u) = 0) the model reduces to the kineto-static law
-Kb (x - x_eq) = J^T u = -J^T pull, whatever the cable stiffness.
+At rest ($\dot x = \dot q = 0$ and $f_m(q, 0, u) = 0$) the model reduces to the kineto-static
+law $K_b (x - x_{eq}) = J^T u = -J^T \mathrm{pull}$, whatever the cable stiffness.
 """
 
 from __future__ import annotations

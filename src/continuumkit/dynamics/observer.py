@@ -1,19 +1,30 @@
-"""High-gain observer of the cable-driven robot from motor data only (Eqs. 4.14-4.23).
+r"""High-gain observer of the cable-driven robot from motor data only (Eqs. 4.14-4.23).
 
 The model of Eq. (4.13) has the structure of an elastic-joint arm, so in the coordinates
+(Eq. 4.14)
 
-    z1 = Ks^-1 Phi q',    z2 = l (cable lengths),    z3 = l'                       (Eq. 4.14)
+$$
+z_1 = K_s^{-1} \Phi \dot q, \qquad z_2 = l \text{ (cable lengths)}, \qquad z_3 = \dot l
+$$
 
 it is a chain of integrators with the motor velocity at its top (Eqs. 4.15-4.19):
 
-    z1' = z2 - y1 + Ks^-1 (u - f_m),     z2' = z3,     z3' = psi(z2, z3, y1),
-    psi = J M^-1 ( J^T Ks (y1 - z2) - D J# z3 - Kb (J# (z2 - h 1) - x_eq) ),
+$$
+\begin{aligned}
+\dot z_1 &= z_2 - y_1 + K_s^{-1} (u - f_m), \quad \dot z_2 = z_3, \quad
+  \dot z_3 = \psi(z_2, z_3, y_1), \\
+\psi &= J M^{-1} \left( J^T K_s (y_1 - z_2) - D J^\# z_3
+  - K_b (J^\# (z_2 - h \mathbf{1}) - x_{eq}) \right),
+\end{aligned}
+$$
 
-with y1 = q the measured motor position and J# the pseudo-inverse of the cable Jacobian. The
-observer (Eq. 4.21) copies these dynamics and injects the error of the measured z1:
+with $y_1 = q$ the measured motor position and $J^\#$ the pseudo-inverse of the cable Jacobian.
+The observer (Eq. 4.21) copies these dynamics and injects the error of the measured $z_1$:
 
-    zhat' = A zhat + g(zbar, y, u) + Gamma L (z1_meas - zhat1),
-    Gamma = diag(g I, g^2 I, g^3 I),
+$$
+\dot{\hat z} = A \hat z + g(\bar z, y, u) + \Gamma L (z_{1,meas} - \hat z_1), \qquad
+\Gamma = \operatorname{diag}(g I, g^2 I, g^3 I),
+$$
 
 where A - L C is Hurwitz (poles placed by Ackermann's formula, default a triple pole at -1, so the
 error poles sit at g times the chosen ones) and zbar is zhat with the cable stretch y1 - z2

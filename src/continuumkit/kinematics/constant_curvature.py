@@ -1,18 +1,21 @@
-"""Constant-curvature arcs and the cable-length maps of cable/tendon-driven segments.
+r"""Constant-curvature arcs and the cable-length maps of cable/tendon-driven segments.
 
-A segment of length h bends with a constant curvature vector (kx, ky) [1/m] about its body x and
-y axes. Its body twist per unit arclength is xi = [0, 0, 1, kx, ky, 0] (linear; angular), so the
-pose at arclength s is g(s) = exp(xi^ s) and the tip pose is exp(xi^ h) (Eq. 5.1 with constant u).
+A segment of length $h$ bends with a constant curvature vector $(k_x, k_y)$ [1/m] about its
+body x and y axes. Its body twist per unit arclength is $\xi = [0, 0, 1, k_x, k_y, 0]$ (linear;
+angular), so the pose at arclength $s$ is $g(s) = \exp(\hat\xi s)$ and the tip pose is
+$\exp(\hat\xi h)$ (Eq. 5.1 with constant $u$).
 
-Cable i runs parallel to the backbone at radius rho and angle theta_i = 2 pi i / n from the body
-x axis. Along the arc its path is p(s) + R(s) rho [cos theta_i, sin theta_i, 0], whose arclength
-rate is 1 + rho (kx sin theta_i - ky cos theta_i), hence (Eqs. 4.4-4.6)
+Cable $i$ runs parallel to the backbone at radius $\rho$ and angle $\theta_i = 2 \pi i / n$ from
+the body x axis. Along the arc its path is $p(s) + R(s) \rho [\cos\theta_i, \sin\theta_i, 0]^T$,
+whose arclength rate is $1 + \rho (k_x \sin\theta_i - k_y \cos\theta_i)$, hence (Eqs. 4.4-4.6)
 
-    l_i = h (1 + rho (kx sin theta_i - ky cos theta_i)),
+$$
+l_i = h \left(1 + \rho (k_x \sin\theta_i - k_y \cos\theta_i)\right),
+$$
 
 linear in the curvature with the constant Jacobian
-dl_i/d(kx, ky) = h rho [sin theta_i, -cos theta_i].
-The dissertation's l_1 = h - rho v is the same law with v = ky h, a bending angle.
+$\partial l_i / \partial (k_x, k_y) = h \rho [\sin\theta_i, -\cos\theta_i]$.
+The dissertation's $l_1 = h - \rho v$ is the same law with $v = k_y h$, a bending angle.
 """
 
 from __future__ import annotations

@@ -1,15 +1,20 @@
-"""Segment a continuum robot in an image from its kinematic prior (dissertation chapter 5).
+r"""Segment a continuum robot in an image from its kinematic prior (dissertation chapter 5).
 
 The recorded joint values give a shape prior ([`ShapePrior`][continuumkit.vision.prior.ShapePrior]);
-its curvature is corrected by du(s) (piecewise linear on a few knots per bending component) so
-that the projected silhouette R explains the image best. With I' = I o M the background-removed
-image and B the background set, the energy (Eqs. 5.5-5.6) is
+its curvature is corrected by $\delta u(s)$ (piecewise linear on a few knots per bending
+component) so that the projected silhouette $R$ explains the image best. With
+$I' = I \circ M$ the background-removed image and $B$ the background set, the energy
+(Eqs. 5.5-5.6) is
 
-    E(du) = g1 sum_{R - B} |I' - mu_in|^2 + g2 sum_{R^c - B} |I' - mu_out|^2
-            + g3 L int_0^L |du|^2 ds + g4 |R cap B|,
+$$
+E(\delta u) = g_1 \sum_{R \setminus B} \lvert I' - \mu_{in} \rvert^2
+  + g_2 \sum_{R^c \setminus B} \lvert I' - \mu_{out} \rvert^2
+  + g_3 L \int_0^L \lvert \delta u \rvert^2 \, ds + g_4 \lvert R \cap B \rvert,
+$$
 
-mu_in, mu_out the mean colours inside and outside R (they move with R: the sums are written as
-n_in, sum I, sum |I|^2 over the soft region, so E_in = sum |I|^2 - |sum I|^2 / n_in exactly).
+$\mu_{in}$, $\mu_{out}$ the mean colours inside and outside $R$ (they move with $R$: the sums
+are written as $n_{in}$, $\sum I$, $\sum \lvert I \rvert^2$ over the soft region, so
+$E_{in} = \sum \lvert I \rvert^2 - \lvert \sum I \rvert^2 / n_{in}$ exactly).
 Normalisation, so that the default weights g = 1 put every term on the same order on a typical
 image (the published advice) whatever its size: the two data terms are divided by A sigma^2 and
 the background term by A, where A is the area in pixels of the prior's silhouette and sigma^2 the
