@@ -67,8 +67,17 @@ def test_reproduce_with_a_process_pool(tmp_path):
 def test_bench_quick(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert main(["bench", "--quick", "--only", "cc-*", "--cores", "0", "--json", str(out)]) == 0
-    rows = json.loads(out.read_text())
+    run = json.loads(out.read_text())
+    rows = run["results"]
     assert rows and all(r["value"] > 0 for r in rows)
+    assert run["quick"] is True and run["only"] == "cc-*" and run["machine"]["cores"] >= 1
+    # the docs page is generated from such files
+    from continuumkit.bench.page import main as page_main
+
+    page = tmp_path / "benchmarks.md"
+    assert page_main([str(out), "--out", str(page)]) == 0
+    text = page.read_text()
+    assert rows[0]["name"] in text and run["machine"]["cpu"] in text
 
 
 def test_warmup_lists_runs_and_rejects_unknown_patterns(capsys):

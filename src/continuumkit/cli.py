@@ -272,7 +272,12 @@ def bench(
     quick: Annotated[bool, typer.Option("--quick", help="smaller problems, fewer repeats")] = False,
     only: Annotated[str | None, typer.Option(help="shell pattern of benchmark names")] = None,
     cores: Annotated[int, typer.Option(min=0, help="pin to this many cores (0: no pinning)")] = 1,
-    json_path: Annotated[Path | None, typer.Option("--json", help="also save as JSON")] = None,
+    json_path: Annotated[
+        Path | None,
+        typer.Option(
+            "--json", help="also save the run (machine, date, figures) as JSON for the docs page"
+        ),
+    ] = None,
 ) -> None:
     """Run the speed benchmarks and print them next to their targets."""
     from continuumkit import bench as bench_mod
@@ -299,7 +304,10 @@ def bench(
         )
     out_console.print(table)
     if json_path is not None:
-        json_path.write_text(json.dumps([r.to_dict() for r in results], indent=2))
+        from continuumkit.bench.page import run_record
+
+        record = run_record([r.to_dict() for r in results], quick, only, cores)
+        json_path.write_text(json.dumps(record, indent=2))
 
 
 @app.command("record")
