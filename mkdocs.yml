@@ -17,6 +17,9 @@ nav:
       - Segmentation with a kinematic prior: methods/segmentation.md
   - Reproduction: reproduction.md
   - Your own robot: own-robot.md
+  - Start-up and the compilation cache: start-up.md
+  - Benchmarks: benchmarks.md
+  - Benchmark history: benchmark-history.md
   - API reference:
       - geometry: api/geometry.md
       - kinematics: api/kinematics.md

@@ -1,6 +1,6 @@
 """Rigid-body geometry on SO(3) and SE(3).
 
-Conventions (see the README): rotations are 3x3 matrices mapping body to world (columns are body
+Conventions (see docs/design.md): rotations are 3x3 matrices mapping body to world (columns are body
 axes), poses are 4x4 homogeneous matrices, and twists are ordered ``[v, w]`` (linear; angular).
 Every function is batched over leading axes.
 
