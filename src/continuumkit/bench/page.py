@@ -31,31 +31,29 @@ __all__ = ["machine", "read_run", "render", "run_record"]
 _VERSIONS = ("continuumkit", "numpy", "scipy", "jax", "jaxlib", "numba")
 
 
-def _cpu_model() -> str:
+def _cpu() -> tuple[str, str]:
+    """The CPU's model name and the widest vector instructions it has (what the compiled
+    kernels may use), from one read of /proc/cpuinfo where there is one."""
+    model, flags = None, None
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            if model is None and line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+            elif flags is None and line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
     except OSError:
         pass
-    return platform.processor() or platform.machine()
-
-
-def _cpu_flags() -> str:
-    """The widest vector instructions the CPU has (what the compiled kernels may use)."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return "unknown"
-    flags = set()
-    for line in text.splitlines():
-        if line.startswith("flags"):
-            flags = set(line.split(":", 1)[1].split())
-            break
-    for name, flag in (("AVX-512", "avx512f"), ("AVX2", "avx2"), ("AVX", "avx")):
-        if flag in flags:
-            return name
-    return "SSE" if flags else "unknown"
+    widest = "unknown"
+    if flags is not None:
+        widest = next(
+            (
+                name
+                for name, f in (("AVX-512", "avx512f"), ("AVX2", "avx2"), ("AVX", "avx"))
+                if f in flags
+            ),
+            "SSE",
+        )
+    return model or platform.processor() or platform.machine(), widest
 
 
 def machine(cores: int | None = None) -> dict:
@@ -67,9 +65,10 @@ def machine(cores: int | None = None) -> dict:
         except metadata.PackageNotFoundError:
             versions[name] = None
     pinned = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    cpu, widest = _cpu()
     return {
-        "cpu": _cpu_model(),
-        "vector_instructions": _cpu_flags(),
+        "cpu": cpu,
+        "vector_instructions": widest,
         "cores": os.cpu_count(),
         "pinned_cores": pinned if cores is None else cores,
         "python": platform.python_version(),
