@@ -65,8 +65,16 @@ def test_cold_solves_agree_with_and_without_tip_load(robots):
 def test_the_stage_angles_sine_and_cosine_equal_libm_to_rounding(th0, d):
     """The RK4 stages' cos / sin by angle addition from the step's first stage (a Taylor
     series of the difference below 0.25 rad, libm beyond) agree with np.cos / np.sin."""
+    n = 2
+    y = np.zeros(15 + 2 * n)
+    curv = np.array([False, True])
+    anchor, cs = np.zeros((3, n)), np.zeros(2 * n)
+    y[13] = th0
+    cn.angles(y, curv, n, anchor, cs, True)  # the step's first stage: libm at th0
     th = th0 + d
-    c, s = cn._sincos_near(th, th0, np.cos(th0), np.sin(th0))
+    y[13] = th
+    cn.angles(y, curv, n, anchor, cs, False)
+    c, s = cs[2], cs[3]
     ulps = 4 * np.finfo(float).eps  # libm's own error on both sides, and three roundings
     assert abs(c - np.cos(th)) <= ulps and abs(s - np.sin(th)) <= ulps
     if abs(th - th0) >= 0.25:  # the fallback is libm itself
@@ -78,13 +86,16 @@ def test_the_stage_angles_fill_only_the_curved_tubes():
     y = np.zeros(15 + 2 * n)
     y[12:15] = [0.3, 1.1, -2.0]
     curv = np.array([False, True, True])
-    anchor, cs = np.full((3, n), np.nan), np.full((2, n), np.nan)
+    anchor, cs = np.full((3, n), np.nan), np.full(2 * n, np.nan)
     cn.angles(y, curv, n, anchor, cs, True)
-    np.testing.assert_array_equal(cs[:, 1:], [np.cos([0.8, -2.3]), np.sin([0.8, -2.3])])
-    assert np.isnan(cs[:, 0]).all() and np.isnan(anchor[:, 0]).all()
+    # rows 2 i and 2 i + 1: cos and sin of tube i's angle
+    np.testing.assert_array_equal(cs[2:], [np.cos(0.8), np.sin(0.8), np.cos(-2.3), np.sin(-2.3)])
+    assert np.isnan(cs[:2]).all() and np.isnan(anchor[:, 0]).all()
     y[13:15] += [0.01, -0.2]  # a later stage: from the anchor, to rounding
     cn.angles(y, curv, n, anchor, cs, False)
-    np.testing.assert_allclose(cs[:, 1:], [np.cos([0.81, -2.5]), np.sin([0.81, -2.5])], atol=1e-15)
+    want = [np.cos(0.81), np.sin(0.81), np.cos(-2.5), np.sin(-2.5)]
+    np.testing.assert_allclose(cs[2:], want, atol=1e-15)
+    assert np.isnan(cs[:2]).all()
 
 
 def test_warm_starts_along_a_trajectory_agree(robots):
@@ -175,7 +186,8 @@ def test_the_lane_batch_is_the_scalar_batch_to_the_bit(robots, case):
 @pytest.mark.parametrize("n_steps", [4, 8, 16, 64])
 def test_the_lane_grids_are_the_scalar_grids(robots, n_steps):
     """lane_grid lays the lanes' grids side by side: the same step lengths, stiffnesses and
-    curved masks as grid's, to the bit, also when the intervals outnumber the steps (4)."""
+    curved masks as grid's, to the bit, also when the intervals outnumber the steps (4); a
+    step's stiffness is the sum of the tubes present at its midpoint (1 where none is)."""
     robot = robots["numba"]
     P, n = robot._P, robot.n_tubes
     betas, _ = robot.sample_joints(40, rng=2)
@@ -188,11 +200,13 @@ def test_the_lane_grids_are_the_scalar_grids(robots, n_steps):
         members = np.arange(first, first + cl.LANES)
         cl.lane_grid(P, betas, members, n_steps, h, K, cm)
         for lane, b in enumerate(members):
-            _, hb, present, curved = cn.make_grid(P, betas[b], n_steps)
+            start, hb, Kb, curved = cn.make_grid(P, betas[b], n_steps)
             np.testing.assert_array_equal(h[:, lane], hb)
             np.testing.assert_array_equal(cm[:, :, lane], curved)
-            stiff = [cn.stiffness(P, present[j], n) for j in range(n_steps)]
-            np.testing.assert_array_equal(K[:, lane], stiff)
+            np.testing.assert_array_equal(K[:, lane], Kb)
+            present = (start + hb / 2)[:, None] < betas[b] + robot._lengths
+            stiff = (present * P[cn.ROW_K]).sum(axis=1)
+            np.testing.assert_allclose(Kb, np.where(stiff > 0, stiff, 1.0), rtol=1e-15)
 
 
 def test_the_tangent_jacobian_is_the_derivative_of_the_residual(robots):

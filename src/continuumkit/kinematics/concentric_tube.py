@@ -129,12 +129,16 @@ def warm_up_lane_kernels(kernels) -> None:
 
 
 #: the numba kernels of the CTR model, served by their interpreted twin until they are compiled
-KERNELS = native.Kernels("continuumkit.kinematics.cosserat_native", f"{__name__}:warm_up_kernels")
+KERNELS = native.Kernels(
+    "continuumkit.kinematics.cosserat_native",
+    f"{__name__}:warm_up_kernels",
+    depends=("continuumkit.kinematics.lanes",),
+)
 #: the batch in SIMD lanes (the same answers, ~1.7x as fast), compiled after KERNELS
 LANE_KERNELS = native.Kernels(
     "continuumkit.kinematics.cosserat_lanes",
     f"{__name__}:warm_up_lane_kernels",
-    depends=("continuumkit.kinematics.cosserat_native",),
+    depends=("continuumkit.kinematics.cosserat_native", "continuumkit.kinematics.lanes"),
 )
 
 

@@ -25,6 +25,14 @@ It follows the JAX model step for step (so both find the same equilibrium, to ro
   iterations, the lumped torsion guess and the Richardson estimate of the tip's integration error,
   each as documented on ``CosseratModel``.
 
+One source for one configuration and for a batch in SIMD lanes: the equations, their tangent,
+RK4 and the root finders are written with the lane operations of
+[`continuumkit.kinematics.lanes`][continuumkit.kinematics.lanes]. Given 1-D state arrays they are
+the scalar kernels; given work arrays with a trailing axis of four configurations
+([`cosserat_lanes`][continuumkit.kinematics.cosserat_lanes]) numba compiles the same source into
+kernels that integrate four in lockstep. Newton and Broyden run over rows (`newton_rows`,
+`broyden_rows`): one row for a solve, four for a group of a batch.
+
 Robot parameters travel as one array P (5, N): rows k, c, kappa, straight length, length.
 Small linear systems (N + 2 unknowns) are solved by Gaussian elimination with partial
 pivoting, written out; a singular matrix gives a non-finite step, which the root finders treat
@@ -37,9 +45,35 @@ import math
 
 import numpy as np
 
-from continuumkit.native import jit_for
+from continuumkit.kinematics import lanes
+from continuumkit.kinematics.lanes import (
+    add,
+    cos_sin,
+    div,
+    get_lane,
+    ld,
+    ld2,
+    libm_where_far,
+    mul,
+    neg,
+    pos,
+    set_lane,
+    some,
+    splat,
+    st,
+    st2,
+    sub,
+    where,
+)
+from continuumkit.native import INTERPRETED_SUFFIX, jit_for
 
-njit = jit_for(__name__)  # numba, or the interpreter in this module's twin (continuumkit.native)
+#: the modules whose functions these kernels call (their sources version this module's cache)
+DEPENDS = ("continuumkit.kinematics.lanes",)
+njit = jit_for(__name__, DEPENDS)  # numba, or the interpreter in the twin (continuumkit.native)
+if __name__.endswith(INTERPRETED_SUFFIX):
+    globals().update(lanes.PLAIN)  # Python's operators: faster in the twin than calls
+else:
+    lanes.use_numba()
 
 __all__ = ["batch", "guess", "make_grid", "solve"]
 
@@ -75,11 +109,12 @@ def breakpoints(P, beta):
 
 
 @njit
-def grid(P, beta, n_steps, start, h, present, curved):
-    """Fill the aligned grid of ``n_steps`` steps (step starts, lengths, tube masks at each
-    step's midpoint); return the steps used (the rest have h = 0 and sit at s = L). Each
-    interval between breakpoints gets max(ceil((n_steps - intervals) seg / L), 1) equal
-    steps, filled interval by interval."""
+def grid(P, beta, n_steps, start, h, K, curved):
+    """Fill the aligned grid of ``n_steps`` steps (step starts and lengths; at each step's
+    midpoint the present tubes' summed stiffness K (`stiffness`) and the curved tubes); return
+    the steps used (the rest have h = 0 and sit at s = L). Each interval between breakpoints
+    gets max(ceil((n_steps - intervals) seg / L), 1) equal steps, filled interval by
+    interval."""
     n = beta.shape[0]
     b, L = breakpoints(P, beta)
     n_int = b.shape[0] - 1
@@ -100,75 +135,81 @@ def grid(P, beta, n_steps, start, h, present, curved):
     for k in range(j, n_steps):  # padding
         start[k] = L
         h[k] = 0.0
+    present = np.empty(n, np.bool_)
     for k in range(n_steps):
         mid = start[k] + 0.5 * h[k]
         for i in range(n):
-            pres = mid < beta[i] + P[ROW_LEN, i]
-            present[k, i] = pres
-            curved[k, i] = pres and mid > beta[i] + P[ROW_LS, i]
+            present[i] = mid < beta[i] + P[ROW_LEN, i]
+            curved[k, i] = present[i] and mid > beta[i] + P[ROW_LS, i]
+        K[k] = stiffness(P, present, n)
     return int(total), L
 
 
 @njit
 def make_grid(P, beta, n_steps):
-    """The grid of ``n_steps`` for these joints: (start, h, present, curved)."""
+    """The grid of ``n_steps`` for these joints: (start, h, K, curved)."""
     n = beta.shape[0]
     g = (
         np.empty(n_steps),
         np.empty(n_steps),
-        np.empty((n_steps, n), np.bool_),
+        np.empty(n_steps),
         np.empty((n_steps, n), np.bool_),
     )
     grid(P, beta, n_steps, g[0], g[1], g[2], g[3])
     return g
 
 
-# -- the state equations and their tangent --------------------------------------------------------
+# -- the state equations and their tangent, in lanes ----------------------------------------------
+#
+# These kernels are written once with the lane operations of continuumkit.kinematics.lanes: with
+# 1-D state arrays they are the scalar kernels, with a trailing axis of LANES configurations
+# (cosserat_lanes) the same source integrates four configurations in lockstep.
 
 
 # Taylor coefficients of sin(d) / d and cos(d) in d^2, to d^12: below the rounding of 1 for
 # |d| < NEAR (the last term left out, d^14 / 14!, is ~4e-20 there)
 SIN_SERIES = (1.0, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880, -1 / 39916800, 1 / 6227020800)
 COS_SERIES = (1.0, -1 / 2, 1 / 24, -1 / 720, 1 / 40320, -1 / 3628800, 1 / 479001600)
-NEAR = 0.25
 
 
 @njit
-def _sincos_near(th, th0, c0, s0):
-    """cos and sin of th, given those of a nearby th0: the angle-addition formula with the
-    Taylor series of the difference (libm when |th - th0| >= NEAR)."""
-    d = th - th0
-    if not abs(d) < NEAR:
-        return np.cos(th), np.sin(th)
-    e = d * d
-    sd = SIN_SERIES[6]
-    cd = COS_SERIES[6]
-    for q in range(5, -1, -1):  # Horner's rule in d^2
-        sd = SIN_SERIES[q] + e * sd
-        cd = COS_SERIES[q] + e * cd
-    sd *= d
-    return c0 * cd - s0 * sd, s0 * cd + c0 * sd
-
-
-@njit
-def angles(y, curv, n, anchor, cs, first):
-    """cos and sin of theta_i = psi_i - psi_1 at y for the curved tubes, into cs (2, n).
+def angles(y, cm, n, anchor, cs, first):
+    """cos and sin of theta_i = psi_i - psi_1 at y for the curved tubes cm (n), into rows 2 i
+    and 2 i + 1 of cs (2 n).
 
     At a step's first RK4 stage (``first``) they come from libm and are kept in anchor (3, n:
     theta, cos, sin); the later stages' angles lie within h |u_iz - u_1z| of that (over a batch
     of random configurations of the reference robot: median 0.001 rad, 99th percentile 0.06,
-    under 1e-4 of them past 0.25), where the angle-addition formula with a short Taylor series
-    of the difference costs a fraction of libm's sin and cos and agrees with them to rounding.
-    libm's sin and cos had been a third of an integration's time."""
+    under 1e-4 of them past NEAR = 0.25, where libm is called instead), where the angle-addition
+    formula with a short Taylor series of the difference costs a fraction of libm's sin and cos
+    and agrees with them to rounding. libm's sin and cos had been a third of an integration's
+    time."""
+    y12 = ld(y, 12)
     for i in range(n):
-        if curv[i]:
-            th = y[12 + i] - y[12]
-            if first:
-                c, s = np.cos(th), np.sin(th)
-                anchor[0, i], anchor[1, i], anchor[2, i] = th, c, s
-            else:
-                c, s = _sincos_near(th, anchor[0, i], anchor[1, i], anchor[2, i])
-            cs[0, i], cs[1, i] = c, s
+        m = ld(cm, i)
+        if not some(m):  # (the rows of a straight tube are not read)
+            continue
+        th = sub(ld(y, 12 + i), y12)
+        if first:
+            c, s = cos_sin(m, th)
+            st2(anchor, 0, i, th)
+            st2(anchor, 1, i, c)
+            st2(anchor, 2, i, s)
+        else:
+            d = sub(th, ld2(anchor, 0, i))
+            e = mul(d, d)
+            sd = splat(SIN_SERIES[6], d)
+            cd = splat(COS_SERIES[6], d)
+            for q in range(5, -1, -1):  # Horner's rule in d^2
+                sd = add(SIN_SERIES[q], mul(e, sd))
+                cd = add(COS_SERIES[q], mul(e, cd))
+            sd = mul(sd, d)
+            c0, s0 = ld2(anchor, 1, i), ld2(anchor, 2, i)
+            c = sub(mul(c0, cd), mul(s0, sd))
+            s = add(mul(s0, cd), mul(c0, sd))
+            c, s = libm_where_far(m, d, th, c, s)
+        st(cs, 2 * i, c)
+        st(cs, 2 * i + 1, s)
 
 
 @njit
@@ -191,124 +232,206 @@ def stiffness(P, pres, n):
 
 
 @njit
-def rhs(y, F, n, K, C, curv, cs, out):
+def rhs(y, F, n, K, C, cm, cs, out):
     """y' of the state equations (``CosseratModel._rhs``), written into out, on a step with
-    stiffness K (`stiffness`) and curved tubes curv; C from `tube_constants`; cs
-    (2, n) holds cos and sin of theta_i at y for the curved tubes (`angles`)."""
-    s0 = 0.0
-    s1 = 0.0
+    stiffness K (`stiffness`) and curved tubes cm; C from `tube_constants`; cs holds cos and
+    sin of theta_i at y for the curved tubes (`angles`). Returns the curvature (u_x, u_y, u_z)
+    of tube 1: (R^T m)_xy plus the curved tubes' precurvature terms, over K, and u_1z."""
+    s0 = splat(0.0, K)
+    s1 = s0
     for i in range(n):
-        if curv[i]:
-            s0 += cs[0, i] * C[0, i]
-            s1 += cs[1, i] * C[0, i]
+        m = ld(cm, i)
+        s0 = where(m, add(s0, mul(ld(cs, 2 * i), C[0, i])), s0)
+        s1 = where(m, add(s1, mul(ld(cs, 2 * i + 1), C[0, i])), s1)
     mo = 12 + 2 * n
-    m0, m1, m2 = y[mo], y[mo + 1], y[mo + 2]
+    m0, m1, m2 = ld(y, mo), ld(y, mo + 1), ld(y, mo + 2)
     # R is stored row-major at y[3:12]; (R^T m)_xy
-    mb0 = y[3] * m0 + y[6] * m1 + y[9] * m2
-    mb1 = y[4] * m0 + y[7] * m1 + y[10] * m2
-    ux = (mb0 + s0) / K
-    uy = (mb1 + s1) / K
-    uz = y[12 + n]
-    out[0] = y[5]
-    out[1] = y[8]
-    out[2] = y[11]
+    mb0 = add(add(mul(ld(y, 3), m0), mul(ld(y, 6), m1)), mul(ld(y, 9), m2))
+    mb1 = add(add(mul(ld(y, 4), m0), mul(ld(y, 7), m1)), mul(ld(y, 10), m2))
+    ux, uy, uz = div(add(mb0, s0), K), div(add(mb1, s1), K), ld(y, 12 + n)
+    st(out, 0, ld(y, 5))
+    st(out, 1, ld(y, 8))
+    st(out, 2, ld(y, 11))
     for i in range(3):
-        r0, r1, r2 = y[3 + 3 * i], y[4 + 3 * i], y[5 + 3 * i]
-        out[3 + 3 * i] = r1 * uz - r2 * uy
-        out[4 + 3 * i] = r2 * ux - r0 * uz
-        out[5 + 3 * i] = r0 * uy - r1 * ux
+        r0, r1, r2 = ld(y, 3 + 3 * i), ld(y, 4 + 3 * i), ld(y, 5 + 3 * i)
+        st(out, 3 + 3 * i, sub(mul(r1, uz), mul(r2, uy)))
+        st(out, 4 + 3 * i, sub(mul(r2, ux), mul(r0, uz)))
+        st(out, 5 + 3 * i, sub(mul(r0, uy), mul(r1, ux)))
+    zero = splat(0.0, uz)
     for i in range(n):
-        out[12 + i] = y[12 + n + i]
-        if curv[i]:
-            uiy = -cs[1, i] * ux + cs[0, i] * uy
-            out[12 + n + i] = C[1, i] * uiy
-        else:
-            out[12 + n + i] = 0.0
-    d0, d1, d2 = y[5], y[8], y[11]
-    out[mo] = -(d1 * F[2] - d2 * F[1])
-    out[mo + 1] = -(d2 * F[0] - d0 * F[2])
-    out[mo + 2] = -(d0 * F[1] - d1 * F[0])
+        st(out, 12 + i, ld(y, 12 + n + i))
+        uiy = add(mul(neg(ld(cs, 2 * i + 1)), ux), mul(ld(cs, 2 * i), uy))
+        st(out, 12 + n + i, where(ld(cm, i), mul(C[1, i], uiy), zero))
+    d0, d1, d2 = ld(y, 5), ld(y, 8), ld(y, 11)
+    F0, F1, F2 = ld(F, 0), ld(F, 1), ld(F, 2)
+    st(out, mo, neg(sub(mul(d1, F2), mul(d2, F1))))
+    st(out, mo + 1, neg(sub(mul(d2, F0), mul(d0, F2))))
+    st(out, mo + 2, neg(sub(mul(d0, F1), mul(d1, F0))))
+    return ux, uy, uz
 
 
 @njit
-def rhs_tangent(y, dY, F, n, K, C, curv, cs, out, dout, tmp):
-    """y' and its directional derivatives dY' = (df/dy) dY (dY: (ny, m) columns; cs (2, n) as
-    in `rhs`; tmp (2, m) is work space), except the rows of p (0-2), which nothing reads.
-    Loops run over the columns innermost, on contiguous rows."""
-    rhs(y, F, n, K, C, curv, cs, out)
-    nx = dY.shape[1]
+def rhs_tangent(y, dY, F, n, K, C, cm, cs, out, dout):
+    """y' (`rhs`) and its directional derivatives dY' = (df/dy) dY (dY, dout: (ny, m)
+    columns), except the rows of p (0-2), which nothing reads."""
+    ux, uy, uz = rhs(y, F, n, K, C, cm, cs, out)
     mo = 12 + 2 * n
-    m0, m1, m2 = y[mo], y[mo + 1], y[mo + 2]
-    mb0 = y[3] * m0 + y[6] * m1 + y[9] * m2
-    mb1 = y[4] * m0 + y[7] * m1 + y[10] * m2
-    s0 = 0.0
-    s1 = 0.0
-    for i in range(n):
-        if curv[i]:
-            s0 += cs[0, i] * C[0, i]
-            s1 += cs[1, i] * C[0, i]
-    ux = (mb0 + s0) / K
-    uy = (mb1 + s1) / K
-    uz = y[12 + n]
-    dux, duy = tmp[0], tmp[1]
-    # d(R^T m)_xy and the precurvature terms' derivative through theta_i = psi_i - psi_1
-    for col in range(nx):
-        dux[col] = (
-            dY[3, col] * m0
-            + dY[6, col] * m1
-            + dY[9, col] * m2
-            + y[3] * dY[mo, col]
-            + y[6] * dY[mo + 1, col]
-            + y[9] * dY[mo + 2, col]
-        )
-        duy[col] = (
-            dY[4, col] * m0
-            + dY[7, col] * m1
-            + dY[10, col] * m2
-            + y[4] * dY[mo, col]
-            + y[7] * dY[mo + 1, col]
-            + y[10] * dY[mo + 2, col]
-        )
-    for i in range(n):
-        if curv[i]:
-            c, s = cs[0, i] * C[0, i], cs[1, i] * C[0, i]
-            for col in range(nx):
-                dth = dY[12 + i, col] - dY[12, col]
-                dux[col] -= s * dth
-                duy[col] += c * dth
-    for col in range(nx):
-        dux[col] /= K
-        duy[col] /= K
-    for i in range(3):  # (the tangent of p' = R e3 is not needed: see integrate_tangent)
-        r0, r1, r2 = y[3 + 3 * i], y[4 + 3 * i], y[5 + 3 * i]
-        a, b, c = 3 + 3 * i, 4 + 3 * i, 5 + 3 * i
-        for col in range(nx):
-            duz = dY[12 + n, col]
-            q0, q1, q2 = dY[a, col], dY[b, col], dY[c, col]
-            dout[a, col] = q1 * uz - q2 * uy + r1 * duz - r2 * duy[col]
-            dout[b, col] = q2 * ux - q0 * uz + r2 * dux[col] - r0 * duz
-            dout[c, col] = q0 * uy - q1 * ux + r0 * duy[col] - r1 * dux[col]
-    for i in range(n):
-        for col in range(nx):
-            dout[12 + i, col] = dY[12 + n + i, col]
-        if curv[i]:
-            c, s = cs[0, i], cs[1, i]
-            f = C[1, i]
-            for col in range(nx):
-                dth = dY[12 + i, col] - dY[12, col]
-                duiy = -c * dth * ux - s * dux[col] - s * dth * uy + c * duy[col]
-                dout[12 + n + i, col] = f * duiy
-        else:
-            for col in range(nx):
-                dout[12 + n + i, col] = 0.0
-    for col in range(nx):
-        e0, e1, e2 = dY[5, col], dY[8, col], dY[11, col]
-        dout[mo, col] = -(e1 * F[2] - e2 * F[1])
-        dout[mo + 1, col] = -(e2 * F[0] - e0 * F[2])
-        dout[mo + 2, col] = -(e0 * F[1] - e1 * F[0])
+    m0, m1, m2 = ld(y, mo), ld(y, mo + 1), ld(y, mo + 2)
+    y3, y4, y6, y7, y9, y10 = ld(y, 3), ld(y, 4), ld(y, 6), ld(y, 7), ld(y, 9), ld(y, 10)
+    F0, F1, F2 = ld(F, 0), ld(F, 1), ld(F, 2)
+    zero = splat(0.0, uz)
+    for col in range(dY.shape[1]):
+        # d(R^T m)_xy, six terms summed left to right
+        dm0, dm1, dm2 = ld2(dY, mo, col), ld2(dY, mo + 1, col), ld2(dY, mo + 2, col)
+        dux = add(mul(ld2(dY, 3, col), m0), mul(ld2(dY, 6, col), m1))
+        dux = add(add(dux, mul(ld2(dY, 9, col), m2)), mul(y3, dm0))
+        dux = add(add(dux, mul(y6, dm1)), mul(y9, dm2))
+        duy = add(mul(ld2(dY, 4, col), m0), mul(ld2(dY, 7, col), m1))
+        duy = add(add(duy, mul(ld2(dY, 10, col), m2)), mul(y4, dm0))
+        duy = add(add(duy, mul(y7, dm1)), mul(y10, dm2))
+        # the precurvature terms' derivative through theta_i = psi_i - psi_1
+        dth1 = ld2(dY, 12, col)
+        for i in range(n):
+            m = ld(cm, i)
+            c, s = mul(ld(cs, 2 * i), C[0, i]), mul(ld(cs, 2 * i + 1), C[0, i])
+            dth = sub(ld2(dY, 12 + i, col), dth1)
+            dux = where(m, sub(dux, mul(s, dth)), dux)
+            duy = where(m, add(duy, mul(c, dth)), duy)
+        dux = div(dux, K)
+        duy = div(duy, K)
+        duz = ld2(dY, 12 + n, col)
+        for i in range(3):  # (the tangent of p' = R e3 is not needed: see integrate_tangent)
+            a, b, c = 3 + 3 * i, 4 + 3 * i, 5 + 3 * i
+            r0, r1, r2 = ld(y, a), ld(y, b), ld(y, c)
+            q0, q1, q2 = ld2(dY, a, col), ld2(dY, b, col), ld2(dY, c, col)
+            st2(dout, a, col, sub(add(sub(mul(q1, uz), mul(q2, uy)), mul(r1, duz)), mul(r2, duy)))
+            st2(dout, b, col, sub(add(sub(mul(q2, ux), mul(q0, uz)), mul(r2, dux)), mul(r0, duz)))
+            st2(dout, c, col, sub(add(sub(mul(q0, uy), mul(q1, ux)), mul(r0, duy)), mul(r1, dux)))
+        for i in range(n):
+            st2(dout, 12 + i, col, ld2(dY, 12 + n + i, col))
+            c, s = ld(cs, 2 * i), ld(cs, 2 * i + 1)
+            dth = sub(ld2(dY, 12 + i, col), dth1)
+            duiy = sub(mul(mul(neg(c), dth), ux), mul(s, dux))
+            duiy = add(sub(duiy, mul(mul(s, dth), uy)), mul(c, duy))
+            st2(dout, 12 + n + i, col, where(ld(cm, i), mul(C[1, i], duiy), zero))
+        e0, e1, e2 = ld2(dY, 5, col), ld2(dY, 8, col), ld2(dY, 11, col)
+        st2(dout, mo, col, neg(sub(mul(e1, F2), mul(e2, F1))))
+        st2(dout, mo + 1, col, neg(sub(mul(e2, F0), mul(e0, F2))))
+        st2(dout, mo + 2, col, neg(sub(mul(e0, F1), mul(e1, F0))))
 
 
 # -- integration ----------------------------------------------------------------------------------
+
+
+@njit
+def rk4(y, F, h, K, cm, C, states):
+    """Classical RK4 of y from its initial value along the steps (h, K, cm: step lengths,
+    stiffnesses, curved tubes) of a grid; y ends at the tip. With states of shape
+    (n_steps + 1, ny), every node is kept (padding nodes repeat the tip). A step of length 0
+    (padding, or a lane's grid shorter than another's) leaves y as it is."""
+    n = cm.shape[1]
+    ny = y.shape[0]
+    k = np.empty_like(y)
+    acc = np.empty_like(y)
+    yt = np.empty_like(y)
+    cs = np.zeros((2 * n,) + y.shape[1:])  # noqa: RUF005 (a shape numba types)
+    anchor = np.zeros((3, n) + y.shape[1:])  # noqa: RUF005 (a shape numba types)
+    keep = states.shape[0] > 0
+    if keep:
+        states[0] = y
+    for j in range(h.shape[0]):
+        hj = ld(h, j)
+        live = pos(hj)
+        if some(live):
+            half = mul(0.5, hj)
+            sixth = div(hj, 6.0)
+            Kj = ld(K, j)
+            cmj = cm[j]
+            angles(y, cmj, n, anchor, cs, True)
+            rhs(y, F, n, Kj, C, cmj, cs, k)
+            for q in range(ny):
+                kq = ld(k, q)
+                st(acc, q, kq)
+                st(yt, q, add(ld(y, q), mul(half, kq)))
+            angles(yt, cmj, n, anchor, cs, False)
+            rhs(yt, F, n, Kj, C, cmj, cs, k)
+            for q in range(ny):
+                kq = ld(k, q)
+                st(acc, q, add(ld(acc, q), mul(2.0, kq)))
+                st(yt, q, add(ld(y, q), mul(half, kq)))
+            angles(yt, cmj, n, anchor, cs, False)
+            rhs(yt, F, n, Kj, C, cmj, cs, k)
+            for q in range(ny):
+                kq = ld(k, q)
+                st(acc, q, add(ld(acc, q), mul(2.0, kq)))
+                st(yt, q, add(ld(y, q), mul(hj, kq)))
+            angles(yt, cmj, n, anchor, cs, False)
+            rhs(yt, F, n, Kj, C, cmj, cs, k)
+            for q in range(ny):
+                yq = ld(y, q)
+                st(y, q, where(live, add(yq, mul(sixth, add(ld(acc, q), ld(k, q)))), yq))
+        if keep:
+            states[j + 1] = y
+
+
+@njit
+def rk4_tangent(y, dY, F, h, K, cm, C):
+    """`rk4` of the state y and of its derivatives dY (ny, n + 2) with respect to the
+    shooting unknowns: the same RK4 applied to (y, dY), the exact derivative of the discrete
+    integration. p enters no other equation and no residual: its tangent rows (0-2) are left
+    as they are."""
+    n = cm.shape[1]
+    ny, nx = dY.shape[0], dY.shape[1]
+    k = np.empty_like(y)
+    acc = np.empty_like(y)
+    yt = np.empty_like(y)
+    dk = np.zeros_like(dY)
+    dacc = np.zeros_like(dY)
+    dyt = np.zeros_like(dY)
+    cs = np.zeros((2 * n,) + y.shape[1:])  # noqa: RUF005 (a shape numba types)
+    anchor = np.zeros((3, n) + y.shape[1:])  # noqa: RUF005 (a shape numba types)
+    for j in range(h.shape[0]):
+        hj = ld(h, j)
+        live = pos(hj)
+        if not some(live):
+            continue
+        half = mul(0.5, hj)
+        sixth = div(hj, 6.0)
+        Kj = ld(K, j)
+        cmj = cm[j]
+        angles(y, cmj, n, anchor, cs, True)
+        rhs_tangent(y, dY, F, n, Kj, C, cmj, cs, k, dk)
+        for q in range(ny):
+            kq = ld(k, q)
+            st(acc, q, kq)
+            st(yt, q, add(ld(y, q), mul(half, kq)))
+        for q in range(3, ny):
+            for col in range(nx):
+                dkq = ld2(dk, q, col)
+                st2(dacc, q, col, dkq)
+                st2(dyt, q, col, add(ld2(dY, q, col), mul(half, dkq)))
+        for stage in range(3):
+            angles(yt, cmj, n, anchor, cs, False)
+            rhs_tangent(yt, dyt, F, n, Kj, C, cmj, cs, k, dk)
+            if stage < 2:
+                w = half if stage == 0 else hj
+                for q in range(ny):
+                    kq = ld(k, q)
+                    st(acc, q, add(ld(acc, q), mul(2.0, kq)))
+                    st(yt, q, add(ld(y, q), mul(w, kq)))
+                for q in range(3, ny):
+                    for col in range(nx):
+                        dkq = ld2(dk, q, col)
+                        st2(dacc, q, col, add(ld2(dacc, q, col), mul(2.0, dkq)))
+                        st2(dyt, q, col, add(ld2(dY, q, col), mul(w, dkq)))
+        for q in range(ny):
+            yq = ld(y, q)
+            st(y, q, where(live, add(yq, mul(sixth, add(ld(acc, q), ld(k, q)))), yq))
+        for q in range(3, ny):
+            for col in range(nx):
+                dq = ld2(dY, q, col)
+                step = mul(sixth, add(ld2(dacc, q, col), ld2(dk, q, col)))
+                st2(dY, q, col, where(live, add(dq, step), dq))
 
 
 @njit
@@ -332,52 +455,6 @@ def initial_state(P, x, beta, alpha, n, y):
     y[mo] = x[n] * Ksum
     y[mo + 1] = x[n + 1] * Ksum
     y[mo + 2] = cu
-
-
-@njit
-def integrate(P, x, beta, alpha, F, g, y, states):
-    """RK4 along the grid g = (start, h, present, curved); y ends at the tip. With states of
-    shape (n_steps + 1, ny), every node is kept (padding nodes repeat the tip)."""
-    _, h, present, curved = g
-    n = beta.shape[0]
-    ny = y.shape[0]
-    initial_state(P, x, beta, alpha, n, y)
-    keep = states.shape[0] > 0
-    if keep:
-        states[0, :] = y
-    k = np.empty(ny)
-    acc = np.empty(ny)
-    yt = np.empty(ny)
-    cs = np.empty((2, n))
-    anchor = np.empty((3, n))
-    C = np.empty((2, n))
-    tube_constants(P, n, C)
-    for j in range(h.shape[0]):
-        hj = h[j]
-        if hj > 0:
-            curv = curved[j]
-            K = stiffness(P, present[j], n)
-            angles(y, curv, n, anchor, cs, True)
-            rhs(y, F, n, K, C, curv, cs, k)
-            for q in range(ny):
-                acc[q] = k[q]
-                yt[q] = y[q] + 0.5 * hj * k[q]
-            angles(yt, curv, n, anchor, cs, False)
-            rhs(yt, F, n, K, C, curv, cs, k)
-            for q in range(ny):
-                acc[q] += 2.0 * k[q]
-                yt[q] = y[q] + 0.5 * hj * k[q]
-            angles(yt, curv, n, anchor, cs, False)
-            rhs(yt, F, n, K, C, curv, cs, k)
-            for q in range(ny):
-                acc[q] += 2.0 * k[q]
-                yt[q] = y[q] + hj * k[q]
-            angles(yt, curv, n, anchor, cs, False)
-            rhs(yt, F, n, K, C, curv, cs, k)
-            for q in range(ny):
-                y[q] = y[q] + (hj / 6.0) * (acc[q] + k[q])
-        if keep:
-            states[j + 1, :] = y
 
 
 @njit
@@ -406,64 +483,24 @@ def initial_tangent(P, x, beta, alpha, n, y, dY):
 
 
 @njit
-def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
-    """RK4 of the state and of its derivatives with respect to x (dY: (ny, n + 2))."""
-    _, h, present, curved = g
+def integrate(P, x, beta, alpha, F, g, y, states):
+    """RK4 (`rk4`) from the shooting unknowns x along the grid g = (start, h, K, curved); y
+    ends at the tip. With states of shape (n_steps + 1, ny), every node is kept."""
     n = beta.shape[0]
-    ny, nx = dY.shape
-    initial_tangent(P, x, beta, alpha, n, y, dY)
-    k = np.empty(ny)
-    acc = np.empty(ny)
-    yt = np.empty(ny)
-    # p enters no other equation and no residual: its tangent rows (0-2) stay zero, unused
-    dk = np.zeros((ny, nx))
-    dacc = np.zeros((ny, nx))
-    dyt = np.zeros((ny, nx))
-    cs = np.empty((2, n))
-    anchor = np.empty((3, n))
+    initial_state(P, x, beta, alpha, n, y)
     C = np.empty((2, n))
     tube_constants(P, n, C)
-    tmp = np.empty((2, nx))
-    for j in range(h.shape[0]):
-        hj = h[j]
-        if not hj > 0:
-            continue
-        curv = curved[j]
-        K = stiffness(P, present[j], n)
-        angles(y, curv, n, anchor, cs, True)
-        rhs_tangent(y, dY, F, n, K, C, curv, cs, k, dk, tmp)
-        for q in range(ny):
-            acc[q] = k[q]
-            yt[q] = y[q] + 0.5 * hj * k[q]
-        for q in range(3, ny):
-            for col in range(nx):
-                dacc[q, col] = dk[q, col]
-                dyt[q, col] = dY[q, col] + 0.5 * hj * dk[q, col]
-        angles(yt, curv, n, anchor, cs, False)
-        rhs_tangent(yt, dyt, F, n, K, C, curv, cs, k, dk, tmp)
-        for q in range(ny):
-            acc[q] += 2.0 * k[q]
-            yt[q] = y[q] + 0.5 * hj * k[q]
-        for q in range(3, ny):
-            for col in range(nx):
-                dacc[q, col] += 2.0 * dk[q, col]
-                dyt[q, col] = dY[q, col] + 0.5 * hj * dk[q, col]
-        angles(yt, curv, n, anchor, cs, False)
-        rhs_tangent(yt, dyt, F, n, K, C, curv, cs, k, dk, tmp)
-        for q in range(ny):
-            acc[q] += 2.0 * k[q]
-            yt[q] = y[q] + hj * k[q]
-        for q in range(3, ny):
-            for col in range(nx):
-                dacc[q, col] += 2.0 * dk[q, col]
-                dyt[q, col] = dY[q, col] + hj * dk[q, col]
-        angles(yt, curv, n, anchor, cs, False)
-        rhs_tangent(yt, dyt, F, n, K, C, curv, cs, k, dk, tmp)
-        for q in range(ny):
-            y[q] = y[q] + (hj / 6.0) * (acc[q] + k[q])
-        for q in range(3, ny):
-            for col in range(nx):
-                dY[q, col] = dY[q, col] + (hj / 6.0) * (dacc[q, col] + dk[q, col])
+    rk4(y, F, g[1], g[2], g[3], C, states)
+
+
+@njit
+def integrate_tangent(P, x, beta, alpha, F, g, y, dY):
+    """RK4 of the state and of its derivatives with respect to x (dY: (ny, n + 2))."""
+    n = beta.shape[0]
+    initial_tangent(P, x, beta, alpha, n, y, dY)
+    C = np.empty((2, n))
+    tube_constants(P, n, C)
+    rk4_tangent(y, dY, F, g[1], g[2], g[3], C)
 
 
 # -- the shooting residual ------------------------------------------------------------------------
@@ -630,49 +667,37 @@ def newton(P, beta, alpha, F, M, g, x0, tol, max_it, max_halvings, x, J):
 @njit
 def newton_into(P, beta, alpha, F, M, g, g_jac, x0, tol, max_it, max_halvings, x, J, r):
     """``newton`` with the Jacobians taken on grid ``g_jac`` (the residuals on g); r receives
-    the residual at x (``newton``: g_jac = g)."""
-    nx = x0.shape[0]
-    tip = np.empty(3)
-    x[:] = x0
-    residual(P, x, beta, alpha, F, M, g, r, tip)
-    if not finite(r):
-        x[:] = 0.0
-        residual(P, x, beta, alpha, F, M, g, r, tip)
-    J[:, :] = 0.0
-    for q in range(nx):
-        J[q, q] = 1.0
-    dx = np.empty(nx)
-    x_new = np.empty(nx)
-    r_new = np.empty(nx)
-    it = 0
-    while norm_inf(r) > tol and it < max_it:
-        residual_and_jacobian(P, x, beta, alpha, F, M, g_jac, r_new, J)
-        lin_solve(J, r, dx)
-        if finite(dx):
-            for q in range(nx):
-                dx[q] = -dx[q]
-        else:
-            dx[:] = 0.0
-        f0 = merit(r)
-        a = 1.0
-        for q in range(nx):
-            x_new[q] = x[q] + dx[q]
-        residual(P, x_new, beta, alpha, F, M, g, r_new, tip)
-        tries = 0
-        while merit(r_new) > (1.0 - 2e-4 * a) * f0 and tries < max_halvings:
-            a = 0.5 * a
-            for q in range(nx):
-                x_new[q] = x[q] + a * dx[q]
-            residual(P, x_new, beta, alpha, F, M, g, r_new, tip)
-            tries += 1
-        it += 1
-        if merit(r_new) < f0:
-            x[:] = x_new
-            r[:] = r_new
-        else:  # a failed line search keeps the last finite iterate and stops
-            break
+    the residual at x (``newton``: g_jac = g). The one-configuration case of `newton_rows`."""
+    n, nx = beta.shape[0], x0.shape[0]
+    ny = 15 + 2 * n
+    C = np.empty((2, n))
+    tube_constants(P, n, C)
+    live = np.ones(1, np.bool_)
+    it = np.zeros(1, np.int64)
+    newton_rows(
+        P,
+        beta.reshape(1, n),
+        alpha.reshape(1, n),
+        F,
+        M.reshape(1, 3),
+        np.zeros(1, np.int64),
+        (g[1], g[2], g[3]),
+        (g_jac[1], g_jac[2], g_jac[3]),
+        C,
+        x0.reshape(1, nx),
+        tol,
+        max_it,
+        max_halvings,
+        live,
+        x.reshape(1, nx),
+        J.reshape(1, nx, nx),
+        r.reshape(1, nx),
+        np.empty(ny),
+        np.empty((ny, nx)),
+        it,
+    )
     res = norm_inf(r)
-    return res <= tol, it, res
+    return res <= tol, it[0], res
 
 
 @njit
@@ -688,54 +713,274 @@ def broyden(P, beta, alpha, F, M, g, x0, J0, tol, max_it, x, J, tip, states):
 @njit
 def broyden_from(P, beta, alpha, F, M, g, x0, r0, J0, tol, max_it, x, J, tip, states):
     """``broyden`` given r0 = r(x0) on grid g (tip and states: x0's on entry, the accepted
-    iterate's on return)."""
-    nx = x0.shape[0]
-    trial = np.empty_like(states)
+    iterate's on return). The one-configuration case of `broyden_rows`."""
+    n, nx = beta.shape[0], x0.shape[0]
+    C = np.empty((2, n))
+    tube_constants(P, n, C)
     r = r0.copy()
     x[:] = x0
     J[:, :] = J0
-    if not finite(r):
-        r[:] = np.inf
-    dx = np.empty(nx)
-    x1 = np.empty(nx)
-    r1 = np.empty(nx)
-    tip1 = np.empty(3)
-    it = 0
-    ok = True
-    while norm_inf(r) > tol and it < max_it and ok:
-        lin_solve(J, r, dx)
-        if finite(dx):
+    out = np.empty((2, 1))
+    it = np.zeros(1, np.int64)
+    broyden_rows(
+        P,
+        beta.reshape(1, n),
+        alpha.reshape(1, n),
+        F,
+        M.reshape(1, 3),
+        np.zeros(1, np.int64),
+        (g[1], g[2], g[3]),
+        C,
+        x.reshape(1, nx),
+        r.reshape(1, nx),
+        J.reshape(1, nx, nx),
+        tip.reshape(1, 3),
+        tol,
+        max_it,
+        np.ones(1, np.bool_),
+        out,
+        np.empty(15 + 2 * n),
+        states,
+        it,
+    )
+    return out[1, 0] > 0, it[0], out[0, 0]
+
+
+# -- root finders over rows: one configuration, or LANES in lockstep ------------------------------
+#
+# Each row of X is a configuration betas[members[row]]; the rows integrate side by side in lanes
+# when the work array y has a lane axis (cosserat_lanes), else y is one state and X one row. A
+# row that has converged, or a padding row, integrates along and is ignored.
+
+
+@njit
+def residual_rows(P, X, betas, alphas, F, Ms, members, lg, C, R, TIP, y, states):
+    """r(x) of every row of X on the grids lg = (h, K, cm) into R, the tips into TIP; states
+    receives the nodes when it has rows (`rk4`)."""
+    n = betas.shape[1]
+    yl = np.empty(y.shape[0])
+    for row in range(X.shape[0]):
+        b = members[row]
+        initial_state(P, X[row], betas[b], alphas[b], n, yl)
+        set_lane(y, row, yl)
+    rk4(y, F, lg[0], lg[1], lg[2], C, states)
+    for row in range(X.shape[0]):
+        get_lane(y, row, yl)
+        b = members[row]
+        residual_from_tip(P, betas[b], Ms[b], yl, R[row])
+        TIP[row, 0], TIP[row, 1], TIP[row, 2] = yl[0], yl[1], yl[2]
+
+
+@njit
+def jacobian_rows(P, X, betas, alphas, F, Ms, members, lg, C, active, J, y, dY):
+    """d r / d x of every active row of X into J, from the tangent-linear equations integrated
+    beside the state (`rk4_tangent`); y and dY are work arrays of the rows' kind."""
+    n = betas.shape[1]
+    ny, nx = y.shape[0], X.shape[1]
+    yl = np.empty(ny)
+    dYl = np.empty((ny, nx))
+    for row in range(X.shape[0]):
+        b = members[row]
+        initial_tangent(P, X[row], betas[b], alphas[b], n, yl, dYl)
+        set_lane(y, row, yl)
+        set_lane(dY, row, dYl)
+    rk4_tangent(y, dY, F, lg[0], lg[1], lg[2], C)
+    for row in range(X.shape[0]):
+        if active[row]:
+            get_lane(y, row, yl)
+            for q in range(ny):
+                get_lane(dY[q], row, dYl[q])
+            b = members[row]
+            jacobian_from_tip(P, betas[b], Ms[b], yl, dYl, J[row])
+
+
+@njit
+def newton_rows(
+    P,
+    betas,
+    alphas,
+    F,
+    Ms,
+    members,
+    lg,
+    lg_jac,
+    C,
+    X0,
+    tol,
+    max_it,
+    halvings,
+    live,
+    X,
+    J,
+    R,
+    y,
+    dY,
+    it,
+):
+    """Damped Newton in every live row, in lockstep: residuals on the grids lg, Jacobians on
+    lg_jac; X, J and R receive each row's iterate, last Jacobian and residual, ``it`` its
+    iterations. A non-finite start is replaced by zero; the Armijo backtracking halves the step
+    up to ``halvings`` times, and a failed line search keeps the last finite iterate and stops
+    (``continuumkit.roots.newton``)."""
+    W, nx = X.shape
+    none = np.empty((0,) + y.shape)  # noqa: RUF005 (a shape numba types)
+    TIP = np.empty((W, 3))
+    Xn = np.empty((W, nx))
+    Rn = np.empty((W, nx))
+    Rt = np.empty((W, nx))
+    DX = np.empty((W, nx))
+    a = np.ones(W)
+    f0 = np.empty(W)
+    tries = np.zeros(W, np.int64)
+    act = np.empty(W, np.bool_)
+    need = np.empty(W, np.bool_)
+    stopped = np.zeros(W, np.bool_)
+    it[:] = 0
+    X[:, :] = X0
+    residual_rows(P, X, betas, alphas, F, Ms, members, lg, C, R, TIP, y, none)
+    redo = False
+    for row in range(W):
+        need[row] = live[row] and not finite(R[row])
+        redo = redo or need[row]
+    if redo:  # a non-finite start: from zero instead
+        for row in range(W):
+            Xn[row, :] = X[row]
+            if need[row]:
+                Xn[row, :] = 0.0
+        residual_rows(P, Xn, betas, alphas, F, Ms, members, lg, C, Rt, TIP, y, none)
+        for row in range(W):
+            if need[row]:
+                X[row, :] = 0.0
+                R[row, :] = Rt[row]
+    for row in range(W):
+        J[row, :, :] = 0.0
+        for q in range(nx):
+            J[row, q, q] = 1.0
+    while True:
+        busy = False
+        for row in range(W):
+            act[row] = live[row] and not stopped[row] and norm_inf(R[row]) > tol
+            act[row] = act[row] and it[row] < max_it
+            busy = busy or act[row]
+        if not busy:
+            break
+        jacobian_rows(P, X, betas, alphas, F, Ms, members, lg_jac, C, act, J, y, dY)
+        for row in range(W):
+            Xn[row, :] = X[row]
+            if not act[row]:
+                continue
+            dx = DX[row]
+            lin_solve(J[row], R[row], dx)
+            if finite(dx):
+                for q in range(nx):
+                    dx[q] = -dx[q]
+            else:
+                dx[:] = 0.0
+            f0[row] = merit(R[row])
+            a[row] = 1.0
+            tries[row] = 0
             for q in range(nx):
-                dx[q] = -dx[q]
-        else:
-            dx[:] = 0.0
-        for q in range(nx):
-            x1[q] = x[q] + dx[q]
-        residual_keeping(P, x1, beta, alpha, F, M, g, r1, tip1, trial)
-        if not finite(r1):
-            r1[:] = np.inf
-        s_new, s_old, dd = 0.0, 0.0, 0.0
-        for q in range(nx):
-            s_new += r1[q] * r1[q]
-            s_old += r[q] * r[q]
-            dd += dx[q] * dx[q]
-        ok = s_new < s_old
-        it += 1
-        if ok:
-            dd = max(dd, 1e-300)
-            for row in range(nx):
-                jd = 0.0
+                Xn[row, q] = X[row, q] + dx[q]
+        residual_rows(P, Xn, betas, alphas, F, Ms, members, lg, C, Rn, TIP, y, none)
+        while True:  # Armijo backtracking, row by row
+            more = False
+            for row in range(W):
+                need[row] = act[row] and tries[row] < halvings
+                need[row] = need[row] and merit(Rn[row]) > (1.0 - 2e-4 * a[row]) * f0[row]
+                more = more or need[row]
+            if not more:
+                break
+            for row in range(W):
+                if need[row]:
+                    a[row] = 0.5 * a[row]
+                    for q in range(nx):
+                        Xn[row, q] = X[row, q] + a[row] * DX[row, q]
+            residual_rows(P, Xn, betas, alphas, F, Ms, members, lg, C, Rt, TIP, y, none)
+            for row in range(W):
+                if need[row]:
+                    Rn[row, :] = Rt[row]
+                    tries[row] += 1
+        for row in range(W):
+            if not act[row]:
+                continue
+            it[row] += 1
+            if merit(Rn[row]) < f0[row]:
+                X[row, :] = Xn[row]
+                R[row, :] = Rn[row]
+            else:  # a failed line search keeps the last finite iterate and stops
+                stopped[row] = True
+
+
+@njit
+def broyden_rows(
+    P, betas, alphas, F, Ms, members, lg, C, X, R, J, TIP, tol, max_it, live, out, y, states, it
+):
+    """Broyden's good method in every live row, in lockstep, from (X, R = r(X), J) to the
+    accepted iterates (X, R, J, TIP on return; states: the accepted nodes, when it has rows);
+    a step that does not lower the residual ends the row. out (2, W) receives the residual
+    norms (row 0) and the converged flags as 0 / 1 (row 1), ``it`` the iterations."""
+    W, nx = X.shape
+    trial = np.empty_like(states)
+    X1 = np.empty((W, nx))
+    R1 = np.empty((W, nx))
+    TIP1 = np.empty((W, 3))
+    DX = np.empty((W, nx))
+    ok = np.ones(W, np.bool_)
+    act = np.empty(W, np.bool_)
+    it[:] = 0
+    for row in range(W):
+        if not finite(R[row]):
+            R[row, :] = np.inf
+    while True:
+        busy = False
+        for row in range(W):
+            act[row] = live[row] and norm_inf(R[row]) > tol and it[row] < max_it and ok[row]
+            busy = busy or act[row]
+        if not busy:
+            break
+        for row in range(W):
+            X1[row, :] = X[row]
+            if act[row]:
+                dx = DX[row]
+                lin_solve(J[row], R[row], dx)
+                if finite(dx):
+                    for q in range(nx):
+                        dx[q] = -dx[q]
+                else:
+                    dx[:] = 0.0
                 for q in range(nx):
-                    jd += J[row, q] * dx[q]
-                f = (r1[row] - r[row] - jd) / dd
-                for q in range(nx):
-                    J[row, q] += f * dx[q]
-            x[:] = x1
-            r[:] = r1
-            tip[:] = tip1
-            states[:, :] = trial
-    res = norm_inf(r)
-    return res <= tol, it, res
+                    X1[row, q] = X[row, q] + dx[q]
+        residual_rows(P, X1, betas, alphas, F, Ms, members, lg, C, R1, TIP1, y, trial)
+        for row in range(W):
+            if not act[row]:
+                continue
+            r, r1, x, x1, dx, Jl = R[row], R1[row], X[row], X1[row], DX[row], J[row]
+            if not finite(r1):
+                r1[:] = np.inf
+            s_new, s_old, dd = 0.0, 0.0, 0.0
+            for q in range(nx):
+                s_new += r1[q] * r1[q]
+                s_old += r[q] * r[q]
+                dd += dx[q] * dx[q]
+            ok[row] = s_new < s_old
+            it[row] += 1
+            if ok[row]:
+                dd = max(dd, 1e-300)
+                for i in range(nx):
+                    jd = 0.0
+                    for q in range(nx):
+                        jd += Jl[i, q] * dx[q]
+                    f = (r1[i] - r[i] - jd) / dd
+                    for q in range(nx):
+                        Jl[i, q] += f * dx[q]
+                x[:] = x1
+                r[:] = r1
+                TIP[row, :] = TIP1[row]
+                if states.shape[0] > 0:  # (an inactive row's trial nodes are its own)
+                    states[...] = trial
+    for row in range(W):
+        out[0, row] = norm_inf(R[row])
+        out[1, row] = 1.0 if out[0, row] <= tol else 0.0
 
 
 @njit
