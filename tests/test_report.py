@@ -43,7 +43,7 @@ def test_format_value():
 
 def test_claims_are_checked_in_words_and_reported(tmp_path):
     from continuumkit.experiments.claims import CLAIMS, check_claims
-    from continuumkit.experiments.result import Result
+    from continuumkit.result import Result
 
     metrics = {
         "rmse_gpoe": 0.05,

@@ -1,7 +1,7 @@
 """Figures without pyplot, so the library never switches a user's matplotlib backend.
 
 The experiments draw on `matplotlib.figure.Figure` objects built here and render them to
-PNG ([`continuumkit.experiments.result.figure_png`][continuumkit.experiments.result.figure_png]);
+PNG ([`continuumkit.result.figure_png`][continuumkit.result.figure_png]);
 nothing is registered with pyplot, so an interactive session keeps its backend and its open windows.
 """
 

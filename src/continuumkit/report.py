@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from continuumkit.experiments.claims import check_claims
-from continuumkit.experiments.result import ComparisonRow, Result
+from continuumkit.result import ComparisonRow, Result
 
 __all__ = ["SOURCE", "Failure", "format_value", "verdict", "write_report"]
 
@@ -190,7 +190,7 @@ def summary_figure(items: list[Result | Failure]) -> bytes | None:
     if not rows:
         return None
     from continuumkit import plotting
-    from continuumkit.experiments.result import figure_png
+    from continuumkit.result import figure_png
 
     ratios = [r.ratio for _, r in rows]
     lo = min(min(ratios), 0.5) / 1.5

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import continuumkit as ck
-from continuumkit.experiments import growing_loops as gl
 from continuumkit.experiments import growing_reach as gr
 from continuumkit.sim import GrowingWorld, branching_channel
+from continuumkit.sim import growing_loops as gl
 
 Q0 = np.array([6e3, 6e3, 6e3, 0.15])
 

@@ -4,30 +4,31 @@ import numpy as np
 import pytest
 
 import continuumkit as ck
-from continuumkit.experiments.ogpoe_ctr import _HOME_BETA, _CachedModel, _features, trajectory
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.learning import OGPoE
+from continuumkit.learning.ctr_stream import CachedModel, features
+from continuumkit.sim.ctr import HOME_BETA, learning_trajectory
 
 
 def test_hybrid_mean_equals_the_ctr_model_before_any_data():
     robot = ConcentricTubeRobot.reference()
-    betas, alphas = trajectory(5)
-    X = _features(betas, alphas)
-    model_fn = _CachedModel(robot, X[:0], np.zeros((0, 3)))  # empty cache: solves on demand
+    betas, alphas = learning_trajectory(5)
+    X = features(betas, alphas)
+    model_fn = CachedModel(robot, X[:0], np.zeros((0, 3)))  # empty cache: solves on demand
     hybrid = OGPoE(num_inducing=5, cluster_size=3.75, mean_function=model_fn)
     expected = robot.tip_positions(betas, alphas)  # m; the models learn mm
     assert np.allclose(hybrid.predict(X), 1e3 * expected, atol=1e-6)
 
 
 def test_trajectory_respects_the_joint_limits():
-    betas, alphas = trajectory(600)
+    betas, alphas = learning_trajectory(600)
     robot = ConcentricTubeRobot.reference()
     ends = betas + np.array([t.length for t in robot.tubes])
     assert np.all(betas <= 0) and np.all(np.diff(betas, axis=1) >= 0)
     assert np.all(np.diff(ends, axis=1) <= 0)
     assert np.all(np.abs(alphas) <= 1.0)
     # it starts at home, where the initialisation samples are, and closes smoothly
-    np.testing.assert_allclose(betas[0], _HOME_BETA, atol=1e-15)
+    np.testing.assert_allclose(betas[0], HOME_BETA, atol=1e-15)
     np.testing.assert_allclose(alphas[0], 0.0, atol=1e-15)
     step = np.max(np.abs(np.diff(alphas, axis=0)))
     assert np.max(np.abs(alphas[0] - alphas[-1])) <= 1.01 * step
@@ -57,10 +58,10 @@ def test_quick_obstacle_run():
 
 
 def test_synchronous_twin_is_deterministic_and_learns():
-    from continuumkit.experiments import ogpoe_ctr as oc
+    from continuumkit.learning import ctr_stream as cs
 
-    betas, alphas = oc.trajectory(30)
-    X = oc._features(betas, alphas)
+    betas, alphas = learning_trajectory(30)
+    X = features(betas, alphas)
     rng = np.random.default_rng(0)
     # a smooth stand-in for the tip with tracker-like noise
     tips = np.stack([np.sin(X[:, 3]), np.cos(X[:, 4]), 0.01 * X[:, 0]], axis=1) * 0.05
@@ -68,8 +69,8 @@ def test_synchronous_twin_is_deterministic_and_learns():
     X_init, y_init = X[:8], tips[:8]
 
     def twin():
-        learned, _ = oc._initial_models(0, None, X_init, y_init)
-        return oc._synchronous({"learned": learned}, X, meas, 30, every=6)["learned"]
+        learned, _ = cs.initial_models(0, None, X_init, y_init)
+        return cs.synchronous({"learned": learned}, X, meas, 30, every=6)["learned"]
 
     a, b = twin(), twin()
     np.testing.assert_array_equal(a, b)  # no threads, no clock: the same numbers every time

@@ -136,8 +136,8 @@ def test_quick_growing_spiral_run():
 
 
 def test_run_path_noise_needs_a_generator():
-    from continuumkit.experiments.growing_loops import BIAS_PRESSURE, run_path
     from continuumkit.sim import GrowingWorld
+    from continuumkit.sim.growing_loops import BIAS_PRESSURE, run_path
 
     q0 = np.array([BIAS_PRESSURE] * 3 + [0.15])
     with pytest.raises(ValueError, match="rng"):

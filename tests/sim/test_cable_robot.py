@@ -9,8 +9,8 @@ from continuumkit.dynamics import (
     QuasiStaticController,
     ReferenceIntegralController,
 )
-from continuumkit.experiments.cable_step import step_pulls, time_lead
-from continuumkit.sim.cable_robot import CableRobotPlant, closed_loop
+from continuumkit.experiments.cable_step import time_lead
+from continuumkit.sim.cable_robot import CableRobotPlant, closed_loop, step_pulls
 
 MODEL = CableDrivenModel()
 

@@ -13,8 +13,7 @@ from continuumkit.dynamics import (
     HighGainObserver,
     ReferenceIntegralController,
 )
-from continuumkit.experiments.cable_step import step_pulls
-from continuumkit.sim.cable_robot import CableRobotPlant
+from continuumkit.sim.cable_robot import CableRobotPlant, step_pulls
 
 BUDGET_US = 1e6 / 150.0
 

@@ -6,7 +6,7 @@ module (and with it JAX and the models) is imported only when the experiment run
 
 from continuumkit.experiments.catalog import CATALOG
 from continuumkit.experiments.registry import Experiment, Progress, describe, names, run, select
-from continuumkit.experiments.result import DEFAULT_TOLERANCE, ComparisonRow, Result, figure_png
+from continuumkit.result import DEFAULT_TOLERANCE, ComparisonRow, Result, figure_png
 
 __all__ = [
     "CATALOG",

@@ -29,7 +29,7 @@ from continuumkit.dynamics import (
     tip_angles_from_position,
 )
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
+from continuumkit.result import Result
 from continuumkit.sim.cable_robot import CONTROL_RATE, CableRobotPlant, closed_loop
 
 _SOURCE = "dissertation Sec. 4.6 (Fig. 4.10, hardware)"

@@ -18,21 +18,10 @@ import numpy as np
 
 from continuumkit.dynamics import CableDrivenModel, CableRobotParameters
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
-from continuumkit.sim.cable_robot import CONTROL_RATE, CableRobotPlant
+from continuumkit.result import Result
+from continuumkit.sim.cable_robot import CONTROL_RATE, CableRobotPlant, step_pulls
 
 _SOURCE = "dissertation Sec. 4.5 (Figs. 4.6-4.7)"
-
-
-def step_pulls(
-    magnitude: float = 6.0, hold: float = 4.0, rest: float = 4.0, rate: float = CONTROL_RATE
-):
-    """Pulls (T, 3): rest, then ``magnitude`` on each cable in turn for ``hold`` s, then rest."""
-    k_rest, k_hold = round(rest * rate), round(hold * rate)
-    pulls = np.zeros((2 * k_rest + 3 * k_hold, 3))
-    for i in range(3):
-        pulls[k_rest + i * k_hold : k_rest + (i + 1) * k_hold, i] = magnitude
-    return pulls
 
 
 def time_lead(

@@ -19,8 +19,8 @@ import scipy.linalg
 
 from continuumkit import geometry
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
 from continuumkit.kinematics import ConstantCurvatureSegment, integrate_centerline
+from continuumkit.result import Result
 
 _FIXTURE_SOURCE = "closed-form fixture (kx = 3, ky = 4 1/m, h = 0.2 m, rho = 0.01 m)"
 _FIXTURE = {

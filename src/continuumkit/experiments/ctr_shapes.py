@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
 from continuumkit.kinematics import ConcentricTubeRobot
+from continuumkit.result import Result
 
 _HOME_BETA = np.array(ConcentricTubeRobot.REFERENCE_HOME_BETA)
 _HOME_SOURCE = "reference robot home tip (CTR fixture)"

@@ -6,7 +6,7 @@ array carry 30 nT noise, an Earth field that the localizer estimates, and per-ru
 (0.5 mm) and gain (1 %) errors it does not know; the actuators add pressure (50 Pa) and length (0.2
 mm) noise. Each target is held for a dwell and the three errors are taken at its end. The seed of a
 run draws its sensor errors and noise; the three estimators see the same draws. The loop is in
-[`continuumkit.experiments.growing_loops`][continuumkit.experiments.growing_loops].
+[`continuumkit.sim.growing_loops`][continuumkit.sim.growing_loops].
 """
 
 from __future__ import annotations
@@ -15,19 +15,20 @@ from typing import NamedTuple
 
 import numpy as np
 
-from continuumkit.experiments.growing_loops import (
+from continuumkit.experiments.registry import Progress, register
+from continuumkit.result import Result
+from continuumkit.sim import Box, GrowingWorld, branching_channel
+from continuumkit.sim.growing_loops import (
     BIAS_PRESSURE,
+    DWELL,
     ESTIMATORS,
+    FREE_TARGETS,
     IN_CONTACT,
     LENGTH,
+    SPEED,
     TOTAL,
     reach_run,
 )
-from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
-from continuumkit.sim import Box, GrowingWorld, branching_channel
-
-_SPEED, _DWELL = 2e-3, 15  # reference speed [m per sample] and samples held at each target
 
 
 def _error_stats(rows):
@@ -57,9 +58,7 @@ def _reach_experiment(seed, progress, scenarios, q0, n_runs):
             for r in range(n_runs):
                 progress(done, total, f"{label} {kind} run {r + 1}")
                 runs.append(
-                    reach_run(
-                        world, kind, waypoints, is_target, q0, seed * 1000 + r, _SPEED, _DWELL
-                    )
+                    reach_run(world, kind, waypoints, is_target, q0, seed * 1000 + r, SPEED, DWELL)
                 )
                 done += 1
             results[kind][label] = runs
@@ -165,22 +164,11 @@ def _reach_figure(title, scenarios, results, walls=()):
     return fig
 
 
-_FREE_TARGETS = np.array(
-    [
-        [0.04, 0.00, 0.29],
-        [0.00, 0.05, 0.28],
-        [-0.04, 0.02, 0.30],
-        [-0.02, -0.04, 0.29],
-        [0.03, -0.03, 0.30],
-    ]
-)
-
-
 @register("growing-reach-free")
 def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     n_runs = 2 if quick else 5
     q0 = np.array([BIAS_PRESSURE] * 3 + [0.15])
-    scenarios = [Scenario("free", list(_FREE_TARGETS), [True] * len(_FREE_TARGETS), [])]
+    scenarios = [Scenario("free", list(FREE_TARGETS), [True] * len(FREE_TARGETS), [])]
     results = _reach_experiment(seed, progress, scenarios, q0, n_runs)
     per_target, summary, metrics = _reach_tables(results, ["free"])
     # ablation: the corrected estimator with exact actuators, on the same seeds
@@ -194,8 +182,8 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
                 scenarios[0].is_target,
                 q0,
                 seed * 1000 + r,
-                _SPEED,
-                _DWELL,
+                SPEED,
+                DWELL,
                 False,
             )[0]
             for r in range(n_runs)
@@ -234,27 +222,6 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
         ),
         params={"n_runs": n_runs},
     )
-
-
-def reach_free_run(seed: int, n_targets: int = 5, log=None):
-    """One run of ``growing-reach-free`` (the corrected estimator, with actuator noise) through
-    its first ``n_targets`` targets; ``log`` collects every localization (readings, true pose,
-    estimate) for [`continuumkit.playback`][continuumkit.playback]. Returns the per-target rows
-    (controller, localization, total error [m], length [m], in contact)."""
-    q0 = np.array([BIAS_PRESSURE] * 3 + [0.15])
-    targets = list(_FREE_TARGETS[:n_targets])
-    rows = reach_run(
-        GrowingWorld(),
-        "corrected",
-        targets,
-        [True] * len(targets),
-        q0,
-        seed,
-        _SPEED,
-        _DWELL,
-        log=log,
-    ).rows
-    return rows
 
 
 def _branch_waypoints(branch, trunk_length=0.15, angle=0.61, stations=(0.09, 0.16, 0.23)):

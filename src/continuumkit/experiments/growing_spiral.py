@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from continuumkit.experiments.growing_loops import BIAS_PRESSURE, run_path
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
+from continuumkit.result import Result
 from continuumkit.sim import GrowingWorld
+from continuumkit.sim.growing_loops import BIAS_PRESSURE, run_path
 
 #: feedback noise of the noisy spiral: tip position sd per axis [m], tangent sd per axis [rad]
 NOISE = (0.2e-3, 0.005)

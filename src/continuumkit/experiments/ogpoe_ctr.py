@@ -36,36 +36,46 @@ import time
 import numpy as np
 
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
 from continuumkit.kinematics import ConcentricTubeRobot
-from continuumkit.learning import OGPoE, OnlineLearner
+from continuumkit.learning import OnlineLearner
+from continuumkit.learning.ctr_stream import (
+    LAMBDA,
+    MM,
+    NUM_INDUCING,
+    SYNC_EVERY,
+    CachedModel,
+    features,
+    initial_models,
+    solve_path,
+    synchronous,
+)
 from continuumkit.loop import WallClock, run_loop
-from continuumkit.sim.ctr import CTRPlant, CTRWorld, PlaneObstacle, mismatched_robot
+from continuumkit.result import Result
+from continuumkit.sim.ctr import (
+    ALPHA_OFFSET,
+    BETA_OFFSET,
+    CURVATURE_SCALE,
+    TRACKER_NOISE,
+    CTRPlant,
+    CTRWorld,
+    PlaneObstacle,
+    free_stream,
+    init_samples,
+    learning_trajectory,
+    mismatched_robot,
+)
 
-_HOME_BETA = np.array(ConcentricTubeRobot.REFERENCE_HOME_BETA)
-_CURVATURE_SCALE = (0.91, 0.94, 0.95)
-_ALPHA_OFFSET = np.array([0.0, 0.06, -0.06])
-_BETA_OFFSET = np.array([0.0, 0.0, 0.002])
+#: the sample stream of ``ogpoe-ctr-free`` (its former name here; now `sim.ctr.free_stream`)
+simulate_free_stream = free_stream
+
 # the wall sits at this quantile of the free tip's x along the path: a design constant, set once
 # so that the analytic model's largest pass-1 error (mismatch plus deflection) is of the published
 # size (13.0 mm from the true tip on the full path, against the published 13.42; quantiles
 # 0.87 / 0.88 / 0.885 / 0.895 / 0.9 gave 16.6 / 14.9 / 13.9 / 12.4 / 11.4 mm)
 _WALL_QUANTILE = 0.89
-#: the CTR learning experiments' OGPoE settings (beta mm / alpha rad features)
-LAMBDA, NUM_INDUCING = 3.75, 25
-#: the simulated tracker's noise [m per axis]
-TRACKER_NOISE = 0.3e-3
 _QUICK_POINTS = 200  # trajectory points of a quick run (the full run: 600, as published)
 _MAX_BATCH = 64  # at most this many queued samples per background update
 _SAMPLE_PERIOD_S = 0.05  # the loop runs at a 20 Hz tracker rate (wall clock)
-# the deterministic twin updates every 6 samples: 0.3 s (the published update time) at 20 Hz;
-# the real-time loop hands the learners its samples in groups of the same size: an update now
-# takes ~35 ms, so the learners would otherwise train on every single sample, and one-sample
-# updates (hyperparameters and inducing inputs optimised on one point) leave degenerate experts
-# (noise variance 1e5, or lengthscale 0.07 with noise 3e-4, in one seed's run) whose fused
-# predictions jump by up to 235 mm, where 6-sample updates give the twin's 0.6-0.7 mm
-_SYNC_EVERY = 6
-_MM = 1e3  # the models learn tips in mm (the loop and the tables keep metres)
 # forgetting factor of the extra twin (an addition to the source, which never forgets): chosen on
 # seed 0 from {1, 0.7, 0.5}; twin errors vs tracker, mm, for gamma = 1 / 0.7 / 0.5: free hybrid
 # 0.51 / 0.54 / 0.56 and learned 2.04 / 0.70 / 0.80; obstacle pass 2 (wall removed) hybrid
@@ -91,67 +101,6 @@ _PUBLISHED_SD = {
     "free": {"analytic": 1.52, "learned": 0.48, "hybrid": 0.40},
     "obstacle": {"analytic": 2.23, "learned": 0.49, "hybrid": 0.84},
 }
-
-
-def trajectory(n: int):
-    """The open-loop joint trajectory: one smooth closed loop that starts and ends at home, where
-    the initialisation samples were taken (betas, alphas (n, 3)).
-
-    (An earlier loop started 43 deg of alpha_1 and alpha_3 away from home: its first samples
-    were a jump into unexplored joint space, and the learned model's first predictions there
-    were off by ~20 mm, which is the initialisation's reach, not the learner's.)
-    """
-    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    common = 0.008 * np.sin(t)[:, None]
-    own = 0.004 * np.stack([np.sin(2 * t), np.sin(3 * t), np.sin(2 * t)], 1)
-    betas = _HOME_BETA + common + own
-    alphas = np.stack([0.9 * np.sin(t), 1.0 * np.sin(2 * t), 0.8 * np.sin(3 * t)], 1)
-    return betas, alphas
-
-
-def _init_samples(n, rng):
-    betas = _HOME_BETA + rng.uniform(-2.5e-3, 2.5e-3, (n, 3))
-    alphas = rng.uniform(-np.deg2rad(5), np.deg2rad(5), (n, 3))
-    return betas, alphas
-
-
-def _features(betas, alphas):
-    """Learning inputs: beta in mm and alpha in rad (the units lambda = 3.75 is a length in)."""
-    return np.concatenate([1e3 * betas, alphas], axis=1)
-
-
-def _solve_path(robot, betas, alphas, offsets=(0.0, 0.0)):
-    out, last = np.empty((len(betas), 3)), None
-    for i in range(len(betas)):
-        s = robot.solve(betas[i] + offsets[0], alphas[i] + offsets[1], initial_guess=last)
-        if not s.converged:
-            s = robot.solve(betas[i] + offsets[0], alphas[i] + offsets[1])
-        out[i], last = s.tip_position, s
-    return out
-
-
-class _CachedModel:
-    """The nominal model as a mean function: tips of the joints it has already solved, in mm
-    (the models' output unit) from tips in m."""
-
-    def __init__(self, robot, X, tips):
-        self.robot = robot
-        self.cache = {self._key(x): t for x, t in zip(X, tips, strict=True)}
-
-    @staticmethod
-    def _key(x):
-        return np.asarray(x, dtype=float).tobytes()
-
-    def __call__(self, X):
-        X = np.atleast_2d(np.asarray(X, dtype=float))
-        out = np.empty((len(X), 3))
-        for i, x in enumerate(X):
-            tip = self.cache.get(self._key(x))
-            if tip is None:
-                tip = self.robot.solve(x[:3] * 1e-3, x[3:]).tip_position
-                self.cache[self._key(x)] = tip
-            out[i] = tip
-        return _MM * out
 
 
 def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
@@ -199,93 +148,10 @@ def _figures(meas, preds, errors, n_experts, obstacle_steps, n_init, title):
     return fig1, fig2
 
 
-def _initial_models(seed, model_fn, X_init, init_meas, forgetting=1.0):
-    """The learned and hybrid OGPoE models after the initialisation samples (tips in m; the
-    models learn mm, see `_MM`)."""
-    options = dict(
-        num_inducing=NUM_INDUCING,
-        cluster_size=LAMBDA,
-        seed=seed,
-        forgetting=forgetting,
-        mode="published",
-    )
-    learned = OGPoE(**options, standardize="outputs")
-    hybrid = OGPoE(**options, standardize=False, mean_function=model_fn)
-    learned.partial_fit(X_init, _MM * init_meas)
-    hybrid.partial_fit(X_init, _MM * init_meas)
-    return learned, hybrid
-
-
-def _synchronous(models, X_traj, meas, n_traj, every=_SYNC_EVERY):
-    """The deterministic twin of the real-time loop: the same inputs and measured tips, each
-    model predicting before it learns, updated in the loop with every ``every`` samples (no
-    threads, no clock: the same numbers on any machine)."""
-    steps = len(meas)
-    preds = {k: np.empty((steps, 3)) for k in models}
-    batch = []
-    for k in range(steps):
-        x = X_traj[k % n_traj : k % n_traj + 1]
-        for key, model in models.items():
-            preds[key][k] = model.predict(x)[0] / _MM
-        batch.append(k)
-        if len(batch) == every or k == steps - 1:
-            rows = np.asarray(batch)
-            for model in models.values():
-                model.partial_fit(X_traj[rows % n_traj], _MM * meas[rows])
-            batch = []
-    return preds
-
-
-def simulate_free_stream(seed: int, quick: bool = True) -> dict:
-    """The sample stream of ``ogpoe-ctr-free`` (the same world, seeds and order as the
-    experiment): 50 initialisation samples, then the trajectory twice (``quick``: a 60-point
-    trajectory, a short recording; otherwise the full run's 600). Returns ``betas``,
-    ``alphas`` (N, 3), ``measured`` and ``true`` tips (N, 3) [m] and ``n_init``."""
-    rng = np.random.default_rng(seed)
-    true = mismatched_robot(ConcentricTubeRobot.reference(), _CURVATURE_SCALE)
-    n_traj = 60 if quick else 600
-    tb, ta = trajectory(n_traj)
-    ib, ia = _init_samples(50, rng)
-    world = CTRWorld(true, _BETA_OFFSET, _ALPHA_OFFSET, TRACKER_NOISE, None, seed=seed)
-    idx = np.arange(2 * n_traj) % n_traj
-    betas, alphas = np.concatenate([ib, tb[idx]]), np.concatenate([ia, ta[idx]])
-    samples = [world.sample(b, a) for b, a in zip(betas, alphas, strict=True)]
-    return {
-        "betas": betas,
-        "alphas": alphas,
-        "measured": np.array([s.measured for s in samples]),
-        "true": np.array([s.true for s in samples]),
-        "n_init": 50,
-    }
-
-
-def learn_stream(betas, alphas, measured, n_init: int, seed: int = 0, every: int = _SYNC_EVERY):
-    """The deterministic online learning of a recorded or simulated stream: learned and hybrid
-    OGPoE (the experiment's settings) initialised on the first ``n_init`` samples, then each
-    sample predicted before it is learned, with an update every ``every`` samples; the analytic
-    model is the nominal reference robot. Returns the predictions (N - n_init, 3) [m] by model."""
-    nominal = ConcentricTubeRobot.reference()
-    X = _features(np.asarray(betas), np.asarray(alphas))
-    analytic = np.concatenate(
-        [
-            _solve_path(nominal, betas[:n_init], alphas[:n_init]),
-            _solve_path(nominal, betas[n_init:], alphas[n_init:]),
-        ]
-    )
-    # a joint configuration seen again (the second pass) keeps its first solve's tip, as in
-    # the experiment (the two agree to ~1e-13 m, but the hybrid's optimiser is that sensitive)
-    _, first = np.unique(X, axis=0, return_index=True)
-    model_fn = _CachedModel(nominal, X[first], analytic[first])
-    learned, hybrid = _initial_models(seed, model_fn, X[:n_init], measured[:n_init])
-    X_s, meas_s = X[n_init:], np.asarray(measured[n_init:])
-    preds = _synchronous({"learned": learned, "hybrid": hybrid}, X_s, meas_s, len(X_s), every)
-    return {"analytic": analytic[n_init:], **preds}
-
-
 class _LearningLoop:
     """The online loop's policy: each tick predicts the tip for the next joints (analytic,
     learned, hybrid), commands them, and queues the tracker's measurements for both learners in
-    groups of ``_SYNC_EVERY``."""
+    groups of ``SYNC_EVERY``."""
 
     def __init__(self, joints, X_traj, analytic, L_learned, L_hybrid, steps, n_traj, progress):
         self.tb, self.ta = joints
@@ -306,9 +172,9 @@ class _LearningLoop:
         i = k % self.n_traj
         x = self.X[i : i + 1]
         self.preds["analytic"][k] = self.analytic[i]
-        self.preds["learned"][k] = self.L["learned"].predict(x)[0] / _MM
+        self.preds["learned"][k] = self.L["learned"].predict(x)[0] / MM
         t0 = time.perf_counter()
-        self.preds["hybrid"][k] = self.L["hybrid"].predict(x)[0] / _MM
+        self.preds["hybrid"][k] = self.L["hybrid"].predict(x)[0] / MM
         self.predict_s.append(time.perf_counter() - t0)
         return self.tb[i], self.ta[i]
 
@@ -321,12 +187,12 @@ class _LearningLoop:
         )
         for name, learner in self.L.items():
             self.experts[name][k] = learner.snapshot.n_experts
-        # the learners get the samples in groups of _SYNC_EVERY (the published update's worth)
-        if (k + 1) % _SYNC_EVERY == 0 or k + 1 == self.steps:
-            start = k - k % _SYNC_EVERY
+        # the learners get the samples in groups of SYNC_EVERY (the published update's worth)
+        if (k + 1) % SYNC_EVERY == 0 or k + 1 == self.steps:
+            start = k - k % SYNC_EVERY
             rows = np.arange(start, k + 1) % self.n_traj
             for learner in self.L.values():
-                learner.submit(self.X[rows], _MM * self.meas[start : k + 1])
+                learner.submit(self.X[rows], MM * self.meas[start : k + 1])
         if k % 20 == 0:
             self.progress(2 + k / self.steps, 4, f"sample {k}/{self.steps}")
         self.k += 1
@@ -335,37 +201,37 @@ class _LearningLoop:
 def _run(name, obstacle, quick, seed, progress):
     rng = np.random.default_rng(seed)
     nominal = ConcentricTubeRobot.reference()
-    true = mismatched_robot(nominal, _CURVATURE_SCALE)
+    true = mismatched_robot(nominal, CURVATURE_SCALE)
     n_traj = _QUICK_POINTS if quick else 600
-    tb, ta = trajectory(n_traj)
-    ib, ia = _init_samples(50, rng)
-    offsets = (_BETA_OFFSET, _ALPHA_OFFSET)
+    tb, ta = learning_trajectory(n_traj)
+    ib, ia = init_samples(50, rng)
+    offsets = (BETA_OFFSET, ALPHA_OFFSET)
 
     progress(0, 4, "nominal model along the path")
-    X_init, X_traj = _features(ib, ia), _features(tb, ta)
-    analytic_init = _solve_path(nominal, ib, ia)
-    analytic_traj = _solve_path(nominal, tb, ta)
-    model_fn = _CachedModel(
+    X_init, X_traj = features(ib, ia), features(tb, ta)
+    analytic_init = solve_path(nominal, ib, ia)
+    analytic_traj = solve_path(nominal, tb, ta)
+    model_fn = CachedModel(
         nominal, np.concatenate([X_init, X_traj]), np.concatenate([analytic_init, analytic_traj])
     )
 
     plane = None
     if obstacle:
         # a wall normal to x that the free tip crosses on about an eighth of the path
-        free = _solve_path(true, tb, ta, offsets)
+        free = solve_path(true, tb, ta, offsets)
         wall_x = np.quantile(free[:, 0], _WALL_QUANTILE)
         plane = PlaneObstacle(point=[wall_x, 0.0, 0.0], normal=[-1, 0, 0])
-    world = CTRWorld(true, _BETA_OFFSET, _ALPHA_OFFSET, TRACKER_NOISE, plane, seed=seed)
+    world = CTRWorld(true, BETA_OFFSET, ALPHA_OFFSET, TRACKER_NOISE, plane, seed=seed)
 
     progress(1, 4, "initialisation")
     init_meas = np.array([world.sample(b, a).measured for b, a in zip(ib, ia, strict=True)])
-    learned, hybrid = _initial_models(seed, model_fn, X_init, init_meas)
+    learned, hybrid = initial_models(seed, model_fn, X_init, init_meas)
     # compile the update for every padded batch size once, before the clock runs (a real
     # system does this at start-up); both models share the compiled code
     warm = learned.snapshot()
     for n in (1, 9, 17, 33, 65):
         idx = np.arange(n) % len(X_init)
-        warm.partial_fit(X_init[idx], _MM * init_meas[idx])
+        warm.partial_fit(X_init[idx], MM * init_meas[idx])
     warm.predict(X_init[:1])
 
     progress(2, 4, "online loop")
@@ -388,10 +254,10 @@ def _run(name, obstacle, quick, seed, progress):
     batch_sizes = np.asarray(L_learned.batch_sizes + L_hybrid.batch_sizes)
 
     progress(3, 4, "deterministic twin")
-    twin_learned, twin_hybrid = _initial_models(seed, model_fn, X_init, init_meas)
-    twin = _synchronous({"learned": twin_learned, "hybrid": twin_hybrid}, X_traj, meas, n_traj)
-    f_learned, f_hybrid = _initial_models(seed, model_fn, X_init, init_meas, _FORGETTING)
-    forget = _synchronous({"learned": f_learned, "hybrid": f_hybrid}, X_traj, meas, n_traj)
+    twin_learned, twin_hybrid = initial_models(seed, model_fn, X_init, init_meas)
+    twin = synchronous({"learned": twin_learned, "hybrid": twin_hybrid}, X_traj, meas, n_traj)
+    f_learned, f_hybrid = initial_models(seed, model_fn, X_init, init_meas, _FORGETTING)
+    forget = synchronous({"learned": f_learned, "hybrid": f_hybrid}, X_traj, meas, n_traj)
     progress(3.5, 4, "tables and figures")
     err_meas = {k: 1e3 * np.linalg.norm(p - meas, axis=1) for k, p in preds.items()}
     err_true = {k: 1e3 * np.linalg.norm(p - true_tips, axis=1) for k, p in preds.items()}
@@ -467,7 +333,7 @@ def _run(name, obstacle, quick, seed, progress):
         tables={
             "errors vs tracker": rows,
             "errors vs true tip": rows_true,
-            f"deterministic twin (update every {_SYNC_EVERY} samples), errors vs tracker": (
+            f"deterministic twin (update every {SYNC_EVERY} samples), errors vs tracker": (
                 rows_sync
             ),
             f"deterministic twin with forgetting {_FORGETTING} (not in the source), errors vs "
@@ -475,19 +341,19 @@ def _run(name, obstacle, quick, seed, progress):
         },
         notes=(
             f"{n_traj}-point trajectory traversed twice after 50 initialisation samples; "
-            f"M = {NUM_INDUCING}, lambda = {LAMBDA}; truth: precurvatures x {_CURVATURE_SCALE}, "
-            f"alpha offsets {np.rad2deg(_ALPHA_OFFSET).round(1).tolist()} deg, beta offsets "
-            f"{(1e3 * _BETA_OFFSET).tolist()} mm, tracker noise 0.3 mm per axis (its mean norm, "
+            f"M = {NUM_INDUCING}, lambda = {LAMBDA}; truth: precurvatures x {CURVATURE_SCALE}, "
+            f"alpha offsets {np.rad2deg(ALPHA_OFFSET).round(1).tolist()} deg, beta offsets "
+            f"{(1e3 * BETA_OFFSET).tolist()} mm, tracker noise 0.3 mm per axis (its mean norm, "
             "0.48 mm, is a floor for any model scored against the tracker). The models learn "
             "tips in mm from a path that starts and ends at home; the learned model's outputs "
             "are standardised from the initialisation, the hybrid's residual is not (its spread "
             "there is about the tracker noise). Training runs in "
-            f"background threads on groups of {_SYNC_EVERY} samples (one-sample updates leave "
+            f"background threads on groups of {SYNC_EVERY} samples (one-sample updates leave "
             "degenerate experts) while the loop predicts at 20 Hz, so the batch sizes (median "
             f"{metrics['update_batch_median']:.0f} samples) and the numbers depend on the "
             f"machine (the loop overran {loop.overruns} of its {loop.n_steps} ticks). The "
             "deterministic twin replays the same measured samples with an update "
-            f"in the loop every {_SYNC_EVERY} samples (0.3 s at 20 Hz, the published update "
+            f"in the loop every {SYNC_EVERY} samples (0.3 s at 20 Hz, the published update "
             "time): the same numbers on any machine, for a given seed. The last table replays "
             f"them once more with forgetting = {_FORGETTING} (OGPoE's old data down-weighted "
             "at every expert update; an addition to the published method, which never forgets "

@@ -24,8 +24,8 @@ import numpy as np
 
 from continuumkit.experiments.parallel import sweep_map
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
 from continuumkit.learning import SGPR, OGPoE
+from continuumkit.result import Result
 
 _LAMBDA, _M, _BATCH, _MAX_ITER = 3.5, 50, 100, 50
 _NEAREST = 8  # experts fused per query in the bounded-cost prediction

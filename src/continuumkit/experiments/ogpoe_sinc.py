@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
 from continuumkit.learning import SGPR, OGPoE, SquaredExponential
+from continuumkit.result import Result
 from continuumkit.threads import single_blas_thread
 
 _PUBLISHED = {

@@ -62,12 +62,12 @@ import time
 
 import numpy as np
 
-from continuumkit.experiments.ogpoe_ctr import LAMBDA as CTR_LAMBDA
-from continuumkit.experiments.ogpoe_ctr import NUM_INDUCING as CTR_M
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.learning import SGPR, OGPoE, SquaredExponential
+from continuumkit.learning.ctr_stream import LAMBDA as CTR_LAMBDA
+from continuumkit.learning.ctr_stream import NUM_INDUCING as CTR_M
+from continuumkit.result import Result
 from continuumkit.sim.arm import MULTISINE_FREQS, MULTISINE_RATE_HZ, multisine_stream
 
 _M, _LAMBDA, _BATCH = 50, 3.5, 100

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from continuumkit.experiments.catalog import CATALOG
-from continuumkit.experiments.result import Result
+from continuumkit.result import Result
 
 __all__ = ["Experiment", "Progress", "describe", "names", "register", "run", "select"]
 

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.experiments.result import Result
+from continuumkit.result import Result
 from continuumkit.sim import scenes
 from continuumkit.vision import (
     ColorRangeBackground,

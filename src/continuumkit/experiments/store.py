@@ -1,6 +1,6 @@
 """Finished experiment runs on disk, so an interrupted reproduction resumes where it stopped.
 
-``continuumkit reproduce`` writes each [`Result`][continuumkit.experiments.result.Result] as soon
+``continuumkit reproduce`` writes each [`Result`][continuumkit.result.Result] as soon
 as it finishes to ``<out>/runs/<name>-seed<seed>[-quick].pkl`` (written to a temporary name and
 renamed, so a file is either complete or absent); ``--resume`` loads the runs already there and
 runs only the rest. Failed runs are not stored: a resume tries them again.
@@ -12,7 +12,7 @@ import os
 import pickle
 from pathlib import Path
 
-from continuumkit.experiments.result import Result
+from continuumkit.result import Result
 
 __all__ = ["RunStore", "parse_seeds"]
 

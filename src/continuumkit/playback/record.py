@@ -99,8 +99,8 @@ def _positions_pose(p):
 
 
 def _record_magnet(path, seed, quick, format):
-    from continuumkit.experiments.growing_reach import reach_free_run
     from continuumkit.localization import ring_magnet_moment, sensor_array
+    from continuumkit.sim.growing_loops import reach_free_run
 
     log = []
     reach_free_run(seed, n_targets=2 if quick else 5, log=log)
@@ -135,8 +135,7 @@ def _record_magnet(path, seed, quick, format):
 
 def _record_cable(path, seed, quick, format):
     from continuumkit.dynamics import CableDrivenModel, CableRobotParameters
-    from continuumkit.experiments.cable_step import step_pulls
-    from continuumkit.sim.cable_robot import CableRobotPlant
+    from continuumkit.sim.cable_robot import CableRobotPlant, step_pulls
 
     params = CableRobotParameters()
     plant = CableRobotPlant(params)
@@ -166,9 +165,10 @@ def _record_cable(path, seed, quick, format):
 
 
 def _record_ctr(path, seed, quick, format):
-    from continuumkit.experiments.ogpoe_ctr import learn_stream, simulate_free_stream
+    from continuumkit.learning.ctr_stream import learn_stream
+    from continuumkit.sim.ctr import free_stream
 
-    s = simulate_free_stream(seed, quick)
+    s = free_stream(seed, quick)
     t = 1.0 + np.arange(len(s["betas"])) / 20.0  # the 20 Hz tracker
     topics = {
         "/ctr/joints": Series(

@@ -3,7 +3,7 @@
 ``replay(path, config)`` reads the topics the configuration names (see
 `continuumkit.playback.config`), aligns them to the estimator's input stamps (linear
 interpolation, no extrapolation), runs the estimator in recording order as a live loop would (warm
-starts included), and returns a [`Result`][continuumkit.experiments.result.Result] with the error
+starts included), and returns a [`Result`][continuumkit.result.Result] with the error
 statistics against the ``[truth]`` topic when one is named, the estimator's rate, and figures.
 """
 
@@ -196,7 +196,7 @@ def ctr_error_metrics(preds, measured, true=None) -> dict[str, float]:
 
 
 def _replay_ctr(path, cfg):
-    from continuumkit.experiments.ogpoe_ctr import learn_stream
+    from continuumkit.learning.ctr_stream import learn_stream
 
     o = cfg["ogpoe-ctr"]
     series = read_topics(path, {"joints": o["joints"], "tip": o["tip"]})
@@ -314,9 +314,9 @@ def replay(path, config=None, method: str | None = None, config_text: str | None
         config_text: the configuration as a string instead of a file.
 
     Returns:
-        a [`Result`][continuumkit.experiments.result.Result] named ``replay-<method>``.
+        a [`Result`][continuumkit.result.Result] named ``replay-<method>``.
     """
-    from continuumkit.experiments.result import Result
+    from continuumkit.result import Result
 
     path = Path(path)
     if config_text is None:

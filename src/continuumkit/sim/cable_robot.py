@@ -42,7 +42,14 @@ from continuumkit.geometry.kernels import so3_exp
 from continuumkit.integrators import ros2_hold
 from continuumkit.loop import Measurement
 
-__all__ = ["CableRobotPlant", "CableRobotRig", "ClosedLoopRecord", "PlantRecord", "closed_loop"]
+__all__ = [
+    "CableRobotPlant",
+    "CableRobotRig",
+    "ClosedLoopRecord",
+    "PlantRecord",
+    "closed_loop",
+    "step_pulls",
+]
 
 CONTROL_RATE = 150.0  # Hz
 TRACKER_RATE = 30.0  # Hz
@@ -468,3 +475,14 @@ def closed_loop(
         tracker_time=t[idx],
         tracker_position=tracker,
     )
+
+
+def step_pulls(
+    magnitude: float = 6.0, hold: float = 4.0, rest: float = 4.0, rate: float = CONTROL_RATE
+):
+    """Pulls (T, 3): rest, then ``magnitude`` on each cable in turn for ``hold`` s, then rest."""
+    k_rest, k_hold = round(rest * rate), round(hold * rate)
+    pulls = np.zeros((2 * k_rest + 3 * k_hold, 3))
+    for i in range(3):
+        pulls[k_rest + i * k_hold : k_rest + (i + 1) * k_hold, i] = magnitude
+    return pulls

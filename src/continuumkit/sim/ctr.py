@@ -23,7 +23,33 @@ from continuumkit.errors import ConvergenceError
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.loop import Measurement
 
-__all__ = ["CTRPlant", "CTRWorld", "PlaneObstacle", "TipSample", "mismatched_robot"]
+__all__ = [
+    "ALPHA_OFFSET",
+    "BETA_OFFSET",
+    "CURVATURE_SCALE",
+    "HOME_BETA",
+    "TRACKER_NOISE",
+    "CTRPlant",
+    "CTRWorld",
+    "PlaneObstacle",
+    "TipSample",
+    "free_stream",
+    "init_samples",
+    "learning_trajectory",
+    "mismatched_robot",
+]
+
+# The world of the CTR learning experiments (``ogpoe-ctr-*``): the reference robot with straighter
+# tubes and joint offsets, a tracker with 0.3 mm noise per axis (`mismatched_robot`, `CTRWorld`).
+#: the precurvature scale of each true tube
+CURVATURE_SCALE = (0.91, 0.94, 0.95)
+#: the true robot's joint offsets [rad], [m]
+ALPHA_OFFSET = np.array([0.0, 0.06, -0.06])
+BETA_OFFSET = np.array([0.0, 0.0, 0.002])
+#: the simulated tracker's noise [m per axis]
+TRACKER_NOISE = 0.3e-3
+#: the reference robot's home translations [m], the centre of the joint paths
+HOME_BETA = np.array(ConcentricTubeRobot.REFERENCE_HOME_BETA)
 
 
 def mismatched_robot(
@@ -205,3 +231,48 @@ class CTRPlant:
             values={"tip": s.measured},
             truth={"tip": s.true, "in_contact": s.in_contact},
         )
+
+
+def learning_trajectory(n: int):
+    """The open-loop joint trajectory: one smooth closed loop that starts and ends at home, where
+    the initialisation samples were taken (betas, alphas (n, 3)).
+
+    (An earlier loop started 43 deg of alpha_1 and alpha_3 away from home: its first samples
+    were a jump into unexplored joint space, and the learned model's first predictions there
+    were off by ~20 mm, which is the initialisation's reach, not the learner's.)
+    """
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    common = 0.008 * np.sin(t)[:, None]
+    own = 0.004 * np.stack([np.sin(2 * t), np.sin(3 * t), np.sin(2 * t)], 1)
+    betas = HOME_BETA + common + own
+    alphas = np.stack([0.9 * np.sin(t), 1.0 * np.sin(2 * t), 0.8 * np.sin(3 * t)], 1)
+    return betas, alphas
+
+
+def init_samples(n, rng):
+    betas = HOME_BETA + rng.uniform(-2.5e-3, 2.5e-3, (n, 3))
+    alphas = rng.uniform(-np.deg2rad(5), np.deg2rad(5), (n, 3))
+    return betas, alphas
+
+
+def free_stream(seed: int, quick: bool = True) -> dict:
+    """The sample stream of ``ogpoe-ctr-free`` (the same world, seeds and order as the
+    experiment): 50 initialisation samples, then the trajectory twice (``quick``: a 60-point
+    trajectory, a short recording; otherwise the full run's 600). Returns ``betas``,
+    ``alphas`` (N, 3), ``measured`` and ``true`` tips (N, 3) [m] and ``n_init``."""
+    rng = np.random.default_rng(seed)
+    true = mismatched_robot(ConcentricTubeRobot.reference(), CURVATURE_SCALE)
+    n_traj = 60 if quick else 600
+    tb, ta = learning_trajectory(n_traj)
+    ib, ia = init_samples(50, rng)
+    world = CTRWorld(true, BETA_OFFSET, ALPHA_OFFSET, TRACKER_NOISE, None, seed=seed)
+    idx = np.arange(2 * n_traj) % n_traj
+    betas, alphas = np.concatenate([ib, tb[idx]]), np.concatenate([ia, ta[idx]])
+    samples = [world.sample(b, a) for b, a in zip(betas, alphas, strict=True)]
+    return {
+        "betas": betas,
+        "alphas": alphas,
+        "measured": np.array([s.measured for s in samples]),
+        "true": np.array([s.true for s in samples]),
+        "n_init": 50,
+    }

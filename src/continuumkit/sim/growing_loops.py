@@ -1,8 +1,9 @@
-"""The control loops of the growing-robot experiments (dissertation ch. 2), shared by
-``growing-spiral`` and ``growing-reach-*``: actuator step limits, the path-following loop with
+"""Closed loops of the growing robot in its simulated world (dissertation ch. 2), shared by the
+experiments ``growing-spiral`` and ``growing-reach-*`` and by the recordings of
+[`continuumkit.playback`][continuumkit.playback]: actuator step limits, the path-following loop with
 true pose feedback, and the reaching loop as a [`run_loop`][continuumkit.loop.run_loop] policy with
 the permanent-magnet localizer's feedback (sensor errors it does not know, an Earth field it
-estimates)."""
+estimates); `reach_free_run` is one run of the free-space reaching protocol."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ from continuumkit.localization import (
     simulate_readings,
 )
 from continuumkit.loop import run_loop
-from continuumkit.sim import Actuators, GrowingRobotPlant
+from continuumkit.sim import Actuators, GrowingRobotPlant, GrowingWorld
 
 # actuator step limits per control sample: pressures [Pa] and length [m]
 STEP_LIMITS = np.array([1500.0, 1500.0, 1500.0, 0.004])
@@ -232,3 +233,30 @@ def reach_run(
 
 def split_actuation(q):
     return q[:3], q[3]
+
+
+#: the free-space reaching protocol (``growing-reach-free``): five targets [m], the reference
+#: speed [m per sample] and the samples held at each target
+FREE_TARGETS = np.array(
+    [
+        [0.04, 0.00, 0.29],
+        [0.00, 0.05, 0.28],
+        [-0.04, 0.02, 0.30],
+        [-0.02, -0.04, 0.29],
+        [0.03, -0.03, 0.30],
+    ]
+)
+SPEED, DWELL = 2e-3, 15
+
+
+def reach_free_run(seed: int, n_targets: int = 5, log=None):
+    """One run of ``growing-reach-free`` (the corrected estimator, with actuator noise) through
+    its first ``n_targets`` targets; ``log`` collects every localization (readings, true pose,
+    estimate) for [`continuumkit.playback`][continuumkit.playback]. Returns the per-target rows
+    (controller, localization, total error [m], length [m], in contact)."""
+    q0 = np.array([BIAS_PRESSURE] * 3 + [0.15])
+    targets = list(FREE_TARGETS[:n_targets])
+    run = reach_run(
+        GrowingWorld(), "corrected", targets, [True] * len(targets), q0, seed, SPEED, DWELL, log=log
+    )
+    return run.rows
