@@ -2,6 +2,9 @@
 
 Run with ``continuumkit bench`` (or ``python -m benchmarks`` in a checkout). Benchmarks are
 never part of the test suite's pass/fail: speed depends on the machine.
+
+Layer: the reproduction. Imports the models, the methods, the simulators and the
+experiments' settings.
 """
 
 from __future__ import annotations

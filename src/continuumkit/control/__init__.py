@@ -1,4 +1,9 @@
-"""Closed-loop tip control: online Jacobian estimation and resolved-rate laws."""
+"""Closed-loop tip control: online Jacobian estimation and resolved-rate laws.
+
+Holds: the online Jacobian estimators and resolved-rate laws (`jacobian`), reference
+trajectories (`trajectory`). Layer: the methods. Imports the shared machinery and the models;
+never `sim`, `io`, `loop`, `playback` or `experiments`.
+"""
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.control.jacobian import (

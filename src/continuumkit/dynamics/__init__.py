@@ -1,4 +1,10 @@
-"""Cable-driven continuum robot dynamics: model, identification, friction, observer, control."""
+"""Cable-driven continuum robot dynamics: model, identification, friction, observer, control.
+
+Holds: the constant-curvature cable model (`cable_driven`), identification,
+friction, the high-gain observer and the integral controller. Layer: the methods. Imports the
+shared machinery, the models and `learning`; never `sim`, `io`, `loop`, `playback` or
+`experiments`.
+"""
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.dynamics.cable_driven import (

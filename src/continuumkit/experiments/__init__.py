@@ -2,6 +2,9 @@
 
 The names and descriptions live in `continuumkit.experiments.catalog`; an experiment's
 module (and with it JAX and the models) is imported only when the experiment runs.
+
+Layer: the reproduction. Imports every layer above it: the models, the methods, the
+simulators and `loop`.
 """
 
 from continuumkit.experiments.catalog import CATALOG

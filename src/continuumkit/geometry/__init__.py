@@ -14,6 +14,9 @@ Two layers live here:
 
 Closed forms switch to Taylor series near zero angle so that straight (``theta = 0``) and nearly
 straight configurations are exact to rounding, and their derivatives stay finite.
+
+Layer: the shared machinery. Imports nothing of continuumkit but `runtime` and the
+validation helpers; every other package may import it.
 """
 
 from __future__ import annotations

@@ -7,6 +7,9 @@
 array([0.  , 0.05, 0.1 , 0.15, 0.2 ])
 >>> a.values[:, 0].round(6)
 array([0. , 0.5, 1. , 1.5, 2. ])
+
+Layer: the real robots. Imports the shared machinery and `vision` (images); never
+`experiments`.
 """
 
 from continuumkit.io.bags import FORMATS, ImageFrames, RecordingError, read_topics, write_topics

@@ -1,4 +1,9 @@
-"""Where is the tip? Permanent-magnet localization and magnetometer-array calibration."""
+"""Where is the tip? Permanent-magnet localization and magnetometer-array calibration.
+
+Holds: the dipole model and the localizer (`magnet`), the array's calibration
+(`calibration`). Layer: the methods. Imports the shared machinery and the models; never `sim`,
+`io`, `loop`, `playback` or `experiments`.
+"""
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
 from continuumkit.localization.calibration import (

@@ -5,6 +5,9 @@ Camera (`PinholeCamera`, OpenCV convention), shape prior and curvature correctio
 subtraction (`ColorRangeBackground`, `GaussianMixtureBackground`), the segmentation
 itself (`segment_robot`, `segment_sequence`) and its scores (`iou`,
 `dice`, `centerline_distance`).
+
+Layer: the methods. Imports the shared machinery and the models; never `sim`, `io`, `loop`,
+`playback` or `experiments`.
 """
 
 import continuumkit.runtime  # noqa: F401  (float64 and the compile cache, before any JAX)
