@@ -20,7 +20,8 @@ compiles the kernels ahead of time.
 
 A kernel module that calls another's kernels names it (``jit_for(__name__, depends)``,
 ``Kernels(..., depends=)``): numba's cache checks a function's own source file only, so such a
-module is versioned by both sources. `slp_vectorizer` turns on LLVM's SLP vectorizer
+module is versioned by both sources; it takes those kernels with `kernels_from`, so that its twin
+calls the other module's twin. `slp_vectorizer` turns on LLVM's SLP vectorizer
 (off in numba by default) for the kernels a warm-up compiles in its block.
 """
 
@@ -49,6 +50,7 @@ __all__ = [
     "Kernels",
     "compile_into_cache",
     "jit_for",
+    "kernels_from",
     "slp_vectorizer",
 ]
 
@@ -120,6 +122,17 @@ def jit_for(module_name: str, depends: tuple[str, ...] = ()) -> Callable:
     base = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else CACHE_FOLDER
     folder = _usable(base / f"{module_name}.{_sources_digest(depends)}")
     return functools.partial(_njit, folder=folder, versioned=True)
+
+
+def kernels_from(importer: str, module_name: str, *names: str) -> tuple:
+    """The kernels ``names`` of another kernel module, as the module named ``importer`` calls
+    them: the compiled ones, or in an interpreted twin those of the other module's twin (a plain
+    ``from ... import`` would hand a twin compiled kernels, which compile on the first call)."""
+    if importer.endswith(INTERPRETED_SUFFIX):
+        module = _twin(module_name)
+    else:
+        module = importlib.import_module(module_name)
+    return tuple(getattr(module, name) for name in names)
 
 
 def _twin(module_name: str) -> ModuleType:

@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 
 from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.kinematics import cosserat_native as cn
+from continuumkit.kinematics import cosserat_rk4 as rk
+from continuumkit.kinematics import cosserat_shooting as sh
 from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
 from continuumkit.kinematics.cosserat_ctr import CosseratModel
 
@@ -70,10 +72,10 @@ def test_the_stage_angles_sine_and_cosine_equal_libm_to_rounding(th0, d):
     curv = np.array([False, True])
     anchor, cs = np.zeros((3, n)), np.zeros(2 * n)
     y[13] = th0
-    cn.angles(y, curv, n, anchor, cs, True)  # the step's first stage: libm at th0
+    rk.angles(y, curv, n, anchor, cs, True)  # the step's first stage: libm at th0
     th = th0 + d
     y[13] = th
-    cn.angles(y, curv, n, anchor, cs, False)
+    rk.angles(y, curv, n, anchor, cs, False)
     c, s = cs[2], cs[3]
     ulps = 4 * np.finfo(float).eps  # libm's own error on both sides, and three roundings
     assert abs(c - np.cos(th)) <= ulps and abs(s - np.sin(th)) <= ulps
@@ -87,12 +89,12 @@ def test_the_stage_angles_fill_only_the_curved_tubes():
     y[12:15] = [0.3, 1.1, -2.0]
     curv = np.array([False, True, True])
     anchor, cs = np.full((3, n), np.nan), np.full(2 * n, np.nan)
-    cn.angles(y, curv, n, anchor, cs, True)
+    rk.angles(y, curv, n, anchor, cs, True)
     # rows 2 i and 2 i + 1: cos and sin of tube i's angle
     np.testing.assert_array_equal(cs[2:], [np.cos(0.8), np.sin(0.8), np.cos(-2.3), np.sin(-2.3)])
     assert np.isnan(cs[:2]).all() and np.isnan(anchor[:, 0]).all()
     y[13:15] += [0.01, -0.2]  # a later stage: from the anchor, to rounding
-    cn.angles(y, curv, n, anchor, cs, False)
+    rk.angles(y, curv, n, anchor, cs, False)
     want = [np.cos(0.81), np.sin(0.81), np.cos(-2.5), np.sin(-2.5)]
     np.testing.assert_allclose(cs[2:], want, atol=1e-15)
     assert np.isnan(cs[:2]).all()
@@ -221,7 +223,7 @@ def test_the_tangent_jacobian_is_the_derivative_of_the_residual(robots):
         x = rng.normal(0.0, 3.0, 5)
         g = cn.make_grid(robot._P, b, robot.n_steps)
         r, J = np.empty(5), np.empty((5, 5))
-        cn.residual_and_jacobian(robot._P, x, b, a, F, M, g, r, J)
+        sh.residual_and_jacobian(robot._P, x, b, a, F, M, g, r, J)
         res = lambda z, b=b, a=a, F=F, M=M: model._residual(z, b, a, F, M)  # noqa: E731
         J_jax = np.asarray(jax.jacfwd(res)(jnp.asarray(x)))
         np.testing.assert_allclose(J, J_jax, rtol=1e-9, atol=1e-9 * np.abs(J_jax).max())

@@ -128,17 +128,23 @@ def warm_up_lane_kernels(kernels) -> None:
         _warm_batch(kernels)
 
 
+#: the kernel modules the solver's kernels call (their sources version its cache)
+_NATIVE_DEPENDS = (
+    "continuumkit.kinematics.lanes",
+    "continuumkit.kinematics.cosserat_rk4",
+    "continuumkit.kinematics.cosserat_shooting",
+)
 #: the numba kernels of the CTR model, served by their interpreted twin until they are compiled
 KERNELS = native.Kernels(
     "continuumkit.kinematics.cosserat_native",
     f"{__name__}:warm_up_kernels",
-    depends=("continuumkit.kinematics.lanes",),
+    depends=_NATIVE_DEPENDS,
 )
 #: the batch in SIMD lanes (the same answers, ~1.7x as fast), compiled after KERNELS
 LANE_KERNELS = native.Kernels(
     "continuumkit.kinematics.cosserat_lanes",
     f"{__name__}:warm_up_lane_kernels",
-    depends=("continuumkit.kinematics.cosserat_native", "continuumkit.kinematics.lanes"),
+    depends=("continuumkit.kinematics.cosserat_native", *_NATIVE_DEPENDS),
 )
 
 

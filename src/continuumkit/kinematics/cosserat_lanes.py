@@ -36,19 +36,20 @@ from continuumkit.kinematics.cosserat_native import (
     COARSE_TOL_FACTOR,
     REFINE_BUDGET,
     batch_member,
-    broyden_rows,
-    grid,
     guess,
-    make_grid,
-    newton_rows,
-    residual_rows,
-    tube_constants,
 )
+from continuumkit.kinematics.cosserat_rk4 import grid, make_grid, tube_constants
+from continuumkit.kinematics.cosserat_shooting import broyden_rows, newton_rows, residual_rows
 from continuumkit.kinematics.lanes import LANES
 from continuumkit.native import INTERPRETED_SUFFIX, jit_for
 
 #: the kernel modules these kernels call (their sources version this module's cache)
-DEPENDS = ("continuumkit.kinematics.cosserat_native", "continuumkit.kinematics.lanes")
+DEPENDS = (
+    "continuumkit.kinematics.cosserat_native",
+    "continuumkit.kinematics.cosserat_rk4",
+    "continuumkit.kinematics.cosserat_shooting",
+    "continuumkit.kinematics.lanes",
+)
 njit = jit_for(__name__, DEPENDS)  # numba, or the interpreter in the twin (continuumkit.native)
 if __name__.endswith(INTERPRETED_SUFFIX):
     globals().update(lanes.PLAIN)  # Python's operators: faster in the twin than calls
