@@ -20,7 +20,7 @@ from continuumkit.dynamics import (
     HighGainObserver,
 )
 from continuumkit.kinematics import ConstantCurvatureSegment
-from continuumkit.learning import OGPoE, OnlineLearner
+from continuumkit.learning import OGPoE, OnlineLearner, SharedOptions
 from continuumkit.learning.aggregation import aggregate
 
 
@@ -278,7 +278,8 @@ def test_ogpoe_load_refuses_an_unknown_version(saved_ogpoe, tmp_path):
 
 def test_ogpoe_load_refuses_a_global_expert_without_its_inducing_inputs(tmp_path):
     x = np.linspace(-3, 3, 60)[:, None]
-    model = OGPoE(num_inducing=6, cluster_size=1.5, max_iter=10, mode="shared", global_expert=True)
+    on = SharedOptions(global_expert=True)
+    model = OGPoE(num_inducing=6, cluster_size=1.5, max_iter=10, mode="shared", shared=on)
     path = model.fit(x, np.sin(x[:, 0]), 20).save(tmp_path / "global.npz")
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files if k != "shared_Z"}

@@ -6,7 +6,7 @@ import threading
 import numpy as np
 import pytest
 
-from continuumkit.learning import OGPoE, OnlineLearner
+from continuumkit.learning import FitOptions, OGPoE, OnlineLearner, SharedOptions
 from continuumkit.learning.aggregation import aggregate
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.shared_hyperparameters import (
@@ -32,7 +32,11 @@ def _sinc_stream(n=200, seed=0):
 def fitted():
     X, y = _sinc_stream()
     model = OGPoE(
-        num_inducing=8, cluster_size=0.5, lengthscale_bound=1.0, max_iter=60, mode="published"
+        num_inducing=8,
+        cluster_size=0.5,
+        fitting=FitOptions(lengthscale_bound=1.0),
+        max_iter=60,
+        mode="published",
     )
     return model.fit(X, y, batch_size=25), X, y
 
@@ -198,11 +202,12 @@ def test_forgetting_lets_the_model_follow_a_target_that_changed(tmp_path, mode, 
 
 def test_inducing_refresh_candidates_and_validation():
     X, y = _sinc_stream(80)
-    model = OGPoE(num_inducing=6, cluster_size=1.0, inducing_refresh=(0.1, 0.5), max_iter=20)
+    refresh = FitOptions(inducing_refresh=(0.1, 0.5))
+    model = OGPoE(num_inducing=6, cluster_size=1.0, fitting=refresh, max_iter=20)
     model.fit(X, y, batch_size=40)
     assert np.all(np.isfinite(model.predict(X[:3])))
     with pytest.raises(ValueError, match="inducing_refresh"):
-        OGPoE(inducing_refresh=1.5).partial_fit(X[:5], y[:5])
+        OGPoE(fitting=FitOptions(inducing_refresh=1.5)).partial_fit(X[:5], y[:5])
 
 
 @statistical
@@ -272,9 +277,8 @@ def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
         )
         return x[:, None], np.sin(x)
 
-    model = OGPoE(
-        num_inducing=5, cluster_size=1.0, standardize=False, max_iter=10, max_batch_updates=2
-    )
+    two = FitOptions(max_batch_updates=2)
+    model = OGPoE(num_inducing=5, cluster_size=1.0, standardize=False, max_iter=10, fitting=two)
     model.partial_fit(*batch([10, 10, 10, 10]))  # first batch: one SGPR expert on all of it
     model.partial_fit(*batch([10, 10, 10, 10]))
     assert model.history_["experts_updated"][-1] == 2
@@ -287,9 +291,8 @@ def test_max_batch_updates_bounds_the_updates_and_loses_no_sample():
 
     path = model.save(Path(tempfile.mkdtemp()) / "m.npz")
     again = OGPoE.load(path)
-    # every constructor parameter survives the save (inducing_refresh comes back as a list)
-    want = {**model.get_params(), "inducing_refresh": [0.5]}
-    assert again.get_params() == want
+    # every constructor parameter and option survives the save
+    assert again.get_params() == model.get_params()
     assert again._pending.items.keys() == model._pending.items.keys()
     for c, (X, R) in model._pending.items.items():
         np.testing.assert_array_equal(again._pending.items[c][0], X)
@@ -324,7 +327,8 @@ def test_shared_mode_fits_one_hyperparameter_set_from_a_uniform_reservoir(tmp_pa
     at the first batch and when the samples seen reach capacity x 2^k, and a save round-trips
     the reservoir, the set and the further training exactly."""
     X, y = _trajectory_stream(1600)
-    model = OGPoE(num_inducing=10, cluster_size=1.5, max_iter=30, mode="shared", reservoir_size=200)
+    small = SharedOptions(reservoir_size=200)
+    model = OGPoE(num_inducing=10, cluster_size=1.5, max_iter=30, mode="shared", shared=small)
     fits = []
     for lo in range(0, 1200, 100):
         before = model._shared.next_fit if model.is_fitted else None
@@ -349,7 +353,7 @@ def test_shared_mode_fits_one_hyperparameter_set_from_a_uniform_reservoir(tmp_pa
     loaded = OGPoE.load(model.save(tmp_path / "shared.npz"))
     xt = np.linspace(-2, 2, 30)[:, None].repeat(2, axis=1)
     assert np.array_equal(model.predict(xt), loaded.predict(xt))
-    assert loaded.get_params() == {**model.get_params(), "inducing_refresh": [0.5]}
+    assert loaded.get_params() == model.get_params()
     np.testing.assert_array_equal(loaded._shared.X, sh.X)
     a = model.snapshot()
     for m in (a, loaded):
@@ -382,15 +386,16 @@ def test_shared_starts_keep_the_highest_bound_of_their_draws(tmp_path):
     np.testing.assert_array_equal(three.lengthscale, best[1])
     assert three.noise_variance == best[2]
     # in OGPoE: validated, saved with the model, and training continues identically
-    with pytest.raises(ValueError, match="shared_starts"):
-        OGPoE(mode="shared", shared_starts=0).fit(np.zeros((5, 1)), np.zeros(5))
+    with pytest.raises(ValueError, match="starts"):
+        OGPoE(mode="shared", shared=SharedOptions(starts=0)).fit(np.zeros((5, 1)), np.zeros(5))
     Xs, ys = _trajectory_stream(600, seed=5)
-    kw = dict(num_inducing=8, cluster_size=1.5, max_iter=20, mode="shared", reservoir_size=150)
-    model = OGPoE(shared_starts=2, **kw)
+    kw = dict(num_inducing=8, cluster_size=1.5, max_iter=20, mode="shared")
+    model = OGPoE(shared=SharedOptions(reservoir_size=150, starts=2), **kw)
     for lo in range(0, 300, 100):  # refits at 100 and 200 samples; the next at 400
         model.partial_fit(Xs[lo : lo + 100], ys[lo : lo + 100])
     loaded = OGPoE.load(model.save(tmp_path / "starts.npz"))
-    assert loaded.shared_starts == 2 and loaded._shared.starts == 2
+    assert loaded.shared.starts == 2 and loaded._shared.starts == 2
+    assert loaded.shared == model.shared
     assert loaded._shared.lower_bound == model._shared.lower_bound
     for m in (model, loaded):
         for lo in range(300, 600, 100):  # crosses the refit at 400 samples
@@ -414,24 +419,25 @@ def test_shared_refit_growth_sets_the_refit_schedule(tmp_path, monkeypatch):
 
     monkeypatch.setattr(SharedHyperparameters, "fit", counted)
     X, y = _trajectory_stream(400, seed=2)
-    kw = dict(num_inducing=5, cluster_size=1.5, max_iter=5, mode="shared", reservoir_size=100)
-    OGPoE(**kw).fit(X, y, batch_size=20)
+    kw = dict(num_inducing=5, cluster_size=1.5, max_iter=5, mode="shared")
+    OGPoE(shared=SharedOptions(reservoir_size=100), **kw).fit(X, y, batch_size=20)
     assert fits == [20, 40, 80, 160, 320]
     fits.clear()
-    model = OGPoE(shared_refit_growth=1.5, **kw)
+    model = OGPoE(shared=SharedOptions(reservoir_size=100, refit_growth=1.5), **kw)
     for lo in range(0, 200, 20):
         model.partial_fit(X[lo : lo + 20], y[lo : lo + 20])
     # due at ceil(1.5 n): 30 -> 40, 60, 90 -> 100, 150 -> 160
     assert fits == [20, 40, 60, 100, 160]
     loaded = OGPoE.load(model.save(tmp_path / "growth.npz"))
-    assert loaded.shared_refit_growth == 1.5 and loaded._shared.next_fit == 240
+    assert loaded.shared.refit_growth == 1.5 and loaded._shared.next_fit == 240
     fits.clear()
     for lo in range(200, 400, 20):
         loaded.partial_fit(X[lo : lo + 20], y[lo : lo + 20])
     assert fits == [240, 360]
     for bad in (1.0, 0.5):
-        with pytest.raises(ValueError, match="shared_refit_growth"):
-            OGPoE(mode="shared", shared_refit_growth=bad).fit(np.zeros((5, 1)), np.zeros(5))
+        with pytest.raises(ValueError, match="refit_growth"):
+            growth = SharedOptions(refit_growth=bad)
+            OGPoE(mode="shared", shared=growth).fit(np.zeros((5, 1)), np.zeros(5))
     for lo in range(200, 400, 20):  # the original continues as the loaded copy did
         model.partial_fit(X[lo : lo + 20], y[lo : lo + 20])
     xt = np.linspace(-2, 2, 20)[:, None].repeat(2, axis=1)
@@ -489,8 +495,7 @@ def test_global_expert_is_the_reservoir_posterior_fused_by_gpoe(tmp_path):
         cluster_size=1.5,
         max_iter=30,
         mode="shared",
-        global_expert=True,
-        global_mean="zero",
+        shared=SharedOptions(global_expert=True, global_mean="zero"),
         standardize=False,  # the reservoir is in the model's units
         aggregation="gpoe",  # ("auto" would fuse by rBCM with the global expert)
     )
@@ -541,8 +546,8 @@ def test_global_linear_mean_extrapolates_the_reservoirs_plane(tmp_path):
     y = 0.8 * X[:, 0] - 0.5 * X[:, 1] + 0.3 * np.sin(2 * X[:, 0]) + 0.05 * rng.standard_normal(1200)
     kw = dict(num_inducing=10, cluster_size=1.5, max_iter=30, mode="shared", standardize=False)
     kw["aggregation"] = "gpoe"  # ("auto" would fuse by rBCM with the global expert)
-    model = OGPoE(global_expert=True, global_mean="linear", **kw)
-    zero = OGPoE(global_expert=True, global_mean="zero", **kw)
+    model = OGPoE(shared=SharedOptions(global_expert=True, global_mean="linear"), **kw)
+    zero = OGPoE(shared=SharedOptions(global_expert=True, global_mean="zero"), **kw)
     for lo in range(0, 1000, 100):
         model.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
         zero.partial_fit(X[lo : lo + 100], y[lo : lo + 100])
@@ -616,20 +621,48 @@ def test_the_affine_mean_is_a_ridge_fit_and_older_files_keep_none(tmp_path):
 
 
 def test_global_expert_validation():
+    def fit(**kw):
+        return OGPoE(**kw).fit(np.zeros((5, 1)), np.zeros(5))
+
     with pytest.raises(ValueError, match="global_expert"):
-        OGPoE(mode="published", global_expert=True).fit(np.zeros((5, 1)), np.zeros(5))
+        fit(mode="published", shared=SharedOptions(global_expert=True))
     with pytest.raises(TypeError, match="global_expert"):
-        OGPoE(mode="shared", global_expert="yes").fit(np.zeros((5, 1)), np.zeros(5))
+        fit(mode="shared", shared=SharedOptions(global_expert="yes"))
     with pytest.raises(ValueError, match="global_mean"):
-        OGPoE(mode="shared", global_expert=True, global_mean="quadratic").fit(
-            np.zeros((5, 1)), np.zeros(5)
-        )
+        fit(mode="shared", shared=SharedOptions(global_expert=True, global_mean="quadratic"))
     with pytest.raises(ValueError, match="global_mean='linear' needs global_expert"):
-        OGPoE(mode="shared", global_expert=False, global_mean="linear").fit(
-            np.zeros((5, 1)), np.zeros(5)
-        )
+        fit(mode="shared", shared=SharedOptions(global_expert=False, global_mean="linear"))
     with pytest.raises(ValueError, match="global_mean='linear' needs global_expert"):
-        OGPoE(mode="published", global_mean="linear").fit(np.zeros((5, 1)), np.zeros(5))
+        fit(mode="published", shared=SharedOptions(global_mean="linear"))
+    with pytest.raises(TypeError, match="shared must be a SharedOptions or None"):
+        fit(shared=FitOptions())
+
+
+def test_the_former_parameters_still_work_with_a_deprecation_warning(tmp_path):
+    """OGPoE(reservoir_size=...) and set_params(shared_starts=...) of before the option groups:
+    the same model as the options give, with a DeprecationWarning that names the new spelling;
+    the user's option object is not changed; an unknown keyword is a TypeError."""
+    with pytest.warns(DeprecationWarning, match=r"shared=SharedOptions\(reservoir_size=\.\.\.\)"):
+        old = OGPoE(reservoir_size=120, max_batch_updates=3, num_inducing=5)
+    new = OGPoE(
+        num_inducing=5,
+        shared=SharedOptions(reservoir_size=120),
+        fitting=FitOptions(max_batch_updates=3),
+    )
+    assert old.get_params() == new.get_params()
+    assert old.reservoir_size == 120 and old.max_batch_updates == 3  # read as before
+    mine = SharedOptions(starts=2)
+    model = OGPoE(shared=mine)
+    with pytest.warns(DeprecationWarning, match="shared_starts"):
+        model.set_params(shared_starts=4)
+    assert model.shared.starts == 4 and mine.starts == 2
+    model.set_params(fitting__distance="squared")  # a None group starts from its defaults
+    assert model.fitting == FitOptions(distance="squared")
+    with pytest.raises(TypeError, match="unexpected keyword argument 'reservoir'"):
+        OGPoE(reservoir=10)
+    X, y = _trajectory_stream(200)
+    fitted = [m.fit(X, y, batch_size=100) for m in (old, new)]
+    np.testing.assert_array_equal(fitted[0].predict(X[:10]), fitted[1].predict(X[:10]))
 
 
 def test_defaults_are_the_shared_mode_with_the_linear_global_expert(tmp_path):
@@ -673,7 +706,7 @@ def test_defaults_are_the_shared_mode_with_the_linear_global_expert(tmp_path):
     assert old.mode == "published" and old.global_expert is False
     np.testing.assert_array_equal(old.predict(X[:20]), published.predict(X[:20]))
     with pytest.raises(TypeError, match="global_expert must be True, False or 'auto'"):
-        OGPoE(global_expert="yes").fit(X[:5], y[:5])
+        OGPoE(shared=SharedOptions(global_expert="yes")).fit(X[:5], y[:5])
 
 
 def test_the_shared_mode_bounds_the_experts_and_the_updates_of_a_batch(tmp_path):
@@ -715,11 +748,13 @@ def test_the_shared_mode_bounds_the_experts_and_the_updates_of_a_batch(tmp_path)
     with pytest.raises(TypeError, match="max_experts must be an integer, None or 'auto'"):
         OGPoE(max_experts="many").fit(x[:5], y[:5])
     with pytest.raises(ValueError, match="max_batch_updates"):
-        OGPoE(max_batch_updates=0).fit(x[:5], y[:5])
+        OGPoE(fitting=FitOptions(max_batch_updates=0)).fit(x[:5], y[:5])
 
 
 def test_mode_and_reservoir_validation():
     with pytest.raises(ValueError, match="mode"):
         OGPoE(mode="global").fit(np.zeros((5, 1)), np.zeros(5))
     with pytest.raises(ValueError, match="reservoir_size"):
-        OGPoE(mode="shared", reservoir_size=1).fit(np.zeros((5, 1)), np.zeros(5))
+        OGPoE(mode="shared", shared=SharedOptions(reservoir_size=1)).fit(
+            np.zeros((5, 1)), np.zeros(5)
+        )

@@ -24,11 +24,19 @@ import time
 import numpy as np
 
 from continuumkit.bench import BenchResult, register
-from continuumkit.learning import OGPoE
+from continuumkit.learning import FitOptions, OGPoE, SharedOptions
 from continuumkit.sim.arm import multisine_stream
 
-_SHARED = dict(cluster_size=5.0, mode="shared", global_expert=True, global_mean="linear")
-_SHARED_STARTS = dict(_SHARED, shared_starts=3, reservoir_size=1500, shared_refit_growth=1.41)
+_SHARED = dict(
+    cluster_size=5.0, mode="shared", shared=SharedOptions(global_expert=True, global_mean="linear")
+)
+_SHARED_STARTS = dict(
+    _SHARED,
+    shared=SharedOptions(
+        global_expert=True, global_mean="linear", starts=3, reservoir_size=1500, refit_growth=1.41
+    ),
+)
+_TWO_UPDATES = FitOptions(max_batch_updates=2)
 
 
 def _stream_times(X, y, batch, **options):
@@ -82,8 +90,8 @@ def bench(quick: bool) -> list[BenchResult]:
         ),
         _p99(f"OGPoE partial_fit over a {n}-sample trajectory stream", later, note),
     ]
-    _stream_times(X, y, batch, max_batch_updates=2)
-    times2, model2 = _stream_times(X, y, batch, max_batch_updates=2)
+    _stream_times(X, y, batch, fitting=_TWO_UPDATES)
+    times2, model2 = _stream_times(X, y, batch, fitting=_TWO_UPDATES)
     later2 = times2[1:]
     note2 = (
         f"max_batch_updates=2: {model2.n_experts} experts; samples dropped "
@@ -109,7 +117,7 @@ def bench(quick: bool) -> list[BenchResult]:
         ("the defaults on the same samples shuffled", {"mode": "shared"}),
         (
             "the same without the bound (max_batch_updates=None)",
-            {"mode": "shared", "max_batch_updates": None},
+            {"mode": "shared", "fitting": FitOptions(max_batch_updates=None)},
         ),
     ):
         _stream_times(Xr, yr, batch, **options)

@@ -9,12 +9,12 @@ and the delay from a batch's submit to the snapshot that includes it.
 An update costs one expert update (~40 ms here) per expert its samples fall in, and where the
 stream enters new ground a merged update touches 10-20 experts, so the next merge is larger and
 touches more: with every touched expert updated (the published method) the backlog runs away
-there. The target run bounds the cost of an update with ``OGPoE(max_batch_updates=2)`` (the
-other experts' samples wait for their next update; the waiting and dropped samples are
-reported); the published setting is measured beside it. A last run with three producers
-(60 batches/s, more than the learner can train) uses ``overflow="drop_oldest"`` and shows the
-backlog held at its cap, with the fraction of samples dropped.
-"""
+there. The target run bounds the cost of an update with
+``OGPoE(fitting=FitOptions(max_batch_updates=2))`` (the other experts' samples wait for their
+next update; the waiting and dropped samples are reported); the published setting is measured
+beside it. A last run with three producers (60 batches/s, more than the learner can train) uses
+``overflow="drop_oldest"`` and shows the backlog held at its cap, with the fraction of samples
+dropped."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 from continuumkit.bench import BenchResult, register
-from continuumkit.learning import OGPoE, OnlineLearner
+from continuumkit.learning import FitOptions, OGPoE, OnlineLearner
 
 
 def _data():
@@ -74,7 +74,7 @@ def bench(quick: bool) -> list[BenchResult]:
             num_inducing=50,
             cluster_size=3.5,
             standardize=False,
-            max_batch_updates=max_batch_updates,
+            fitting=FitOptions(max_batch_updates=max_batch_updates),
             mode="published",
         )
         m.fit(X[:400], y[:400], batch_size=100)

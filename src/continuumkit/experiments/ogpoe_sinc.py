@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from continuumkit.experiments.registry import Progress, register
-from continuumkit.learning import SGPR, OGPoE, SquaredExponential
+from continuumkit.learning import SGPR, FitOptions, OGPoE, SharedOptions, SquaredExponential
 from continuumkit.result import Result
 from continuumkit.threads import single_blas_thread
 
@@ -52,15 +52,14 @@ def _fit(seed, standardize=True, distance="euclidean", bound=1.0, mode="publishe
     kw = dict(
         num_inducing=_M,
         cluster_size=_LAMBDA,
-        lengthscale_bound=bound,
         standardize=standardize,
-        distance=distance,
+        fitting=FitOptions(lengthscale_bound=bound, distance=distance),
         seed=seed,
     )
     if mode == "shared_global":
-        kw.update(mode="shared", global_expert=True, global_mean="zero")
+        kw.update(mode="shared", shared=SharedOptions(global_expert=True, global_mean="zero"))
     elif mode != "defaults":
-        kw.update(mode=mode, global_expert=False)
+        kw.update(mode=mode, shared=SharedOptions(global_expert=False))
     return OGPoE(**kw).fit(X, y, batch_size=_BATCH), X, y
 
 

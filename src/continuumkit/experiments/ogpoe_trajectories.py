@@ -64,7 +64,7 @@ import numpy as np
 
 from continuumkit.experiments.registry import Progress, register
 from continuumkit.kinematics import ConcentricTubeRobot
-from continuumkit.learning import SGPR, OGPoE, SquaredExponential
+from continuumkit.learning import SGPR, FitOptions, OGPoE, SharedOptions, SquaredExponential
 from continuumkit.learning.ctr_stream import LAMBDA as CTR_LAMBDA
 from continuumkit.learning.ctr_stream import NUM_INDUCING as CTR_M
 from continuumkit.result import Result
@@ -74,9 +74,9 @@ _M, _LAMBDA, _BATCH = 50, 3.5, 100
 _LAMBDA_SHARED = 5.0
 _SGPR_RESTARTS = 2  # refits of the offline reference from other initial inducing inputs
 _TESTS = ("phase", "frequency", "region")
-_GLOBAL_LINEAR = {"global_expert": True, "global_mean": "linear"}
+_GLOBAL_LINEAR = {"global_expert": True, "global_mean": "linear"}  # SharedOptions
 # the shared refits of ogpoe_shared_refits: more starts, a larger sample, more of the stream
-_REFITS = {"shared_starts": 3, "reservoir_size": 1500, "shared_refit_growth": 1.41}
+_REFITS = {"starts": 3, "reservoir_size": 1500, "refit_growth": 1.41}
 _METHODS = (
     "ogpoe",
     "ogpoe_nearest8",
@@ -203,10 +203,9 @@ def _ctr_part(n_train, n_test, n_subset, seed, progress):
                 cluster_size=CTR_LAMBDA,
                 input_scale=(mx, sx),
                 mode="shared",
-                lengthscale_bound=_CTR_SHARED_BOUND,
+                fitting=FitOptions(lengthscale_bound=_CTR_SHARED_BOUND),
                 seed=seed,
-                global_expert=g,
-                global_mean="zero",
+                shared=SharedOptions(global_expert=g, global_mean="zero"),
                 aggregation="gpoe",  # as measured when added (the defaults fuse by rBCM)
             )
             for k, g in (("ogpoe_shared", False), ("ogpoe_shared_global", True))
@@ -273,7 +272,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
         cluster_size=_LAMBDA,
         standardize=False,
         seed=seed,
-        max_batch_updates=2,
+        fitting=FitOptions(max_batch_updates=2),
         mode="published",
     )
     steady_k2 = _stream(bounded, Xs, ys)
@@ -295,7 +294,7 @@ def run(quick: bool, seed: int, progress: Progress) -> Result:
             seed=seed,
             mode="shared",
             aggregation="gpoe",  # as measured when added (the defaults fuse by rBCM)
-            **kw,
+            shared=SharedOptions(**kw),
         )
         for k, (lam, kw) in options.items()
     }

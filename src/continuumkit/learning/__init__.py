@@ -2,7 +2,7 @@
 (chapter 3).
 
 Holds: kernels and bounds, the sparse GP experts (`sparse_gp`, `estimators`), DP-means,
-the aggregations, OGPoE (`ogpoe` with its expert stack, scaling, update plan, shared
+the aggregations, OGPoE (`ogpoe` with its options, expert stack, scaling, update plan, shared
 hyperparameters and saved files), the background learner (`online`) and the CTR stream
 pipeline that an experiment and a replay share (`ctr_stream`). Layer: the methods. Imports the
 shared machinery and the models; never `sim`, `io`, `loop`, `playback` or `experiments`.
@@ -14,6 +14,7 @@ from continuumkit.learning.dpmeans import DPMeans, suggest_lambda
 from continuumkit.learning.estimators import OSGPR, SGPR
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.ogpoe import OGPoE
+from continuumkit.learning.ogpoe_options import FitOptions, SharedOptions
 from continuumkit.learning.online import OnlineLearner
 from continuumkit.learning.sparse_gp import (
     CholeskyError,
@@ -30,9 +31,11 @@ __all__ = [
     "SGPR",
     "CholeskyError",
     "DPMeans",
+    "FitOptions",
     "GPState",
     "OGPoE",
     "OnlineLearner",
+    "SharedOptions",
     "SquaredExponential",
     "aggregate",
     "fit_sgpr",

@@ -33,6 +33,7 @@ residual y - m(x) and m is added back at prediction ("hybrid" model).
 from __future__ import annotations
 
 import copy
+import inspect
 import time
 import warnings
 from pathlib import Path
@@ -41,10 +42,19 @@ import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
 from continuumkit.learning.aggregation import AGGREGATIONS, fuse
-from continuumkit.learning.dpmeans import DISTANCES, DPMeans
+from continuumkit.learning.dpmeans import DPMeans
 from continuumkit.learning.expert_stack import ExpertStack
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.ogpoe_io import FORMAT_VERSION, load_model, save_model
+from continuumkit.learning.ogpoe_options import (
+    AUTO,
+    FLAT_NAMES,
+    GROUPS,
+    FitOptions,
+    SharedOptions,
+    check_cap,
+    is_auto,
+)
 from continuumkit.learning.scaling import check_scaled, given_scale, identity_scale, mean_std
 from continuumkit.learning.shared_hyperparameters import SharedHyperparameters, affine_mean
 from continuumkit.learning.sparse_gp import (
@@ -78,11 +88,6 @@ PREDICT_CHUNK = 256
 _STANDARDIZE = (True, False, "inputs", "outputs")
 #: ``mode``: the published per-expert hyperparameters, or one set shared by all experts
 MODES = ("published", "shared")
-#: ``global_mean``: the global expert's prior mean
-GLOBAL_MEANS = ("zero", "linear")
-#: the parameter value that resolves by ``mode`` (``global_expert``, ``global_mean``,
-#: ``aggregation``, ``max_experts``, ``max_batch_updates``)
-AUTO = "auto"
 #: the shared mode's capacity (``max_experts`` / ``max_batch_updates`` "auto"): at most this many
 #: experts, and this many expert updates per batch. Neither bound is reached on the streams the
 #: defaults were measured on (at most 68 experts and 13 updates in a batch of 100: the SARCOS-like
@@ -91,10 +96,6 @@ SHARED_MAX_EXPERTS = 128
 SHARED_MAX_BATCH_UPDATES = 16
 #: a later batch this many first-batch standard deviations out warns that the scaling is off
 _SCALE_WARNING = 10.0
-
-
-def _is_auto(value) -> bool:
-    return isinstance(value, str) and value == AUTO
 
 
 class OGPoE(Estimator):
@@ -112,47 +113,18 @@ class OGPoE(Estimator):
             the arm's trajectory streams from 1.20 to 0.94 (1,500 samples, eight seeds) and
             the sinc toy's RMSE on every one of ten seeds, and changed the CTR's and the
             SARCOS-like streams' by under 1 % (see the OGPoE methods page).
-        lengthscale_bound: lengthscales are bounded by ``lengthscale_bound * cluster_size``
-            (the source's l_i <= 2 lambda); None for no bound.
         mean_function: optional callable X (n, D) -> (n,) or (n, p) prior mean in output units;
             the experts then learn the residual.
         standardize: True (inputs and outputs), ``"inputs"``, ``"outputs"`` or False.
         max_experts: cap on the number of experts (further samples join the nearest cluster),
             None for none. ``"auto"`` (the default): `SHARED_MAX_EXPERTS` (128) in the
             shared mode, none in the published one (the source has none).
-        distance: DP-means convention, ``"euclidean"`` (|x - mu| > lambda opens a cluster) or
-            ``"squared"`` (|x - mu|^2 > lambda, Kulis & Jordan).
         max_iter: optimiser iterations (projected L-BFGS steps) per expert update.
-        min_noise_variance: lower bound of the noise variance (standardised output units).
-        min_signal_variance: lower bound of each expert's signal variance sf^2 (standardised
-            output units). A batch that is mostly noise (a flat stretch of the target) would
-            otherwise drive sf^2 towards 0, where its log-space gradient vanishes and the expert,
-            and every expert that inherits from it, stops learning.
-        inducing_refresh: fraction(s) of an expert's inducing inputs replaced by new samples to
-            initialise Z_b at each update (at least one, at most one per sample). With several,
-            the initial Z_b whose bound is highest is used (one bound evaluation each). Why:
-            the best fraction depends on the problem: on one 21-D update (M = 50, batch 100)
-            0.1 reached a bound of 94 in 100 L-BFGS-B iterations and 0.5 only -124, while on
-            the 1-D sinc toy (M = 10) 0.5 fits better (GPoE RMSE 0.058 vs 0.090 with 0.1 and
-            0.067 with the three candidates 0.1, 0.25, 0.5; quick run, 2 seeds).
         seed: seeds the inducing-input initialisation.
         input_scale: ``(mean, std)`` of the inputs, each (D,) (std > 0), or an object with
             ``mean_`` and ``scale_`` (a fitted ``StandardScaler``): the input standardisation to
             use instead of estimating it from the data. Needs ``standardize`` True or
             ``"inputs"``.
-        max_batch_updates: at most this many expert updates per batch (None: every expert
-            the batch touches, as published): the experts with the most samples are updated and
-            the others' samples wait for their next update (at most ``4 * num_inducing`` per
-            expert, the newest; older ones are dropped and counted in
-            ``history_["dropped_samples"]``), so a batch costs at most this many updates of at
-            most batch + 4 M samples
-            ([`continuumkit.learning.update_plan`][continuumkit.learning.update_plan]). An addition
-            to the source. ``"auto"`` (the default): `SHARED_MAX_BATCH_UPDATES` (16) in the shared
-            mode, none in the published one. With both defaults a batch of the shared mode costs at
-            most 16 expert updates and the model holds at most 128 experts, whatever the stream; on
-            the streams the defaults were measured on neither bound is reached (at most 13 updates
-            in a batch and 68 experts, the SARCOS-like stream of 5,000 samples; 6 and 28 on the
-            arm's trajectories), on a shuffled stream the first is (see the OGPoE methods page).
         forgetting: gamma in (0, 1]: at each update of an expert its old data are down-weighted
             by gamma (their noise variance divided by it; see
             [`osgpr_update`][continuumkit.learning.sparse_gp.osgpr_update]), so the model can
@@ -178,47 +150,19 @@ class OGPoE(Estimator):
             seeds), and much better on data without time order (the same samples shuffled: 0.74x
             against 1.83x): for a data set replayed in random order use ``mode="published"``; see
             the OGPoE methods page.
-        reservoir_size: samples kept for the shared fit (``mode="shared"``).
-        shared_starts: fits of each shared refit from other random initial inducing inputs,
-            the highest collapsed bound on the reservoir kept (``mode="shared"``; an addition).
-            1 (the default) is one fit. A refit happens O(log n) times over a stream of n
-            samples, so each start costs one SGPR on ``reservoir_size`` samples that often. On
-            the arm's 6,000-sample trajectory streams 3 starts on a 1,500-sample reservoir
-            lowered the nMSE ratio to the offline SGPR, on its 1,500-sample streams they raised
-            it (see the OGPoE methods page).
-        shared_refit_growth: refit the shared set whenever the samples seen have grown by
-            this factor since the last fit (``mode="shared"``; > 1; an addition). 2 (the
-            default) doubles, so the last refit of a stream of n samples saw at least n / 2 of
-            them; a smaller factor refits more often (about log(n) / log(factor) refits in all)
-            and covers more of the stream's tail. With 1.41, three starts and a 1,500-sample
-            reservoir the mean nMSE ratio to an offline SGPR on the arm's trajectory streams
-            fell from 1.16 to 0.92 (6,000 samples) and from 1.05 to 0.95 (1,500), three model
-            seeds per stream, while the slowest batch, a refit, took 1.75 s against 0.33 s on
-            one core (see the OGPoE methods page).
-        global_expert: add one more expert to the fusion: the SGPR posterior on the shared
-            fit's reservoir, a uniform sample of the whole stream, with the shared
-            hyperparameters uncapped by ``lengthscale_bound`` (an addition to the source; needs
-            ``mode="shared"``). ``"auto"`` (the default): True in the shared mode, unless
-            ``forgetting`` < 1 (the reservoir is a uniform sample of everything seen, which a
-            model told to forget must not fall back on), False in the published mode. The
-            local experts refine it where they have data; far from them it keeps the fused
-            prediction close to a global GP's instead of the prior. Its cost per batch is one
-            posterior on ``reservoir_size`` samples (no optimisation); the rules ``nle`` and
-            ``moe``, which pick experts by cluster distance, do not use it. On the arm's
-            trajectory streams it lowered the nMSE ratio to the offline SGPR (see the OGPoE
-            methods page).
-        global_mean: the global expert's prior mean, ``"zero"``, ``"linear"`` or ``"auto"``
-            (the default: linear when the global expert is on). Linear: a ridge
-            least-squares affine map fitted to the reservoir at every batch (the slopes
-            penalised by ``AFFINE_RIDGE`` n, ``shared_hyperparameters.fit_affine_mean``), the
-            SGPR posterior then modelling the residual (an addition to the source). Far from
-            the data the global expert, and with it the fused prediction, then extrapolates that
-            plane instead of reverting to the output mean, as a robot's inverse dynamics does
-            in the joint accelerations (linear in them). On the arm's trajectory streams it
-            lowered the mean nMSE ratio to the offline SGPR over eight seeds (1.41 -> 1.31 on
-            6,000 samples, 1.00 -> 0.85 on 1,500); inside the trained range the local experts
-            dominate and it changes little (sinc toy, ten seeds: GPoE RMSE 0.0578 with it and
-            without; see the OGPoE methods page). ``"linear"`` needs the global expert.
+        fitting: how each expert is fitted and what a batch may cost, a
+            [`FitOptions`][continuumkit.learning.FitOptions] (None: its defaults): the
+            lengthscale bound, the DP-means distance, the variance floors, the published mode's
+            inducing refresh, the expert updates per batch.
+        shared: the shared mode's global fit, a
+            [`SharedOptions`][continuumkit.learning.SharedOptions] (None: its defaults): the
+            reservoir, the global expert and its mean, the refits' starts and schedule.
+
+        The parameters these options replaced (``lengthscale_bound``, ``distance``,
+        ``min_noise_variance``, ``min_signal_variance``, ``inducing_refresh``,
+        ``max_batch_updates``, ``reservoir_size``, ``global_expert``, ``global_mean``,
+        ``shared_starts``, ``shared_refit_growth``) are still accepted, by the constructor and by
+        ``set_params``, with a DeprecationWarning, and read as attributes of the model.
 
     Examples:
         >>> import numpy as np
@@ -234,97 +178,105 @@ class OGPoE(Estimator):
         num_inducing: int = 50,
         cluster_size: float = 3.5,
         aggregation: str = "auto",
-        lengthscale_bound: float | None = 2.0,
         mean_function=None,
         standardize: bool | str = True,
-        max_experts: int | str | None = "auto",
-        distance: str = "euclidean",
-        max_iter: int = 100,
-        min_noise_variance: float = 1e-6,
-        min_signal_variance: float = 1e-2,
-        inducing_refresh=0.5,
-        seed: int = 0,
-        forgetting: float = 1.0,
         input_scale=None,
-        max_batch_updates: int | str | None = "auto",
+        max_experts: int | str | None = "auto",
+        max_iter: int = 100,
+        forgetting: float = 1.0,
+        seed: int = 0,
         mode: str = "shared",
-        reservoir_size: int = 500,
-        global_expert: bool | str = "auto",
-        global_mean: str = "auto",
-        shared_starts: int = 1,
-        shared_refit_growth: float = 2.0,
+        fitting: FitOptions | None = None,
+        shared: SharedOptions | None = None,
+        **deprecated,
     ):
         self.num_inducing = num_inducing
         self.cluster_size = cluster_size
         self.aggregation = aggregation
-        self.lengthscale_bound = lengthscale_bound
         self.mean_function = mean_function
         self.standardize = standardize
-        self.max_experts = max_experts
-        self.distance = distance
-        self.max_iter = max_iter
-        self.min_noise_variance = min_noise_variance
-        self.min_signal_variance = min_signal_variance
-        self.inducing_refresh = inducing_refresh
-        self.seed = seed
-        self.forgetting = forgetting
         self.input_scale = input_scale
-        self.max_batch_updates = max_batch_updates
+        self.max_experts = max_experts
+        self.max_iter = max_iter
+        self.forgetting = forgetting
+        self.seed = seed
         self.mode = mode
-        self.reservoir_size = reservoir_size
-        self.global_expert = global_expert
-        self.global_mean = global_mean
-        self.shared_starts = shared_starts
-        self.shared_refit_growth = shared_refit_growth
+        self.fitting = fitting
+        self.shared = shared
+        if deprecated:
+            self._set_flat(deprecated)
+
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        names = inspect.signature(cls.__init__).parameters
+        return sorted(n for n in names if n not in ("self", "deprecated"))
+
+    def _set_flat(self, flat: dict) -> None:
+        """Former parameters of their own (`FLAT_NAMES`) into copies of their option groups."""
+        for name, value in flat.items():
+            if name not in FLAT_NAMES:
+                raise TypeError(f"OGPoE got an unexpected keyword argument {name!r}")
+            group, field = FLAT_NAMES[name]
+            warnings.warn(
+                f"OGPoE({name}=...) is deprecated: pass {group}="
+                f"{GROUPS[group].__name__}({field}=...)",
+                DeprecationWarning,
+                stacklevel=3,
+            )
+            current = getattr(self, group)
+            options = GROUPS[group]() if current is None else copy.copy(current)
+            setattr(options, field, value)
+            setattr(self, group, options)
+
+    def set_params(self, **params):
+        """scikit-learn's ``set_params``; ``"fitting__<option>"`` and ``"shared__<option>"`` set
+        an option (starting from the defaults when the group is None)."""
+        flat = {k: params.pop(k) for k in list(params) if k in FLAT_NAMES}
+        if flat:
+            self._set_flat(flat)
+        for group, cls in GROUPS.items():
+            if getattr(self, group) is None and any(k.startswith(f"{group}__") for k in params):
+                setattr(self, group, cls())
+        return super().set_params(**params)
+
+    @classmethod
+    def _from_params(cls, params: dict, mean_function=None) -> OGPoE:
+        """A model from the flat parameters of a saved file (the options under their former
+        names), without deprecation warnings."""
+        top = {k: v for k, v in params.items() if k not in FLAT_NAMES}
+        groups: dict[str, dict] = {}
+        for name, (group, field) in FLAT_NAMES.items():
+            default = getattr(_DEFAULT_OPTIONS[group], field)
+            if name in params and not _same_option(params[name], default):
+                groups.setdefault(group, {})[field] = params[name]
+        options = {g: GROUPS[g](**kw) for g, kw in groups.items()}
+        return cls(**top, **options, mean_function=mean_function)
 
     # ------------------------------------------------------------ parameters
 
     def _check_params(self):
         as_int(self.num_inducing, "num_inducing", minimum=1)
         as_scalar(self.cluster_size, "cluster_size", positive=True)
-        if not (self.aggregation in AGGREGATIONS or _is_auto(self.aggregation)):
+        if not (self.aggregation in AGGREGATIONS or is_auto(self.aggregation)):
             raise ValueError(
                 f"aggregation must be one of {(*AGGREGATIONS, AUTO)}, got {self.aggregation!r}"
             )
-        if self.lengthscale_bound is not None:
-            as_scalar(self.lengthscale_bound, "lengthscale_bound", positive=True)
         if self.mean_function is not None and not callable(self.mean_function):
             raise TypeError("mean_function must be callable or None")
         if not any(self.standardize is s or self.standardize == s for s in _STANDARDIZE):
             raise ValueError(f"standardize must be one of {_STANDARDIZE}, got {self.standardize!r}")
-        for name in ("max_experts", "max_batch_updates"):
-            value = getattr(self, name)
-            if value is None or _is_auto(value):
-                continue
-            if isinstance(value, str):
-                raise TypeError(f"{name} must be an integer, None or 'auto', got {value!r}")
-            as_int(value, name, minimum=1)
-        if self.distance not in DISTANCES:
-            raise ValueError(f"distance must be one of {DISTANCES}, got {self.distance!r}")
+        check_cap(self.max_experts, "max_experts")
         as_int(self.max_iter, "max_iter", minimum=0)
-        as_scalar(self.min_noise_variance, "min_noise_variance", positive=True)
-        as_scalar(self.min_signal_variance, "min_signal_variance", positive=True)
-        r = as_float_array(self.inducing_refresh, "inducing_refresh")
-        if r.ndim > 1 or r.size == 0 or np.any(r < 0) or np.any(r > 1):
-            raise ValueError(f"inducing_refresh must be fraction(s) in [0, 1], got {r}")
+        for group, cls in GROUPS.items():
+            options = getattr(self, group)
+            if options is not None and not isinstance(options, cls):
+                raise TypeError(f"{group} must be a {cls.__name__} or None, got {options!r}")
+            (options if options is not None else cls()).check()
         check_forgetting(self.forgetting)
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-        as_int(self.reservoir_size, "reservoir_size", minimum=2)
-        as_int(self.shared_starts, "shared_starts", minimum=1)
-        growth = as_scalar(self.shared_refit_growth, "shared_refit_growth", positive=True)
-        if not growth > 1:
-            raise ValueError(f"shared_refit_growth must be > 1, got {growth}")
-        if not (isinstance(self.global_expert, (bool, np.bool_)) or _is_auto(self.global_expert)):
-            raise TypeError(
-                f"global_expert must be True, False or 'auto', got {self.global_expert!r}"
-            )
         if self._global_on and self.mode != "shared":
             raise ValueError("global_expert=True needs mode='shared' (it uses its reservoir)")
-        if not (self.global_mean in GLOBAL_MEANS or _is_auto(self.global_mean)):
-            raise ValueError(
-                f"global_mean must be one of {(*GLOBAL_MEANS, AUTO)}, got {self.global_mean!r}"
-            )
         if self.global_mean == "linear" and not self._global_on:
             raise ValueError("global_mean='linear' needs global_expert=True (it is its mean)")
         self._given_input_scale(None)
@@ -336,7 +288,7 @@ class OGPoE(Estimator):
     @property
     def _global_on(self) -> bool:
         """Whether the global expert is fused (``global_expert``, "auto" resolved by mode)."""
-        if _is_auto(self.global_expert):
+        if is_auto(self.global_expert):
             # the reservoir never forgets: a model told to forget (forgetting < 1) goes without
             return self.mode == "shared" and float(self.forgetting) == 1.0
         return bool(self.global_expert)
@@ -344,7 +296,7 @@ class OGPoE(Estimator):
     @property
     def _global_mean(self) -> str:
         """The global expert's prior mean (``global_mean``, "auto" resolved)."""
-        if _is_auto(self.global_mean):
+        if is_auto(self.global_mean):
             return "linear" if self._global_on else "zero"
         return self.global_mean
 
@@ -352,14 +304,14 @@ class OGPoE(Estimator):
     def _aggregation(self) -> str:
         """The default fusion rule (``aggregation``, "auto" resolved: ``rbcm`` with the global
         expert, ``gpoe`` without)."""
-        if _is_auto(self.aggregation):
+        if is_auto(self.aggregation):
             return "rbcm" if self._global_on else "gpoe"
         return self.aggregation
 
     def _cap(self, value, shared_cap: int) -> int | None:
         """A capacity parameter, "auto" resolved: ``shared_cap`` in the shared mode, no cap in
         the published one."""
-        if _is_auto(value):
+        if is_auto(value):
             return shared_cap if self.mode == "shared" else None
         return value
 
@@ -795,7 +747,7 @@ class OGPoE(Estimator):
             "max_batch_updates": self.max_batch_updates,
             "mode": self.mode,
             "reservoir_size": self.reservoir_size,
-            "global_expert": AUTO if _is_auto(self.global_expert) else bool(self.global_expert),
+            "global_expert": AUTO if is_auto(self.global_expert) else bool(self.global_expert),
             "global_mean": self.global_mean,
             "shared_starts": self.shared_starts,
             "shared_refit_growth": self.shared_refit_growth,
@@ -823,3 +775,28 @@ class OGPoE(Estimator):
                 inconsistent or out-of-range state; the message starts with the path.
         """
         return load_model(cls, path, mean_function)
+
+
+#: the option groups' defaults, read where a group is None
+_DEFAULT_OPTIONS = {group: cls() for group, cls in GROUPS.items()}
+
+
+def _same_option(value, default) -> bool:
+    """Whether a saved option is its default (a saved inducing_refresh is a list)."""
+    if isinstance(value, (list, tuple)) and not isinstance(default, (list, tuple, str)):
+        return len(value) == 1 and value[0] == default
+    return type(value) is type(default) and value == default
+
+
+def _option(group: str, field: str) -> property:
+    def get(self):
+        options = getattr(self, group)
+        return getattr(options if options is not None else _DEFAULT_OPTIONS[group], field)
+
+    get.__doc__ = f"``{group}.{field}`` (its former parameter of its own, read-only)."
+    return property(get)
+
+
+# the former parameters as read-only attributes: what the model's code and older callers read
+for _name, (_group, _field) in FLAT_NAMES.items():
+    setattr(OGPoE, _name, _option(_group, _field))

@@ -112,7 +112,7 @@ def load_model(cls, path, mean_function=None):
             for key, value in _OLD_DEFAULTS.items():
                 params.setdefault(key, value)
         try:
-            model = cls(**params, mean_function=mean_function)
+            model = cls._from_params(params, mean_function)
             model._check_params()
         except (TypeError, ValueError) as exc:
             raise f.fail(f"meta['params'] is invalid: {exc}") from None

@@ -15,15 +15,15 @@ stream with the hyperparameters of its first 20 samples: RMSE 0.23 against 0.095
 seeds; on the arm's trajectory streams the two schedules were equal within the seeds' spread,
 nMSE ratio 1.77 against 1.71 over eight stream seeds.)
 
-The same reservoir also gives a *global expert* (``OGPoE(mode="shared", global_expert=True)``):
-the SGPR posterior on the current reservoir with the shared hyperparameters, uncapped, and
-inducing inputs that start from the last fit's optimised ones and follow the stream by the
-variance rule of [`swap_inducing_inputs`][continuumkit.learning.sparse_gp.swap_inducing_inputs]. It
-is a coarse model of the whole stream that the local experts refine where they have data. With a
-linear mean (``OGPoE(..., global_mean="linear")``) an affine map fitted to the reservoir by least
-squares is its prior mean and the posterior models the residual, so far from every expert's
-data the fused prediction follows that plane rather than the output mean.
-"""
+The same reservoir also gives a *global expert*
+(``OGPoE(shared=SharedOptions(global_expert=True))``): the SGPR posterior on the current
+reservoir with the shared hyperparameters, uncapped, and inducing inputs that start from the
+last fit's optimised ones and follow the stream by the variance rule of
+[`swap_inducing_inputs`][continuumkit.learning.sparse_gp.swap_inducing_inputs]. It is a coarse
+model of the whole stream that the local experts refine where they have data. With a linear mean
+(``SharedOptions(global_mean="linear")``) an affine map fitted to the reservoir by least squares
+is its prior mean and the posterior models the residual, so far from every expert's data the
+fused prediction follows that plane rather than the output mean."""
 
 from __future__ import annotations
 

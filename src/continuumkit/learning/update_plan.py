@@ -1,14 +1,13 @@
 """Which experts a batch updates, and with which samples: a bounded cost per batch.
 
 A batch's samples fall into k of OGPoE's clusters and each of those experts is updated once, so
-a batch costs k expert updates. With ``OGPoE(max_batch_updates=K)`` at most K are: the experts
-with the most samples (their waiting samples included) are updated, and the samples of the
-others wait for their expert's next update, in arrival order. Each expert keeps at most
-`PENDING_PER_INDUCING` x M waiting samples (the newest; older ones are dropped and
+a batch costs k expert updates. With ``OGPoE(fitting=FitOptions(max_batch_updates=K))`` at most
+K are: the experts with the most samples (their waiting samples included) are updated, and the
+samples of the others wait for their expert's next update, in arrival order. Each expert keeps
+at most `PENDING_PER_INDUCING` x M waiting samples (the newest; older ones are dropped and
 counted), so the cost of a batch is bounded whatever the stream: at most K updates of at most
-batch + 4 M samples.
-Without a bound every touched expert is updated with its samples at once (the published method).
-"""
+batch + 4 M samples. Without a bound every touched expert is updated with its samples at once
+(the published method)."""
 
 from __future__ import annotations
 
