@@ -642,8 +642,12 @@ def test_the_former_parameters_still_work_with_a_deprecation_warning(tmp_path):
     """OGPoE(reservoir_size=...) and set_params(shared_starts=...) of before the option groups:
     the same model as the options give, with a DeprecationWarning that names the new spelling;
     the user's option object is not changed; an unknown keyword is a TypeError."""
-    with pytest.warns(DeprecationWarning, match=r"shared=SharedOptions\(reservoir_size=\.\.\.\)"):
+    with pytest.warns(DeprecationWarning) as caught:
         old = OGPoE(reservoir_size=120, max_batch_updates=3, num_inducing=5)
+    messages = [str(w.message) for w in caught]
+    assert len(messages) == 2
+    assert any("pass shared=SharedOptions(reservoir_size=...)" in m for m in messages)
+    assert any("pass fitting=FitOptions(max_batch_updates=...)" in m for m in messages)
     new = OGPoE(
         num_inducing=5,
         shared=SharedOptions(reservoir_size=120),

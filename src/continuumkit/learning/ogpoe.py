@@ -101,6 +101,13 @@ _SCALE_WARNING = 10.0
 class OGPoE(Estimator):
     """Online generalized product of sparse GP experts.
 
+    The research options whose defaults the OGPoE methods page settled are grouped in
+    ``fitting`` and ``shared``. The parameters they replaced (``lengthscale_bound``,
+    ``distance``, ``min_noise_variance``, ``min_signal_variance``, ``inducing_refresh``,
+    ``max_batch_updates``, ``reservoir_size``, ``global_expert``, ``global_mean``,
+    ``shared_starts``, ``shared_refit_growth``) are still accepted, by the constructor and by
+    ``set_params``, with a DeprecationWarning, and read as attributes of the model.
+
     Args:
         num_inducing: M, inducing inputs per expert.
         cluster_size: DP-means lambda, in (standardised) input units.
@@ -151,18 +158,13 @@ class OGPoE(Estimator):
             against 1.83x): for a data set replayed in random order use ``mode="published"``; see
             the OGPoE methods page.
         fitting: how each expert is fitted and what a batch may cost, a
-            [`FitOptions`][continuumkit.learning.FitOptions] (None: its defaults): the
-            lengthscale bound, the DP-means distance, the variance floors, the published mode's
-            inducing refresh, the expert updates per batch.
+            [`FitOptions`][continuumkit.learning.ogpoe_options.FitOptions] (None: its
+            defaults): the lengthscale bound, the DP-means distance, the variance floors, the
+            published mode's inducing refresh, the expert updates per batch.
         shared: the shared mode's global fit, a
-            [`SharedOptions`][continuumkit.learning.SharedOptions] (None: its defaults): the
-            reservoir, the global expert and its mean, the refits' starts and schedule.
-
-        The parameters these options replaced (``lengthscale_bound``, ``distance``,
-        ``min_noise_variance``, ``min_signal_variance``, ``inducing_refresh``,
-        ``max_batch_updates``, ``reservoir_size``, ``global_expert``, ``global_mean``,
-        ``shared_starts``, ``shared_refit_growth``) are still accepted, by the constructor and by
-        ``set_params``, with a DeprecationWarning, and read as attributes of the model.
+            [`SharedOptions`][continuumkit.learning.ogpoe_options.SharedOptions] (None: its
+            defaults): the reservoir, the global expert and its mean, the refits' starts and
+            schedule.
 
     Examples:
         >>> import numpy as np

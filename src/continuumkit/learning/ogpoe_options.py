@@ -1,4 +1,4 @@
-"""The research options of [`OGPoE`][continuumkit.learning.OGPoE], grouped: how each expert is
+"""The research options of [`OGPoE`][continuumkit.learning.ogpoe.OGPoE], grouped: how each expert is
 fitted and what a batch may cost (`FitOptions`), and the shared mode's global fit
 (`SharedOptions`). Their defaults were settled on the streams of the OGPoE methods page; a user
 rarely sets them. Both are estimators' parameters in the scikit-learn way: ``OGPoE(shared=
