@@ -34,7 +34,7 @@ def _constant_curvature() -> None:
 
 def _ctr() -> None:
     from continuumkit.kinematics import ConcentricTubeRobot
-    from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
+    from continuumkit.kinematics.ctr_solvers import KERNELS, LANE_KERNELS
 
     KERNELS.wait()  # the numba kernels (the default backend), compiled or loaded
     LANE_KERNELS.wait()  # the batch's SIMD lanes

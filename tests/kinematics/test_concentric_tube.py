@@ -8,6 +8,7 @@ from _references.ctr import reference_solve
 from continuumkit import geometry
 from continuumkit.errors import ConvergenceError, ConvergenceWarning
 from continuumkit.kinematics import ConcentricTubeRobot, Tube
+from continuumkit.kinematics.ctr_continuation import joint_steps, secant_predictor
 
 # CTR equilibria against the reference, seeded cold solves: CI runs them again with the CPU
 # features limited to AVX2
@@ -260,6 +261,12 @@ def test_broyden_warm_start_matches_a_cold_solve(robot):
     assert np.linalg.norm(far.tip_position - ref.tip_position) < 1e-9
 
 
+def _secant(robot, guess, joints, wrench, x0):
+    """The secant predictor a warm solve starts from (betas scaled as the robot scales them)."""
+    steps = joint_steps(robot._step_scale, guess, joints, wrench)
+    return secant_predictor(guess, x0, steps)
+
+
 def test_secant_predictor_extrapolates_along_the_trajectory(robot):
     beta, alpha = _random_configs(robot, 1, 23)[0]
     step_b, step_a = np.array([-4e-4, -4e-4, -4e-4]), np.array([0.01, -0.02, 0.015])
@@ -268,7 +275,7 @@ def test_secant_predictor_extrapolates_along_the_trajectory(robot):
     second = robot.solve(beta + step_b, alpha + step_a, initial_guess=first)
     np.testing.assert_array_equal(second.previous[2], first.shooting)
     b3, a3 = beta + 2 * step_b, alpha + 2 * step_a
-    x_secant = robot._secant_predictor(second, np.stack([b3, a3]), second.wrench, second.shooting)
+    x_secant = _secant(robot, second, np.stack([b3, a3]), second.wrench, second.shooting)
     np.testing.assert_allclose(x_secant, 2 * second.shooting - first.shooting, rtol=1e-12)
     exact = robot.solve(b3, a3).shooting
     # on a straight joint path the secant guess is second-order accurate, the last solution
@@ -283,15 +290,15 @@ def test_secant_predictor_extrapolates_along_the_trajectory(robot):
     # wrench changes, or back at the same joints
     back = np.stack([beta + step_b, alpha + step_a - np.array([0.03, 0.0, 0.0])])
     np.testing.assert_array_equal(
-        robot._secant_predictor(second, back, second.wrench, second.shooting), second.shooting
+        _secant(robot, second, back, second.wrench, second.shooting), second.shooting
     )
     other_wrench = np.array([[0.0, 0.1, 0.0], [0.0, 0.0, 0.0]])
     np.testing.assert_array_equal(
-        robot._secant_predictor(second, np.stack([b3, a3]), other_wrench, second.shooting),
+        _secant(robot, second, np.stack([b3, a3]), other_wrench, second.shooting),
         second.shooting,
     )
     np.testing.assert_array_equal(
-        robot._secant_predictor(second, second.joints, second.wrench, second.shooting),
+        _secant(robot, second, second.joints, second.wrench, second.shooting),
         second.shooting,
     )
 

@@ -16,8 +16,8 @@ from continuumkit.kinematics import ConcentricTubeRobot
 from continuumkit.kinematics import cosserat_native as cn
 from continuumkit.kinematics import cosserat_rk4 as rk
 from continuumkit.kinematics import cosserat_shooting as sh
-from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
 from continuumkit.kinematics.cosserat_ctr import CosseratModel
+from continuumkit.kinematics.ctr_solvers import KERNELS, LANE_KERNELS, run_batch_kernel
 
 # the CTR backends agree (to the bit where claimed): CI runs them again with the CPU features
 # limited to AVX2
@@ -132,25 +132,8 @@ def _raw_batch(kernel, robot, betas, alphas, forces, moments, x0, has_guess):
     B = betas.shape[0]
     tips, xs = np.empty((B, 3)), np.empty((B, robot.n_tubes + 2))
     conv, rnorm = np.zeros(B, dtype=bool), np.full(B, np.inf)
-    kernel(
-        robot._P,
-        robot._restarts,
-        betas,
-        alphas,
-        forces,
-        moments,
-        x0,
-        has_guess,
-        robot.tol,
-        robot.max_iterations,
-        robot._restart_budget,
-        robot.n_steps,
-        robot._coarse_steps,
-        robot._jacobian_steps,
-        tips,
-        xs,
-        conv,
-        rnorm,
+    run_batch_kernel(
+        kernel, robot, betas, alphas, forces, moments, x0, has_guess, tips, xs, conv, rnorm
     )
     return tips, xs, conv, rnorm
 
@@ -284,7 +267,7 @@ def test_backend_is_validated():
 _FIRST_SOLVE = (
     "import sys\n"
     "import continuumkit as ck\n"
-    "from continuumkit.kinematics.concentric_tube import KERNELS\n"
+    "from continuumkit.kinematics.ctr_solvers import KERNELS\n"
     "r = ck.kinematics.ConcentricTubeRobot.reference()\n"
     "s = r.solve([-0.12, -0.10, -0.08], [0.0, 0.0, 0.0])\n"
     "print(s.converged, KERNELS.ready, 'jax' in sys.modules, repr(s.tip_position.tolist()))\n"
@@ -317,7 +300,7 @@ def test_the_kernels_compile_once_per_cache_and_load_from_it(tmp_path):
     hit and miss counts) before its first solve."""
     assert _run(_FIRST_SOLVE, tmp_path).split()[1] == "False"
     wait = (
-        "from continuumkit.kinematics.concentric_tube import KERNELS\n"
+        "from continuumkit.kinematics.ctr_solvers import KERNELS\n"
         "from continuumkit.kinematics import cosserat_native as cn\n"
         "KERNELS.wait()\n"
         "misses = lambda f: sum(f.stats.cache_misses.values())\n"

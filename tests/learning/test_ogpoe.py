@@ -9,6 +9,9 @@ import pytest
 from continuumkit.learning import FitOptions, OGPoE, OnlineLearner, SharedOptions
 from continuumkit.learning.aggregation import aggregate
 from continuumkit.learning.kernels import SquaredExponential
+from continuumkit.learning.ogpoe_experts import lengthscale_max
+from continuumkit.learning.ogpoe_prediction import stacked
+from continuumkit.learning.scaling import scale_batch
 from continuumkit.learning.shared_hyperparameters import (
     AFFINE_RIDGE,
     SharedHyperparameters,
@@ -245,7 +248,7 @@ def test_a_few_pairs_are_predicted_on_the_host_as_on_the_device(fitted):
     Y3 = np.stack([np.sin(X3).sum(1), np.cos(X3[:, 0])], 1)
     m3 = OGPoE(num_inducing=10, cluster_size=1.5, max_iter=20).fit(X3, Y3, batch_size=50)
     for model in (fitted[0], m3):
-        stack = model._stacked()
+        stack = stacked(model)
         assert stack.n_experts >= 2
         experts = rng.integers(0, stack.n_experts, HOST_PAIRS)
         Xs = rng.normal(size=(HOST_PAIRS, model.n_features_in_))
@@ -339,13 +342,15 @@ def test_shared_mode_fits_one_hyperparameter_set_from_a_uniform_reservoir(tmp_pa
     sh = model._shared
     assert sh.n_seen == 1200 and sh.X.shape == (200, 2) and sh.next_fit == 1600
     # uniform over the stream: its reservoir holds samples from every third of it
-    rows = [np.flatnonzero(np.all(model._scale(X, y[:, None])[0] == r, axis=1))[0] for r in sh.X]
+    rows = [
+        np.flatnonzero(np.all(scale_batch(model, X, y[:, None])[0] == r, axis=1))[0] for r in sh.X
+    ]
     assert min(np.histogram(rows, bins=3, range=(0, 1200))[0]) > 30
-    kernel, noise = sh.kernel(model._lengthscale_max)
+    kernel, noise = sh.kernel(lengthscale_max(model))
     updated = [e for e in model.experts_ if e.n_seen > 100]
     assert updated
     for e in updated:  # every expert updated since the last refit carries the shared set
-        assert np.all(e.lengthscale <= model._lengthscale_max)
+        assert np.all(e.lengthscale <= lengthscale_max(model))
     last = max(model.experts_, key=lambda e: e.n_seen)
     np.testing.assert_allclose(last.lengthscale, kernel.lengthscale, rtol=1e-12)
     assert last.noise_variance == pytest.approx(noise, rel=1e-12)

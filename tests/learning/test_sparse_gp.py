@@ -350,8 +350,8 @@ def test_the_se_kernels_closed_form_vjp_equals_autodiff():
 def test_swap_inducing_inputs_replaces_only_redundant_members():
     """Variance swap: a new input far from the set replaces the most redundant member (one of a
     near-duplicate pair); inputs the set already explains replace nothing; M is kept."""
+    from continuumkit.learning.inducing import swap_inducing_inputs
     from continuumkit.learning.kernels import SquaredExponential
-    from continuumkit.learning.sparse_gp import swap_inducing_inputs
 
     k = SquaredExponential(np.array([1.0]), 1.0)
     Z = np.array([[-3.0], [0.0], [0.01], [3.0]])

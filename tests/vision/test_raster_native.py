@@ -10,6 +10,7 @@ import pytest
 from continuumkit.sim import scenes
 from continuumkit.vision import ColorRangeBackground, raster, segment_robot
 from continuumkit.vision import silhouette as sil
+from continuumkit.vision.energy import JaxModel, NativeModel
 from continuumkit.vision.pyramid import PyramidLevel, block_means, mask_colours
 
 
@@ -146,7 +147,7 @@ def test_the_colour_range_mask_equals_the_numpy_form(kernels, monkeypatch):
 
 def test_the_energy_kernels_equal_the_jax_energy_and_its_autodiff(kernels):
     """The compiled energy of Eq. (5.5) (band_energy + prior_projection, chained in
-    segmentation._NativeModel) against the JAX program and jax.value_and_grad: the corrected
+    energy.NativeModel) against the JAX program and jax.value_and_grad: the corrected
     prior's centres, radii and their Jacobian (jacfwd), the energy and its gradient, on both
     pyramid levels, with and without lens distortion, at random corrections."""
     from continuumkit.vision import segmentation as seg
@@ -158,8 +159,8 @@ def test_the_energy_kernels_equal_the_jax_energy_and_its_autodiff(kernels):
         B = ColorRangeBackground().mask(frame.image)
         rgb = frame.image.astype(float) / 255.0
         squares = mask_colours(rgb, B)
-        jax_model = seg._JaxModel(frame.prior, 4, weights)
-        native = seg._NativeModel(kernels, frame.prior, 4, weights)
+        jax_model = JaxModel(frame.prior, 4, weights)
+        native = NativeModel(kernels, frame.prior, 4, weights)
         rng = np.random.default_rng(seed)
         distorted = ds.camera.replace(dist=[0.08, -0.03, 0.002, -0.001, 0.01])
         for camera, lv in itertools.product((ds.camera, distorted), (1, 0)):

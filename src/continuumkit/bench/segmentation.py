@@ -14,6 +14,7 @@ from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.sim import scenes
 from continuumkit.vision import ColorRangeBackground, segment_robot
 from continuumkit.vision import segmentation as seg
+from continuumkit.vision.energy import JaxModel, NativeModel
 from continuumkit.vision.pyramid import PyramidLevel, mask_colours
 from continuumkit.vision.raster import KERNELS as RASTER
 
@@ -25,8 +26,8 @@ def _energy_eval_times(frame, camera, background, band, repeats):
     squares = mask_colours(rgb, background)
     level = PyramidLevel(rgb, background, camera, 0, squares=squares)
     weights = seg.SegmentationWeights()
-    native = seg._NativeModel(RASTER.wait(), frame.prior, 4, weights)
-    jax_model = seg._JaxModel(frame.prior, 4, weights)
+    native = NativeModel(RASTER.wait(), frame.prior, 4, weights)
+    jax_model = JaxModel(frame.prior, 4, weights)
     C = np.zeros((4, 2))
     _, centres, radii, _ = native.project(level.camera, C)
     d, nearest = seg.distance_image(camera, centres, radii, band + 2.0, segments=True)

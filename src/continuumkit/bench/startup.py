@@ -43,7 +43,7 @@ _CTR_FIRST_SOLVE = (
     "assert r.solve([-0.12, -0.10, -0.08], [0.3, -0.5, 1.0]).converged\n"
 )
 # what a process whose background compilation finished leaves in the cache
-_CTR_FILL = "from continuumkit.kinematics.concentric_tube import KERNELS\nKERNELS.wait()\n"
+_CTR_FILL = "from continuumkit.kinematics.ctr_solvers import KERNELS\nKERNELS.wait()\n"
 
 _OGPOE_STREAM = """
 import json, time

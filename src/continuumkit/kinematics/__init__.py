@@ -6,7 +6,8 @@ fraction of a second; the other models are JAX (float64 and the compile cache of
 [`continuumkit.runtime`][continuumkit.runtime] are applied when they load).
 
 Holds: constant curvature (`constant_curvature`), rods (`rod`), concentric tubes
-(`concentric_tube`, its types `ctr_types`, the JAX model `cosserat_ctr`, the numba kernels
+(`concentric_tube`, its types `ctr_types`, joint limits `ctr_joints`, continuation
+`ctr_continuation`, backends `ctr_solvers`, the JAX model `cosserat_ctr`, the numba kernels
 `cosserat_native` written once with the lane operations of `lanes`, and their SIMD batch
 `cosserat_lanes`), the vine robot (`vine`). Layer: the models of shape. Imports the shared
 machinery only (`geometry`, `roots`, `integrators`, `native`, ...); the methods, the simulators

@@ -1,10 +1,11 @@
 """Online learning: sparse GP experts, DP-means partitioning, product-of-experts fusion
 (chapter 3).
 
-Holds: kernels and bounds, the sparse GP experts (`sparse_gp`, `estimators`), DP-means,
-the aggregations, OGPoE (`ogpoe` with its options, expert stack, scaling, update plan, shared
-hyperparameters and saved files), the background learner (`online`) and the CTR stream
-pipeline that an experiment and a replay share (`ctr_stream`). Layer: the methods. Imports the
+Holds: kernels and bounds, the sparse GP experts (`sparse_gp`, their inducing inputs
+`inducing`, `estimators`), DP-means, the aggregations, OGPoE (`ogpoe` with its options, expert
+fits, predictions, expert stack, scaling, update plan, shared hyperparameters and saved files),
+the background learner (`online`) and the CTR stream pipeline that an experiment and a replay
+share (`ctr_stream`). Layer: the methods. Imports the
 shared machinery and the models; never `sim`, `io`, `loop`, `playback` or `experiments`.
 """
 

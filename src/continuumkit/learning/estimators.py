@@ -7,13 +7,12 @@ from __future__ import annotations
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
+from continuumkit.learning.inducing import initial_inducing_inputs, mix_inducing_inputs
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import (
     check_forgetting,
     check_xy,
     fit_sgpr,
-    initial_inducing_inputs,
-    mix_inducing_inputs,
     osgpr_update,
     predict_state,
 )

@@ -12,6 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from continuumkit.learning.dpmeans import DPMeans
+from continuumkit.learning.ogpoe_experts import global_posterior
+from continuumkit.learning.ogpoe_options import AUTO, is_auto
+from continuumkit.learning.scaling import given_scale
 from continuumkit.learning.shared_hyperparameters import SharedHyperparameters
 from continuumkit.learning.sparse_gp import GPState
 from continuumkit.learning.update_plan import PendingSamples
@@ -39,6 +42,35 @@ _FORMAT = "ogpoe"
 _STATE_FIELDS = ("inducing_inputs", "lengthscale", "variance", "noise_variance", "q_mu", "q_cov")
 
 
+def saved_params(model) -> dict:
+    """The model's parameters as a file stores them: flat, the options under their former names
+    (which older files share), arrays as lists."""
+    scale = given_scale(model.input_scale, model.standardize)
+    return {
+        "num_inducing": model.num_inducing,
+        "cluster_size": model.cluster_size,
+        "aggregation": model.aggregation,
+        "lengthscale_bound": model.lengthscale_bound,
+        "standardize": model.standardize,
+        "max_experts": model.max_experts,
+        "distance": model.distance,
+        "max_iter": model.max_iter,
+        "min_noise_variance": model.min_noise_variance,
+        "min_signal_variance": model.min_signal_variance,
+        "inducing_refresh": np.atleast_1d(model.inducing_refresh).tolist(),
+        "seed": model.seed,
+        "forgetting": model.forgetting,
+        "input_scale": None if scale is None else [a.tolist() for a in scale],
+        "max_batch_updates": model.max_batch_updates,
+        "mode": model.mode,
+        "reservoir_size": model.reservoir_size,
+        "global_expert": AUTO if is_auto(model.global_expert) else bool(model.global_expert),
+        "global_mean": model.global_mean,
+        "shared_starts": model.shared_starts,
+        "shared_refit_growth": model.shared_refit_growth,
+    }
+
+
 def save_model(model, path) -> Path:
     """The body of `OGPoE.save`."""
     if not model.is_fitted:
@@ -49,7 +81,7 @@ def save_model(model, path) -> Path:
     }
     meta = {
         "format_version": FORMAT_VERSION,
-        "params": model._params(),
+        "params": saved_params(model),
         "has_mean_function": model.mean_function is not None,
         "squeeze": bool(model._squeeze),
         "n_batches": model.n_batches_,
@@ -245,7 +277,7 @@ def load_model(cls, path, mean_function=None):
         except (TypeError, ValueError, KeyError) as exc:
             raise ValueError(f"{f.path}: meta['shared']['rng'] is not valid ({exc})") from None
     # the global expert is a function of the saved reservoir, hyperparameters and Z
-    model._global = model._global_posterior() if model._global_on else None
+    model._global = global_posterior(model) if model._global_on else None
     return model
 
 

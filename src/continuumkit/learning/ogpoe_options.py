@@ -13,6 +13,9 @@ them.
 
 from __future__ import annotations
 
+import copy
+import warnings
+
 import numpy as np
 
 from continuumkit._validation import as_float_array, as_int, as_scalar
@@ -207,3 +210,61 @@ FLAT_NAMES = {
 }
 #: the option groups' classes, by OGPoE's parameter name
 GROUPS = {"fitting": FitOptions, "shared": SharedOptions}
+#: the option groups' defaults, read where a group is None
+DEFAULT_OPTIONS = {group: cls() for group, cls in GROUPS.items()}
+
+
+def set_former(model, flat: dict, stacklevel: int) -> None:
+    """Set former parameters of their own (`FLAT_NAMES`) on ``model`` as options, in copies of
+    their groups, each with a DeprecationWarning (``stacklevel`` as for ``warnings.warn`` from
+    here)."""
+    for name, value in flat.items():
+        if name not in FLAT_NAMES:
+            raise TypeError(f"OGPoE got an unexpected keyword argument {name!r}")
+        group, field = FLAT_NAMES[name]
+        warnings.warn(
+            f"OGPoE({name}=...) is deprecated: pass {group}={GROUPS[group].__name__}({field}=...)",
+            DeprecationWarning,
+            stacklevel=stacklevel,
+        )
+        current = getattr(model, group)
+        options = GROUPS[group]() if current is None else copy.copy(current)
+        setattr(options, field, value)
+        setattr(model, group, options)
+
+
+def from_flat(params: dict) -> dict:
+    """A saved file's flat parameters (the options under their former names) as constructor
+    arguments: the top-level parameters, and a group for each group with an option that is not
+    its default."""
+    top = {k: v for k, v in params.items() if k not in FLAT_NAMES}
+    groups: dict[str, dict] = {}
+    for name, (group, field) in FLAT_NAMES.items():
+        if name in params and not _same_option(
+            params[name], getattr(DEFAULT_OPTIONS[group], field)
+        ):
+            groups.setdefault(group, {})[field] = params[name]
+    return {**top, **{g: GROUPS[g](**kw) for g, kw in groups.items()}}
+
+
+def _same_option(value, default) -> bool:
+    """Whether a saved option is its default (a saved inducing_refresh is a list)."""
+    if isinstance(value, (list, tuple)) and not isinstance(default, (list, tuple, str)):
+        return len(value) == 1 and value[0] == default
+    return type(value) is type(default) and value == default
+
+
+def _former(group: str, field: str) -> property:
+    def get(self):
+        options = getattr(self, group)
+        return getattr(options if options is not None else DEFAULT_OPTIONS[group], field)
+
+    get.__doc__ = f"``{group}.{field}`` (its former parameter of its own, read-only)."
+    return property(get)
+
+
+def add_former_attributes(cls) -> None:
+    """The former parameters as read-only attributes of ``cls``: what the model's code and older
+    callers read."""
+    for name, (group, field) in FLAT_NAMES.items():
+        setattr(cls, name, _former(group, field))

@@ -4,6 +4,8 @@ user gives (``input_scale``), and the check that scaled data stay far from overf
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from continuumkit._validation import as_float_array
@@ -12,6 +14,8 @@ __all__ = ["MAX_SCALED", "check_scaled", "given_scale", "identity_scale", "mean_
 
 #: standardised data beyond this are refused (their squares and products must stay finite)
 MAX_SCALED = 1e100
+#: a later batch this many first-batch standard deviations out warns that the scaling is off
+_SCALE_WARNING = 10.0
 
 
 def given_scale(scale, standardize, n_features=None):
@@ -67,3 +71,38 @@ def mean_std(a):
 def identity_scale(n):
     """(zeros, ones): no scaling of n columns."""
     return np.zeros(n), np.ones(n)
+
+
+def fix_scaling(model, X, R) -> None:
+    """Fix a model's scaling (``x_mean_``, ``x_scale_``, ``y_mean_``, ``y_scale_``) from its
+    ``standardize`` and ``input_scale`` and the data X, R (the outputs less the prior mean)."""
+    s = model.standardize
+    inputs = s is True or s == "inputs"
+    outputs = s is True or s == "outputs"
+    given = given_scale(model.input_scale, s, X.shape[1])
+    if given is not None:
+        model.x_mean_, model.x_scale_ = given
+    else:
+        model.x_mean_, model.x_scale_ = mean_std(X) if inputs else identity_scale(X.shape[1])
+    model._scale_from_batch = given is None and inputs
+    model.y_mean_, model.y_scale_ = mean_std(R) if outputs else identity_scale(R.shape[1])
+
+
+def scale_batch(model, X, R):
+    """A batch in the model's standardised units, checked; warns once when the scaling came
+    from the first batch and this one lies far outside it."""
+    Xs, Rs = (X - model.x_mean_) / model.x_scale_, (R - model.y_mean_) / model.y_scale_
+    check_scaled(X=Xs, y=Rs)
+    if getattr(model, "_scale_from_batch", False) and not getattr(model, "_warned_scale", False):
+        spread = float(np.max(np.abs(Xs)))
+        if spread > _SCALE_WARNING:
+            model._warned_scale = True
+            warnings.warn(
+                f"a batch lies {spread:.3g} standard deviations of the first batch from "
+                "its mean: the input scaling estimated from the first batch does not cover "
+                "the stream, so DP-means will open many small clusters; give the scaling "
+                "with OGPoE(input_scale=(mean, std)) (or call fit on representative data)",
+                UserWarning,
+                stacklevel=3,
+            )
+    return Xs, Rs

@@ -19,7 +19,7 @@ The same reservoir also gives a *global expert*
 (``OGPoE(shared=SharedOptions(global_expert=True))``): the SGPR posterior on the current
 reservoir with the shared hyperparameters, uncapped, and inducing inputs that start from the
 last fit's optimised ones and follow the stream by the variance rule of
-[`swap_inducing_inputs`][continuumkit.learning.sparse_gp.swap_inducing_inputs]. It is a coarse
+[`swap_inducing_inputs`][continuumkit.learning.inducing.swap_inducing_inputs]. It is a coarse
 model of the whole stream that the local experts refine where they have data. With a linear mean
 (``SharedOptions(global_mean="linear")``) an affine map fitted to the reservoir by least squares
 is its prior mean and the posterior models the residual, so far from every expert's data the
@@ -31,12 +31,11 @@ import copy
 
 import numpy as np
 
+from continuumkit.learning.inducing import initial_inducing_inputs, swap_inducing_inputs
 from continuumkit.learning.kernels import SquaredExponential
 from continuumkit.learning.sparse_gp import (
     GPState,
     fit_sgpr,
-    initial_inducing_inputs,
-    swap_inducing_inputs,
 )
 from continuumkit.threads import single_blas_thread
 
@@ -122,6 +121,18 @@ class SharedHyperparameters:
         self.noise_variance = None
         self.inducing_inputs = None  # the global expert's, (M, D)
         self.lower_bound = float("nan")  # the kept fit's collapsed bound on the reservoir
+
+    @classmethod
+    def for_model(cls, model) -> SharedHyperparameters:
+        """The shared fit of an `OGPoE` model, from its parameters and ``shared`` options."""
+        return cls(
+            model.reservoir_size,
+            model.num_inducing,
+            model.max_iter,
+            model.seed,
+            model.shared_starts,
+            model.shared_refit_growth,
+        )
 
     def add(self, X, R) -> bool:
         """Offer a batch to the reservoir; True when a refit is due."""

@@ -3,7 +3,8 @@
 Camera (`PinholeCamera`, OpenCV convention), shape prior and curvature correction
 (`ShapePrior`), silhouettes (`hard_mask`, `soft_mask`), background
 subtraction (`ColorRangeBackground`, `GaussianMixtureBackground`), the segmentation
-itself (`segment_robot`, `segment_sequence`) and its scores (`iou`,
+itself (`segment_robot`, `segment_sequence`; its energy on two backends in `energy`, the
+verdict's contour evidence in `evidence`) and its scores (`iou`,
 `dice`, `centerline_distance`).
 
 Layer: the methods. Imports the shared machinery and the models; never `sim`, `io`, `loop`,
