@@ -18,7 +18,7 @@ import numpy as np
 
 from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.kinematics import ConcentricTubeRobot
-from continuumkit.kinematics.concentric_tube import KERNELS, LANE_KERNELS
+from continuumkit.kinematics.ctr_solvers import KERNELS, LANE_KERNELS
 
 
 def _reference_solver():
@@ -120,30 +120,30 @@ def bench(quick: bool) -> list[BenchResult]:
         f"{fast['integration_error']:.1e} m (certified <= 1e-6 m); compile_s: loading the "
         "cached kernels or compiling them"
     )
-    return [
-        BenchResult(
-            name="CTR solve, warm-started along a trajectory",
-            value=fast["warm"] * 1e3,
-            unit="ms/solve",
-            target=0.15,
-            higher_is_better=False,
-            compile_s=fast["compile_single"],
-            baseline="JAX backend",
-            baseline_value=base["warm"] * 1e3,
-            repeats=repeats,
-            notes=common,
+    solves = (  # name, timing key, target [ms], notes
+        ("CTR solve, warm-started along a trajectory", "warm", 0.15, common),
+        (
+            "CTR solve, cold (default initial guess)",
+            "cold",
+            0.8,
+            f"{fast['iterations']:.1f} Newton iterations on average; {note}",
         ),
-        BenchResult(
-            name="CTR solve, cold (default initial guess)",
-            value=fast["cold"] * 1e3,
-            unit="ms/solve",
-            target=0.8,
-            higher_is_better=False,
-            compile_s=fast["compile_single"],
-            baseline="JAX backend",
-            baseline_value=base["cold"] * 1e3,
-            repeats=repeats,
-            notes=f"{fast['iterations']:.1f} Newton iterations on average; {note}",
+    )
+    return [
+        *(
+            BenchResult(
+                name=name,
+                value=fast[key] * 1e3,
+                unit="ms/solve",
+                target=target,
+                higher_is_better=False,
+                compile_s=fast["compile_single"],
+                baseline="JAX backend",
+                baseline_value=base[key] * 1e3,
+                repeats=repeats,
+                notes=notes,
+            )
+            for name, key, target, notes in solves
         ),
         BenchResult(
             name=f"CTR tip_positions, batch of {n_batch}, cold",

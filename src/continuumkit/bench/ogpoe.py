@@ -18,8 +18,8 @@ import numpy as np
 from continuumkit.bench import BenchResult, median_time, register
 from continuumkit.learning import OGPoE, fit_sgpr, osgpr_update
 from continuumkit.learning.bounds import predict_gp
+from continuumkit.learning.inducing import mix_inducing_inputs
 from continuumkit.learning.kernels import SquaredExponential
-from continuumkit.learning.sparse_gp import mix_inducing_inputs
 from continuumkit.padding import bucket_size
 
 
@@ -172,32 +172,39 @@ def bench(quick: bool) -> list[BenchResult]:
             higher_is_better=False,
             repeats=repeats,
         ),
-        BenchResult(
-            f"OGPoE single-query prediction ({model.n_experts} experts)",
-            1.0 / t_single,
-            "Hz",
-            target=106.0,
-            baseline="exact GP on 1000, mean only",
-            baseline_value=1.0 / t_exact,
-            repeats=repeats,
-        ),
-        BenchResult(
-            f"OGPoE single-query prediction, all {many.n_experts} experts fused",
-            1.0 / t_many,
-            "Hz",
-            target=1000.0,
-            baseline="Cholesky per query (before), device call only",
-            baseline_value=1.0 / t_old,
-            repeats=repeats,
-        ),
-        BenchResult(
-            f"OGPoE single-query prediction, nearest=8 of {many.n_experts} experts",
-            1.0 / t_near,
-            "Hz",
-            target=5000.0,
-            baseline="all experts fused",
-            baseline_value=1.0 / t_many,
-            repeats=repeats,
+        *(
+            BenchResult(
+                f"OGPoE single-query prediction{which}",
+                1.0 / t,
+                "Hz",
+                target=target,
+                baseline=baseline,
+                baseline_value=1.0 / t_base,
+                repeats=repeats,
+            )
+            for which, t, target, baseline, t_base in (
+                (
+                    f" ({model.n_experts} experts)",
+                    t_single,
+                    106.0,
+                    "exact GP on 1000, mean only",
+                    t_exact,
+                ),
+                (
+                    f", all {many.n_experts} experts fused",
+                    t_many,
+                    1000.0,
+                    "Cholesky per query (before), device call only",
+                    t_old,
+                ),
+                (
+                    f", nearest=8 of {many.n_experts} experts",
+                    t_near,
+                    5000.0,
+                    "all experts fused",
+                    t_many,
+                ),
+            )
         ),
         BenchResult(
             "OGPoE batched prediction (200 queries)",

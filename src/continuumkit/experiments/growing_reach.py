@@ -31,6 +31,25 @@ from continuumkit.sim.growing_loops import (
 )
 
 
+def _published(mean_mm: float, sd_mm: float, length_mm: float, table: str) -> dict:
+    """A reaching experiment's published figures (the reference column, never an input) and
+    where each comes from: the mean and SD of the total error in ``table`` of chapter 2, and
+    the deployed length."""
+    error_source = f"dissertation ch. 2, {table}"
+    return {
+        "published": {
+            "total_error_mean_mm": mean_mm,
+            "total_error_sd_mm": sd_mm,
+            "final_length_mm": length_mm,
+        },
+        "sources": {
+            "total_error_mean_mm": error_source,
+            "total_error_sd_mm": error_source,
+            "final_length_mm": f"dissertation ch. 2, deployed length ~{length_mm:.0f} mm",
+        },
+    }
+
+
 def _error_stats(rows):
     """mean and sd [mm] of the controller, localization and total errors over target rows."""
     r = 1e3 * rows[:, :3]
@@ -195,16 +214,7 @@ def reach_free(quick: bool, seed: int, progress: Progress) -> Result:
     return Result(
         name="growing-reach-free",
         metrics=metrics,
-        published={
-            "total_error_mean_mm": 3.22,
-            "total_error_sd_mm": 1.31,
-            "final_length_mm": 308.0,
-        },
-        sources={
-            "total_error_mean_mm": "dissertation ch. 2, Table 2.1 (hardware, 5 runs)",
-            "total_error_sd_mm": "dissertation ch. 2, Table 2.1 (hardware, 5 runs)",
-            "final_length_mm": "dissertation ch. 2, deployed length ~308 mm",
-        },
+        **_published(3.22, 1.31, 308.0, "Table 2.1 (hardware, 5 runs)"),
         figures={"paths": fig},
         tables={"targets (corrected)": per_target, "estimators": summary},
         notes=(
@@ -256,16 +266,7 @@ def reach_channel(quick: bool, seed: int, progress: Progress) -> Result:
     return Result(
         name="growing-reach-channel",
         metrics=metrics,
-        published={
-            "total_error_mean_mm": 4.56,
-            "total_error_sd_mm": 1.56,
-            "final_length_mm": 424.0,
-        },
-        sources={
-            "total_error_mean_mm": "dissertation ch. 2, Table 2.2 (hardware, 5 runs per branch)",
-            "total_error_sd_mm": "dissertation ch. 2, Table 2.2 (hardware, 5 runs per branch)",
-            "final_length_mm": "dissertation ch. 2, deployed length ~424 mm",
-        },
+        **_published(4.56, 1.56, 424.0, "Table 2.2 (hardware, 5 runs per branch)"),
         figures={"channel": fig},
         tables={"targets (corrected)": per_target, "estimators": summary},
         notes=(

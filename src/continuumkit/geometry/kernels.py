@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import continuumkit.runtime  # noqa: F401  (float64 before any JAX)
 
 __all__ = [
+    "chain",
     "hat",
     "mean_rotation",
     "pose",
@@ -120,6 +121,18 @@ def se3_exp(xi: jax.Array) -> jax.Array:
     V = eye + B[..., None, None] * W + C[..., None, None] * W2
     p = jnp.einsum("...ij,...j->...i", V, v)
     return pose(R, p)
+
+
+def chain(g0: jax.Array, steps: jax.Array) -> jax.Array:
+    """The poses g_0 = g0, g_{k+1} = g_k steps_k along a grid: (n + 1, 4, 4) from a (4, 4) start
+    and (n, 4, 4) steps (each a step's se3_exp), by one sequential scan."""
+
+    def body(g, step):
+        g_next = g @ step
+        return g_next, g_next
+
+    _, gs = jax.lax.scan(body, g0, steps)
+    return jnp.concatenate([g0[None], gs], axis=0)
 
 
 def se3_log(T: jax.Array) -> jax.Array:

@@ -78,14 +78,7 @@ def _integrate_frames(g0: jax.Array, u_nodes: jax.Array, ds) -> jax.Array:
     omega = 0.5 * ds * (xi[:, 0] + xi[:, 1]) + (np.sqrt(3.0) / 12.0) * ds**2 * _se3_bracket(
         xi[:, 0], xi[:, 1]
     )
-    steps = geometry.kernels.se3_exp(omega)
-
-    def body(g, step):
-        g_next = g @ step
-        return g_next, g_next
-
-    _, gs = jax.lax.scan(body, g0, steps)
-    return jnp.concatenate([g0[None], gs], axis=0)
+    return geometry.kernels.chain(g0, geometry.kernels.se3_exp(omega))
 
 
 _integrate_frames_jit = jax.jit(_integrate_frames)

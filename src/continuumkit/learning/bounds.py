@@ -76,16 +76,18 @@ def unpack_params(theta, M, D, kernel_type=SquaredExponential):
     return Z, kernel, noise
 
 
+def _batch_terms(Z, kernel, noise, X, Y, w, jitter):
+    """What both bounds start from: M, p, the batch's weight N, sigma, K_zz and its jittered
+    Cholesky factor, K_zf and Y with the masked samples (w = 0) zeroed."""
+    Kzz = kernel.gram(Z, Z)
+    L = cholesky_jittered(Kzz, jitter)
+    Kzf = kernel.gram(Z, X) * w[None, :]
+    return Z.shape[0], Y.shape[1], jnp.sum(w), jnp.sqrt(noise), Kzz, L, Kzf, Y * w[:, None]
+
+
 def sgpr_terms(Z, kernel, noise, X, Y, w, jitter):
     """Titsias' collapsed bound and the optimal q(u) (masked rows have w = 0)."""
-    M = Z.shape[0]
-    p = Y.shape[1]
-    N = jnp.sum(w)
-    sigma = jnp.sqrt(noise)
-    Kuu = kernel.gram(Z, Z)
-    L = cholesky_jittered(Kuu, jitter)
-    Kuf = kernel.gram(Z, X) * w[None, :]
-    Yw = Y * w[:, None]
+    M, p, N, sigma, Kuu, L, Kuf, Yw = _batch_terms(Z, kernel, noise, X, Y, w, jitter)
     A = lower_solve(L, Kuf) / sigma
     AAT = A @ A.T
     LB = jnp.linalg.cholesky(jnp.eye(M) + AAT)
@@ -126,16 +128,9 @@ def osgpr_terms(Z, kernel, noise, X, Y, w, Za, Sainv_ma, P, const, jitter):
     With W = Lb^-1 K_ba: D = I + Lb^-1 K_bf K_fb Lb^-T / sigma^2 + W P W', c = K_bf y / sigma^2 +
     K_ba S_a^-1 m_a, and the trace term tr[P (K_aa - Q_aa)].
     """
-    M = Z.shape[0]
-    p = Y.shape[1]
-    N = jnp.sum(w)
-    sigma = jnp.sqrt(noise)
-    Kbb = kernel.gram(Z, Z)
-    Lb = cholesky_jittered(Kbb, jitter)
-    Kbf = kernel.gram(Z, X) * w[None, :]
+    M, p, N, sigma, Kbb, Lb, Kbf, Yw = _batch_terms(Z, kernel, noise, X, Y, w, jitter)
     Kba = kernel.gram(Z, Za)
     Kaa_cur = kernel.gram(Za, Za)
-    Yw = Y * w[:, None]
 
     c = Kbf @ Yw / noise + Kba @ Sainv_ma
     Lbinv_c = lower_solve(Lb, c)

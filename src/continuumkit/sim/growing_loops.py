@@ -43,6 +43,16 @@ def limit_step(dq):
     return dq / scale if scale > 1 else dq
 
 
+def jacobian_estimator(kind: str, J0, noise_floor: float):
+    """The Jacobian estimator of a run: ``"corrected"`` (rotation + magnitude corrections,
+    tangent orientation), ``"broyden"``, or None (``"fixed"``: J0 kept)."""
+    if kind == "corrected":
+        return OnlineJacobian(J0, orientation="tangent", noise_floor=noise_floor)
+    if kind == "broyden":
+        return BroydenJacobian(J0, noise_floor=noise_floor)
+    return None
+
+
 def run_path(world, estimator_kind, targets, q0, noise=None, rng=None, noise_floor=1e-6):
     """Follow ``targets`` with pose feedback; errors are against the true tip.
 
@@ -72,12 +82,7 @@ def run_path(world, estimator_kind, targets, q0, noise=None, rng=None, noise_flo
     J0 = finite_difference_jacobian(tip, q, [500.0, 500.0, 500.0, 2e-3])
     T = world.tip_pose(q[:3], q[3])  # after the increments, which moved the world
     x, t = measure(T)
-    if estimator_kind == "corrected":
-        est = OnlineJacobian(J0, orientation="tangent", noise_floor=noise_floor)
-    elif estimator_kind == "broyden":
-        est = BroydenJacobian(J0, noise_floor=noise_floor)
-    else:
-        est = None
+    est = jacobian_estimator(estimator_kind, J0, noise_floor)
     errors, sigmas, lengths, columns = [], [], [], []
     for k in range(1, len(targets)):
         J = J0 if est is None else est.jacobian_
@@ -149,12 +154,7 @@ def reach_policy(
     J0 = np.stack(cols, axis=1)
     m = yield q
     T, x, t = m.truth["pose"], m["tip"], m["tangent"]
-    if kind == "corrected":
-        est = OnlineJacobian(J0, orientation="tangent", noise_floor=NOISE_FLOOR)
-    elif kind == "broyden":
-        est = BroydenJacobian(J0, noise_floor=NOISE_FLOOR)
-    else:
-        est = None
+    est = jacobian_estimator(kind, J0, NOISE_FLOOR)
     actual.append(T[:3, 3].copy())
     est_path.append(x.copy())
     start = x.copy()

@@ -180,14 +180,7 @@ class ShapePrior:
 def prior_frames(base_pose, twists, ds, du) -> jax.Array:
     """Traceable: frames g_{k+1} = g_k exp(ds_k [v_k, u_k + (du_k, 0)]^), (n + 1, 4, 4)."""
     xi = twists.at[:, 3:5].add(du)
-    steps = geometry.kernels.se3_exp(ds[:, None] * xi)
-
-    def body(g, T):
-        g = g @ T
-        return g, g
-
-    _, gs = jax.lax.scan(body, base_pose, steps)
-    return jnp.concatenate([base_pose[None], gs], axis=0)
+    return geometry.kernels.chain(base_pose, geometry.kernels.se3_exp(ds[:, None] * xi))
 
 
 _frames_jit = jax.jit(prior_frames)
