@@ -31,6 +31,8 @@ _WHERE = {
     "integrate_centerline": "rod",
     "tube_surface": "rod",
     "VineRobot": "vine",
+    "TDCRShape": "tendon_robot",
+    "TendonDrivenRobot": "tendon_robot",
 }
 
 __all__ = sorted(_WHERE)
