@@ -10,7 +10,7 @@ nav:
   - Home: index.md
   - Design: design.md
   - Methods:
-      - Mechanics (arcs, rods, concentric tubes, vine): methods/mechanics.md
+      - Mechanics (arcs, rods, concentric tubes, tendon robots, vine): methods/mechanics.md
       - Jacobian control and magnet localization: methods/jacobian-control.md
       - OGPoE (online learning): methods/ogpoe.md
       - Cable dynamics, observer, disturbance rejection: methods/cable-dynamics.md

@@ -108,4 +108,5 @@ def _load() -> None:
         online_learner,
         segmentation,
         startup,
+        tdcr,
     )

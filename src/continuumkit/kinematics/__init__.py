@@ -1,15 +1,16 @@
 """Models of shape: deterministic maps from actuation to backbone shape (no time, no noise).
 
-Names load on first use: the concentric-tube robot (`ConcentricTubeRobot`) runs on
-numba kernels and does not import JAX, so a script that only solves tubes starts in a
-fraction of a second; the other models are JAX (float64 and the compile cache of
+Names load on first use: the concentric-tube robot (`ConcentricTubeRobot`) and the
+tendon-driven robot's Cosserat model (`TendonDrivenRobot`) run on numba kernels and do not
+import JAX, so a script that only solves them starts in a fraction of a second; the other models are JAX (float64 and the compile cache of
 [`continuumkit.runtime`][continuumkit.runtime] are applied when they load).
 
 Holds: constant curvature (`constant_curvature`), rods (`rod`), concentric tubes
 (`concentric_tube`, its types `ctr_types`, joint limits `ctr_joints`, continuation
 `ctr_continuation`, backends `ctr_solvers`, the JAX model `cosserat_ctr`, the numba kernels
 `cosserat_native` written once with the lane operations of `lanes`, and their SIMD batch
-`cosserat_lanes`), the vine robot (`vine`). Layer: the models of shape. Imports the shared
+`cosserat_lanes`), tendon-driven robots (`tendon_robot`, its numba kernels `tdcr_native`), the
+vine robot (`vine`). Layer: the models of shape. Imports the shared
 machinery only (`geometry`, `roots`, `integrators`, `native`, ...); the methods, the simulators
 and the experiments import it.
 """

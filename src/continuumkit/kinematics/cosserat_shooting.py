@@ -134,9 +134,13 @@ def residual_and_jacobian(P, x, beta, alpha, F, M, g, r, J):
 def lin_solve(A, b, out):
     """out = A^-1 b by Gaussian elimination with partial pivoting (A, b unchanged); a singular
     A gives non-finite entries (like LAPACK's answer under jnp.linalg.solve)."""
-    n = b.shape[0]
-    a = A.copy()
-    v = b.copy()
+    lin_solve_in_place(A.copy(), b.copy(), out)
+
+
+@njit
+def lin_solve_in_place(a, v, out):
+    """`lin_solve` that overwrites a and v (work arrays: no copies)."""
+    n = v.shape[0]
     for col in range(n):
         p = col
         best = abs(a[col, col])

@@ -50,8 +50,12 @@ DEPENDS = (
     "continuumkit.kinematics.cosserat_shooting",
 )
 njit = jit_for(__name__, DEPENDS)
-lin_solve, norm_inf = kernels_from(
-    __name__, "continuumkit.kinematics.cosserat_shooting", "lin_solve", "norm_inf"
+lin_solve, lin_solve_in_place, norm_inf = kernels_from(
+    __name__,
+    "continuumkit.kinematics.cosserat_shooting",
+    "lin_solve",
+    "lin_solve_in_place",
+    "norm_inf",
 )
 
 __all__ = ["N_STATE", "integrate", "residual", "rhs", "scales", "solve"]
@@ -61,9 +65,9 @@ N_STATE = 18
 
 
 @njit
-def rhs(y, kse, kbt, routing, tau, active, M, q, z, dy):
-    """dy = y' at one point; ``active[i]``: tendon i passes it. M (6, 6), q (6,), z (6,) are
-    work arrays."""
+def rhs(y, kse, kbt, routing, tau, active, M, q, z, A, B, dy):
+    """dy = y' at one point; ``active[i]``: tendon i passes it. M (6, 6), q (6,), z (6,),
+    A, B (3, 3) are work arrays."""
     v0, v1, v2 = y[12], y[13], y[14] + 1.0
     u0, u1, u2 = y[15], y[16], y[17]
     M[:, :] = 0.0
@@ -74,8 +78,6 @@ def rhs(y, kse, kbt, routing, tau, active, M, q, z, dy):
     m0, m1, m2 = kbt[0] * u0, kbt[1] * u1, kbt[2] * u2
     a0 = a1 = a2 = 0.0
     b0 = b1 = b2 = 0.0
-    A = np.empty((3, 3))
-    B = np.empty((3, 3))
     for t in range(tau.shape[0]):
         dy[N_STATE + t] = 0.0
         if not active[t]:
@@ -130,7 +132,7 @@ def rhs(y, kse, kbt, routing, tau, active, M, q, z, dy):
     q[3] = -(u1 * m2 - u2 * m1) - (v1 * n2 - v2 * n1) - b0
     q[4] = -(u2 * m0 - u0 * m2) - (v2 * n0 - v0 * n2) - b1
     q[5] = -(u0 * m1 - u1 * m0) - (v0 * n1 - v1 * n0) - b2
-    lin_solve(M, q, z)
+    lin_solve_in_place(M, q, z)
     for i in range(6):
         dy[12 + i] = z[i]
     for i in range(3):
@@ -202,6 +204,7 @@ def integrate(x, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, state
     ny = states.shape[1]
     T = tau.shape[0]
     M, q, z = np.empty((6, 6)), np.empty(6), np.empty(6)
+    A, B = np.empty((3, 3)), np.empty((3, 3))
     k1, k2, k3, k4, yt = np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny)
     active = np.empty(T, np.bool_)
     y0 = states[0]
@@ -218,16 +221,16 @@ def integrate(x, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, state
         h = lengths[seg] / n_steps
         for _ in range(n_steps):
             y = states[row]
-            rhs(y, kse, kbt, routing, tau, active, M, q, z, k1)
+            rhs(y, kse, kbt, routing, tau, active, M, q, z, A, B, k1)
             for j in range(ny):
                 yt[j] = y[j] + 0.5 * h * k1[j]
-            rhs(yt, kse, kbt, routing, tau, active, M, q, z, k2)
+            rhs(yt, kse, kbt, routing, tau, active, M, q, z, A, B, k2)
             for j in range(ny):
                 yt[j] = y[j] + 0.5 * h * k2[j]
-            rhs(yt, kse, kbt, routing, tau, active, M, q, z, k3)
+            rhs(yt, kse, kbt, routing, tau, active, M, q, z, A, B, k3)
             for j in range(ny):
                 yt[j] = y[j] + h * k3[j]
-            rhs(yt, kse, kbt, routing, tau, active, M, q, z, k4)
+            rhs(yt, kse, kbt, routing, tau, active, M, q, z, A, B, k4)
             nxt = states[row + 1]
             for j in range(ny):
                 nxt[j] = y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
@@ -259,20 +262,57 @@ def residual(x, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, F, Mt,
     r[5] = (kbt[2] * y[17] - g[5] - l2) / mc
 
 
+#: Broyden iterations a warm start may take before it falls back to Newton
+BROYDEN_BUDGET = 8
+
+
 @njit
-def solve(x0, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, F, Mt, tol, max_it, x,
-          J, states):  # fmt: skip
-    """Damped Newton from x0 into x on the tip conditions, the Jacobian J (6, 6) by forward
-    differences (steps of 1e-7 (1 + |x_j|), x in units of F_c and M_c), the step halved while
-    the residual's infinity norm does not fall (at most 30 halvings). Returns (converged:
-    |r|_inf <= tol, iterations, |r|_inf); ``states`` holds the accepted iterate's nodes."""
-    r, rt, dx = np.empty(6), np.empty(6), np.empty(6)
-    xt = np.empty(6)
+def _step(x, dx, t, xt):
+    for i in range(6):
+        xt[i] = x[i] - t * dx[i]
+
+
+@njit
+def solve(x0, J0, warm, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, F, Mt, tol,
+          max_it, x, J, states):  # fmt: skip
+    """The tip conditions solved from x0 into x. A ``warm`` start first takes Broyden's good
+    method from the Jacobian J0 (one integration an iteration, at most `BROYDEN_BUDGET`, while
+    the residual falls); then damped Newton, the Jacobian by forward differences (steps of
+    1e-7 (1 + |x_j|), x in units of F_c and M_c), the step halved while the residual's infinity
+    norm does not fall (at most 30 halvings). Returns (converged: |r|_inf <= tol, iterations,
+    |r|_inf); ``states`` holds the accepted iterate's nodes and J the last Jacobian (for the
+    next warm start)."""
+    r, rt, dx, xt = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
     x[:] = x0
     residual(x, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, F, Mt, states, r)
     res = norm_inf(r)
     work = np.empty_like(states)
     it = 0
+    if warm:
+        J[:, :] = J0
+        while it < BROYDEN_BUDGET and not res <= tol:
+            lin_solve(J, r, dx)
+            _step(x, dx, 1.0, xt)
+            residual(xt, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, F, Mt, work,
+                     rt)  # fmt: skip
+            trial = norm_inf(rt)
+            if not trial < res:
+                break
+            it += 1
+            # J += (dr - J s) s^T / (s^T s), s = -dx the step taken
+            ss = 0.0
+            for i in range(6):
+                ss += dx[i] * dx[i]
+            for i in range(6):
+                acc = rt[i] - r[i]
+                for j in range(6):
+                    acc += J[i, j] * dx[j]
+                for j in range(6):
+                    J[i, j] -= acc * dx[j] / ss
+            x[:] = xt
+            r[:] = rt
+            res = trial
+            states[:, :] = work
     while it < max_it and not res <= tol:
         it += 1
         for j in range(6):
@@ -287,8 +327,7 @@ def solve(x0, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, F, Mt, t
         t = 1.0
         accepted = False
         for _ in range(31):
-            for i in range(6):
-                xt[i] = x[i] - t * dx[i]
+            _step(x, dx, t, xt)
             residual(xt, kse, kbt, routing, tau, tendon_segment, lengths, n_steps, F, Mt, work,
                      rt)  # fmt: skip
             trial = norm_inf(rt)

@@ -43,10 +43,11 @@ def warm_up(kernels) -> None:
     kse, kbt, lengths = np.array([1e4, 1e4, 3e4]), np.array([0.1, 0.1, 0.08]), np.array([0.2])
     x0, w = np.zeros(6), np.zeros(3)
     states = np.empty((5, 19))
-    kernels.solve(
-        x0, kse, kbt, routing, tau, seg, lengths, 4, w, w, 1e-10, 2, np.empty(6),
-        np.empty((6, 6)), states,
-    )  # fmt: skip
+    for warm in (False, True):
+        kernels.solve(
+            x0, np.eye(6), warm, kse, kbt, routing, tau, seg, lengths, 4, w, w, 1e-10, 2,
+            np.empty(6), np.empty((6, 6)), states,
+        )  # fmt: skip
     kernels.integrate(x0, kse, kbt, routing, tau, seg, lengths, 4, states)
 
 
@@ -86,6 +87,12 @@ class TDCRShape:
             and EI / L (L the total length); pass the shape (or this vector) as
             ``initial_guess`` to warm-start the next solve.
         tensions: (T,) the tensions it carries [N] (None for ``"cc"``).
+        jacobian: (6, 6) the tip conditions' Jacobian from the last iteration (a difference
+            Jacobian or its Broyden update), or None; a shape passed as ``initial_guess`` hands
+            it on, so the warm start runs Broyden iterations (one integration each).
+        wrench: (2, 3) the tip force (row 0) and moment (row 1) it carries (None for ``"cc"``).
+        previous: (tensions, shooting) of the shape this one was warm-started from under the
+            same tip wrench, or None; the next warm start extrapolates along the two.
     """
 
     arclength: np.ndarray
@@ -104,6 +111,9 @@ class TDCRShape:
     integration_error: float
     shooting: np.ndarray | None = None
     tensions: np.ndarray | None = None
+    jacobian: np.ndarray | None = None
+    wrench: np.ndarray | None = None
+    previous: tuple | None = None
 
     @property
     def tip_position(self) -> np.ndarray:
@@ -144,7 +154,7 @@ class TendonDrivenRobot:
         routing,
         tendon_segment,
         poisson_ratio: float = 0.3,
-        steps_per_disk: int = 4,
+        steps_per_disk: int = 2,
         tol: float = 1e-10,
         max_iterations: int = 30,
         tip_tolerance: float = 1e-6,
@@ -243,18 +253,26 @@ class TendonDrivenRobot:
 
     def _tendon_base_loads(self, tau):
         """The base's internal force and moment that the tendon tensions alone give."""
-        return (
-            np.array([0.0, 0.0, -tau.sum()]),
-            -np.cross(self._routing3, [0.0, 0.0, 1.0]).T @ tau,
-        )
+        rx, ry = self.routing.T  # m(0) = -sum tau_i r_i x e3 = sum tau_i (-r_y, r_x, 0)
+        return np.array([0.0, 0.0, -tau.sum()]), np.array([-(tau @ ry), tau @ rx, 0.0])
 
-    def _guess(self, kernels, initial_guess, tau) -> np.ndarray:
-        """A warm start: a shape's base loads moved by what its tensions' change moves them by
-        (exact for tendon loads alone), or a shooting vector as given."""
+    def _guess(self, kernels, initial_guess, tau, wrench) -> np.ndarray:
+        """A warm start from a shape: along a trajectory (the shape itself warm-started, the
+        same tip wrench) the secant x_k + t (x_k - x_{k-1}), t the projection of the tensions'
+        step onto the last one, clipped to [0, 2]; otherwise its base loads moved by what its
+        tensions' change moves them by (exact for tendon loads alone). A shooting vector is
+        taken as given."""
         if isinstance(initial_guess, TDCRShape):
             if initial_guess.shooting is None:
                 raise ValueError("initial_guess: a constant-curvature shape has no base loads")
             x = initial_guess.shooting.copy()
+            prev, same = initial_guess.previous, np.array_equal(initial_guess.wrench, wrench)
+            if prev is not None and same and prev[0].shape == tau.shape:
+                d_old, d_new = initial_guess.tensions - prev[0], tau - initial_guess.tensions
+                den = float(d_old @ d_old)
+                if den > 0.0:
+                    t = min(max(float(d_new @ d_old) / den, 0.0), 2.0)
+                    return x + t * (x - prev[1])
             if initial_guess.tensions is not None and initial_guess.tensions.shape == tau.shape:
                 fc, mc = kernels.scales(self._kbt, self.segment_lengths)
                 n_new, m_new = self._tendon_base_loads(tau)
@@ -304,18 +322,20 @@ class TendonDrivenRobot:
         if initial_guess is None:
             x0 = self._static_guess(kernels, tau, F, Mt, n)
         else:
-            x0 = self._guess(kernels, initial_guess, tau)
+            x0 = self._guess(kernels, initial_guess, tau, np.stack([F, Mt]))
         S = self.n_segments
         states = np.empty((S * n + 1, 18 + self.n_tendons))
         x, J = np.empty(6), np.empty((6, 6))
 
-        def newton(start, scale):
+        def newton(start, scale, J0=None):
             return kernels.solve(
-                start, *args, self.segment_lengths, n, scale * F, scale * Mt, self.tol,
-                self.max_iterations, x, J, states,
+                start, np.eye(6) if J0 is None else J0, J0 is not None, *args,
+                self.segment_lengths, n, scale * F, scale * Mt, self.tol, self.max_iterations,
+                x, J, states,
             )  # fmt: skip
 
-        conv, its, res = newton(x0, 1.0)
+        J0 = getattr(initial_guess, "jacobian", None)
+        conv, its, res = newton(x0, 1.0, J0)
         if not conv and initial_guess is None and (F.any() or Mt.any()):
             conv, its, res = self._continuation(newton, x, kernels, tau, n, its)
         # the integration error: the same base loads on half the steps (RK4: error / 15)
@@ -324,7 +344,14 @@ class TendonDrivenRobot:
         err = float(np.linalg.norm(coarse[-1, :3] - states[-1, :3])) / 15.0
         if n % 2:
             err = float("inf")  # no half grid to compare with
-        shape = self._shape(states, n, "cosserat", bool(conv), float(res), int(its), err, x, tau)
+        previous = None
+        if isinstance(initial_guess, TDCRShape) and initial_guess.tensions is not None:
+            if np.array_equal(initial_guess.wrench, np.stack([F, Mt])):
+                previous = (initial_guess.tensions, initial_guess.shooting)
+        shape = self._shape(
+            states, n, "cosserat", bool(conv), float(res), int(its), err, x, tau,
+            jacobian=J.copy() if its else J0, wrench=np.stack([F, Mt]), previous=previous,
+        )  # fmt: skip
         if raise_on_failure and not shape.converged:
             raise ConvergenceError(
                 f"TDCR solve did not converge in {its} iterations (residual {res:.3e}, tol "
@@ -355,17 +382,22 @@ class TendonDrivenRobot:
             its += k
         return conv, its, res
 
-    def _shape(self, states, n, model, conv, res, its, err, x, tau) -> TDCRShape:
+    def _grid(self, n: int) -> np.ndarray:
+        """The nodes' arc lengths for n steps a segment (cached: a read-only array)."""
+        cache = self.__dict__.setdefault("_grids", {})
+        if n not in cache:
+            starts = np.cumsum(self.segment_lengths) - self.segment_lengths
+            steps = np.arange(1, n + 1) / n
+            grid = np.concatenate(
+                [[0.0], *(a + L * steps for a, L in zip(starts, self.segment_lengths, strict=True))]
+            )
+            grid.flags.writeable = False
+            cache[n] = grid
+        return cache[n]
+
+    def _shape(self, states, n, model, conv, res, its, err, x, tau, **extra) -> TDCRShape:
         S = self.n_segments
-        s = np.concatenate(
-            [[0.0]]
-            + [
-                np.cumsum(self.segment_lengths)[j]
-                - self.segment_lengths[j]
-                + self.segment_lengths[j] * np.arange(1, n + 1) / n
-                for j in range(S)
-            ]
-        )
+        s = self._grid(n)
         R = states[:, 3:12].reshape(-1, 3, 3)
         frames = np.zeros((states.shape[0], 4, 4))
         frames[:, :3, :3], frames[:, :3, 3], frames[:, 3, 3] = R, states[:, :3], 1.0
@@ -388,6 +420,7 @@ class TendonDrivenRobot:
             integration_error=err,
             shooting=None if x is None else x.copy(),
             tensions=None if tau is None else tau.copy(),
+            **extra,
         )
 
     def constant_curvature(self, displacements) -> TDCRShape:
