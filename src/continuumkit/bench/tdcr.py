@@ -74,33 +74,42 @@ def bench(quick: bool) -> list[BenchResult]:
     q = robot.solve(_TENDONS[0]).tendon_displacements
     t_cc = median_time(lambda: robot.constant_curvature(q), repeats=repeats, number=number)
     ref = _reference_times(tendon_cases + _LOADED)
-    ref_tendons = None if ref is None else statistics.mean(ref[: len(tendon_cases)])
-    ref_loaded = None if ref is None else statistics.mean(ref[len(tendon_cases) :])
-    baseline = "reference implementation (C++, same cases)" if ref else None
+    split = len(tendon_cases)
+    ref_ms = (
+        (None, None)
+        if ref is None
+        else (1e3 * statistics.mean(ref[:split]), 1e3 * statistics.mean(ref[split:]))
+    )
     missing = "" if ref else "; no reference built (CONTINUUMKIT_TDCR_REFERENCE unset)"
-    return [
-        BenchResult(
-            name="TDCR Cosserat solve, tendon loads (cold)",
-            value=t_tendons * 1e3,
-            unit="ms/solve",
-            target=0.3,
-            higher_is_better=False,
-            compile_s=compile_s,
-            baseline=baseline,
-            baseline_value=None if ref_tendons is None else ref_tendons * 1e3,
-            repeats=repeats,
-            notes="no Newton iteration: the base loads follow from the global balance" + missing,
+    cold_rows = (  # what loads, its time, the reference's, a note
+        (
+            "tendon loads",
+            t_tendons,
+            ref_ms[0],
+            "no Newton iteration: the base loads follow from the global balance",
         ),
-        BenchResult(
-            name="TDCR Cosserat solve, tendon loads and a tip force (cold)",
-            value=t_loaded * 1e3,
-            unit="ms/solve",
-            target=0.3,
-            higher_is_better=False,
-            baseline=baseline,
-            baseline_value=None if ref_loaded is None else ref_loaded * 1e3,
-            repeats=repeats,
-            notes=f"{iterations:.1f} Newton iterations on average{missing}",
+        (
+            "tendon loads and a tip force",
+            t_loaded,
+            ref_ms[1],
+            f"{iterations:.1f} Newton iterations on average",
+        ),
+    )
+    return [
+        *(
+            BenchResult(
+                name=f"TDCR Cosserat solve, {loads} (cold)",
+                value=t * 1e3,
+                unit="ms/solve",
+                target=0.3,
+                higher_is_better=False,
+                compile_s=compile_s,
+                baseline="reference implementation (C++, same cases)" if ref else None,
+                baseline_value=base,
+                repeats=repeats,
+                notes=note + missing,
+            )
+            for loads, t, base, note in cold_rows
         ),
         BenchResult(
             name="TDCR Cosserat solve, warm-started along a trajectory (tip force)",

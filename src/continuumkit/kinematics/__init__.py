@@ -2,7 +2,8 @@
 
 Names load on first use: the concentric-tube robot (`ConcentricTubeRobot`) and the
 tendon-driven robot's Cosserat model (`TendonDrivenRobot`) run on numba kernels and do not
-import JAX, so a script that only solves them starts in a fraction of a second; the other models are JAX (float64 and the compile cache of
+import JAX, so a script that only solves them starts in a fraction of a second; the other
+models are JAX (float64 and the compile cache of
 [`continuumkit.runtime`][continuumkit.runtime] are applied when they load).
 
 Holds: constant curvature (`constant_curvature`), rods (`rod`), concentric tubes
