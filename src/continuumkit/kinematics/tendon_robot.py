@@ -218,8 +218,8 @@ class TendonDrivenRobot:
         """E I of the backbone [N m^2]."""
         return float(self._kbt[0])
 
-    def _steps(self, refine: int = 1) -> int:
-        return int(self.disks_per_segment[0]) * self.steps_per_disk * refine
+    def _steps(self) -> int:
+        return int(self.disks_per_segment[0]) * self.steps_per_disk
 
     def _tensions(self, tensions) -> np.ndarray:
         tau = as_float_array(tensions, "tensions", ndim=1)
@@ -240,21 +240,21 @@ class TendonDrivenRobot:
         when the base has no shear or twist, so tendon loads alone give n(0) = -sum tau_i e3 and
         m(0) = -sum tau_i r_i x e3 exactly; a tip wrench adds F and M + p_tip x F, with the tip
         where the tendon loads alone put it (one integration)."""
-        r3 = self._routing3
-        n0, m0 = self._tendon_base_loads(tau)
-        fc, mc = kernels.scales(self._kbt, self.segment_lengths)
-        x = np.concatenate([n0 / fc, m0 / mc])
+        x = self._tendon_base_loads(kernels, tau)
         if F.any() or Mt.any():
             states = np.empty((self.n_segments * n + 1, 18 + self.n_tendons))
-            args = (self._kse, self._kbt, r3, tau, self.tendon_segment, self.segment_lengths, n)
-            kernels.integrate(x, *args, states)
-            x = np.concatenate([(n0 + F) / fc, (m0 + Mt + np.cross(states[-1, :3], F)) / mc])
+            args = (self._kse, self._kbt, self._routing3, tau, self.tendon_segment)
+            kernels.integrate(x, *args, self.segment_lengths, n, states)
+            fc, mc = kernels.scales(self._kbt, self.segment_lengths)
+            x = x + np.concatenate([F / fc, (Mt + np.cross(states[-1, :3], F)) / mc])
         return x
 
-    def _tendon_base_loads(self, tau):
-        """The base's internal force and moment that the tendon tensions alone give."""
+    def _tendon_base_loads(self, kernels, tau) -> np.ndarray:
+        """The base's internal force and moment that the tendon tensions alone give, scaled as
+        the shooting unknowns."""
         rx, ry = self.routing.T  # m(0) = -sum tau_i r_i x e3 = sum tau_i (-r_y, r_x, 0)
-        return np.array([0.0, 0.0, -tau.sum()]), np.array([-(tau @ ry), tau @ rx, 0.0])
+        fc, mc = kernels.scales(self._kbt, self.segment_lengths)
+        return np.array([0.0, 0.0, -tau.sum() / fc, -(tau @ ry) / mc, (tau @ rx) / mc, 0.0])
 
     def _guess(self, kernels, initial_guess, tau, wrench) -> np.ndarray:
         """A warm start from a shape: along a trajectory (the shape itself warm-started, the
@@ -274,10 +274,8 @@ class TendonDrivenRobot:
                     t = min(max(float(d_new @ d_old) / den, 0.0), 2.0)
                     return x + t * (x - prev[1])
             if initial_guess.tensions is not None and initial_guess.tensions.shape == tau.shape:
-                fc, mc = kernels.scales(self._kbt, self.segment_lengths)
-                n_new, m_new = self._tendon_base_loads(tau)
-                n_old, m_old = self._tendon_base_loads(initial_guess.tensions)
-                x += np.concatenate([(n_new - n_old) / fc, (m_new - m_old) / mc])
+                x += self._tendon_base_loads(kernels, tau)
+                x -= self._tendon_base_loads(kernels, initial_guess.tensions)
             return x
         return np.ascontiguousarray(as_float_array(initial_guess, "initial_guess", trailing=(6,)))
 
@@ -319,10 +317,11 @@ class TendonDrivenRobot:
         kernels = KERNELS.get()
         args = (self._kse, self._kbt, self._routing3, tau, self.tendon_segment)
         n = self._steps()
+        wrench = np.stack([F, Mt])
         if initial_guess is None:
             x0 = self._static_guess(kernels, tau, F, Mt, n)
         else:
-            x0 = self._guess(kernels, initial_guess, tau, np.stack([F, Mt]))
+            x0 = self._guess(kernels, initial_guess, tau, wrench)
         S = self.n_segments
         states = np.empty((S * n + 1, 18 + self.n_tendons))
         x, J = np.empty(6), np.empty((6, 6))
@@ -337,20 +336,20 @@ class TendonDrivenRobot:
         J0 = getattr(initial_guess, "jacobian", None)
         conv, its, res = newton(x0, 1.0, J0)
         if not conv and initial_guess is None and (F.any() or Mt.any()):
-            conv, its, res = self._continuation(newton, x, kernels, tau, n, its)
+            conv, its, res = self._continuation(newton, x, kernels, tau, its)
         # the integration error: the same base loads on half the steps (RK4: error / 15)
-        coarse = np.empty(((S * n) // 2 + 1, states.shape[1]))
-        kernels.integrate(x, *args, self.segment_lengths, n // 2, coarse)
-        err = float(np.linalg.norm(coarse[-1, :3] - states[-1, :3])) / 15.0
-        if n % 2:
-            err = float("inf")  # no half grid to compare with
+        err = float("inf")  # an odd grid has no half grid to compare with
+        if n % 2 == 0:
+            coarse = np.empty(((S * n) // 2 + 1, states.shape[1]))
+            kernels.integrate(x, *args, self.segment_lengths, n // 2, coarse)
+            err = float(np.linalg.norm(coarse[-1, :3] - states[-1, :3])) / 15.0
         previous = None
         if isinstance(initial_guess, TDCRShape) and initial_guess.tensions is not None:
-            if np.array_equal(initial_guess.wrench, np.stack([F, Mt])):
+            if np.array_equal(initial_guess.wrench, wrench):
                 previous = (initial_guess.tensions, initial_guess.shooting)
         shape = self._shape(
             states, n, "cosserat", bool(conv), float(res), int(its), err, x, tau,
-            jacobian=J.copy() if its else J0, wrench=np.stack([F, Mt]), previous=previous,
+            jacobian=J.copy() if its else J0, wrench=wrench, previous=previous,
         )  # fmt: skip
         if raise_on_failure and not shape.converged:
             raise ConvergenceError(
@@ -360,13 +359,12 @@ class TendonDrivenRobot:
             )
         return shape
 
-    def _continuation(self, newton, x, kernels, tau, n, its):
+    def _continuation(self, newton, x, kernels, tau, its):
         """Newton along the tip wrench scaled by lambda from 0 (tendon loads alone: the exact
         base loads) to 1, each step from the last solution; a failed step is halved (down to
         1/256 of the wrench). Returns the last solve's (converged, iterations in all,
         residual); x and the states hold its answer."""
-        zero = np.zeros(3)
-        last = self._static_guess(kernels, tau, zero, zero, n)
+        last = self._tendon_base_loads(kernels, tau)
         lam, step, conv, res = 0.0, 0.25, False, np.inf
         while lam < 1.0 and step >= 1.0 / 256:
             target = min(1.0, lam + step)
